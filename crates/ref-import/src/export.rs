@@ -1,0 +1,1 @@
+//! GLB export (work in progress).

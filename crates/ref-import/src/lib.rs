@@ -1,0 +1,2 @@
+//! Scene import and export.
+pub mod export;

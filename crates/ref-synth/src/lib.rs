@@ -1,0 +1,1 @@
+//! Procedural textured city (work in progress).
