@@ -79,8 +79,8 @@ pub struct Scene {
 /// A structural problem found by [`Scene::validate`].
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SceneError {
-    /// The scene has no triangles at all.
-    #[error("scene contains no triangles")]
+    /// The scene has nothing in it: no triangles, and no skipped points or lines either.
+    #[error("scene is empty: it contains no triangle meshes")]
     Empty,
     /// A triangle refers past the mesh's vertex array.
     #[error("mesh {mesh} ('{name}'): triangle {triangle} uses vertex {index}, but the mesh has {vertices} vertices")]
@@ -191,8 +191,20 @@ impl Scene {
         id
     }
 
-    /// Checks every cross-reference, attribute length and position; the importers call this
-    /// before returning, so a [`Scene`] from them is always consistent.
+    /// [`Scene::validate`], and refuses a scene with nothing in it. A scene whose only
+    /// primitives were points or lines is not empty (it loads, with warnings, and has zero
+    /// triangles); a file with no meshes at all is. The importers call this before returning.
+    pub fn validate_import(&self) -> Result<(), SceneError> {
+        self.validate()?;
+        let skipped = self.warnings.iter().any(|w| w.kind == WarningKind::SkippedPrimitive);
+        if self.triangle_count() == 0 && !skipped {
+            return Err(SceneError::Empty);
+        }
+        Ok(())
+    }
+
+    /// Checks every cross-reference, attribute length and position, so a [`Scene`] that
+    /// passes is always consistent.
     pub fn validate(&self) -> Result<(), SceneError> {
         for (index, image) in self.images.iter().enumerate() {
             let want = image.width as usize * image.height as usize * image.format.channels();
@@ -221,9 +233,6 @@ impl Scene {
             }
             check_ref("material", mesh.material, self.materials.len())?;
             mesh.validate()?;
-        }
-        if self.triangle_count() == 0 {
-            return Err(SceneError::Empty);
         }
         Ok(())
     }
