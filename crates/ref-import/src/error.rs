@@ -14,6 +14,19 @@ pub enum ImportError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// A file that the scene file references (a `.bin` buffer, an `.mtl` library) could not be
+    /// read.
+    #[error("{path}: {element}: cannot read {}: {source}", file.display())]
+    Reference {
+        /// The scene file.
+        path: PathBuf,
+        /// What references it, e.g. `buffers[0]` or `mtllib`.
+        element: String,
+        /// The referenced file.
+        file: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
     /// The extension is neither `.gltf`, `.glb` nor `.obj`.
     #[error("{path}: unknown scene format (expected .gltf, .glb or .obj)")]
     UnknownFormat {

@@ -50,10 +50,19 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
         tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
     let loaded = tobj::load_obj_buf(&mut reader, &load_options, |mtl: &Path| {
         let full = dir.join(mtl);
-        let result = std::fs::File::open(&full).map_err(|e| ImportError::io(&full, e)).and_then(|f| {
-            tobj::load_mtl_buf(&mut BufReader::new(f))
-                .map_err(|e| ImportError::Malformed { path: full.clone(), problem: format!("MTL parse error: {e}") })
-        });
+        let result = std::fs::File::open(&full)
+            .map_err(|source| ImportError::Reference {
+                path: path.to_owned(),
+                element: format!("mtllib {}", mtl.display()),
+                file: full.clone(),
+                source,
+            })
+            .and_then(|f| {
+                tobj::load_mtl_buf(&mut BufReader::new(f)).map_err(|e| ImportError::Malformed {
+                    path: full.clone(),
+                    problem: format!("MTL parse error (library of {}): {e}", path.display()),
+                })
+            });
         match result {
             Ok(m) => {
                 if let Ok(mut dirs) = mtl_dirs.lock() {
@@ -192,6 +201,9 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
                 continue;
             }
             triangles.push([c[0], c[1], c[2]]);
+        }
+        if triangles.is_empty() {
+            continue; // e.g. an `o`/`g` group that only held points or lines
         }
         scene.push_mesh(Mesh { id: 0, name: model.name, material, positions, normals, uvs, colors, triangles });
     }

@@ -46,7 +46,12 @@ pub fn resolve_uri(gltf_path: &Path, element: &str, uri: &str) -> Result<UriTarg
 pub fn read_uri(gltf_path: &Path, element: &str, uri: &str) -> Result<Vec<u8>, ImportError> {
     match resolve_uri(gltf_path, element, uri)? {
         UriTarget::Data(bytes) => Ok(bytes),
-        UriTarget::File(file) => std::fs::read(&file).map_err(|source| ImportError::Io { path: file, source }),
+        UriTarget::File(file) => std::fs::read(&file).map_err(|source| ImportError::Reference {
+            path: gltf_path.to_owned(),
+            element: element.to_owned(),
+            file,
+            source,
+        }),
     }
 }
 

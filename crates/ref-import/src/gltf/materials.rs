@@ -77,7 +77,7 @@ fn image_bytes(
             let shown = if uri.starts_with("data:") { "embedded data URI" } else { uri.as_str() };
             let label = label(shown);
             let bytes = read_uri(path, &element, uri).map_err(|e| match e {
-                ImportError::Io { path: file, source } => ImportError::Image {
+                ImportError::Reference { file, source, .. } => ImportError::Image {
                     path: path.to_owned(),
                     image: label.clone(),
                     problem: format!("cannot read {}: {source}", file.display()),

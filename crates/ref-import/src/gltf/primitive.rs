@@ -107,6 +107,13 @@ impl Context<'_> {
             let mut positions =
                 vec3s(self.acc.read_f32(pos_index, &format!("{element}.attributes.POSITION"), &[Type::Vec3])?.0);
             let count = positions.len();
+            if let Some((v, p)) = positions.iter().enumerate().find(|(_, p)| !p.is_finite()) {
+                return Err(ImportError::invalid(
+                    self.acc.path,
+                    format!("{element}.attributes.POSITION"),
+                    format!("vertex {v} has a non-finite position {:?}", p.to_array()),
+                ));
+            }
             let mut normals = match self.attribute(p, Semantic::Normals) {
                 Some(i) => Some(self.read_vec3(i, &format!("{element}.attributes.NORMAL"), count)?),
                 None => None,
@@ -221,6 +228,9 @@ impl Context<'_> {
             };
             let (triangles, degenerate) = assemble(mode, &indices, flip);
             out.degenerate += degenerate;
+            if triangles.is_empty() {
+                continue; // only index-degenerate triangles (counted above)
+            }
             out.meshes.push(Mesh { id: 0, name, material, positions, normals, uvs, colors, triangles });
         }
         Ok(out)
