@@ -95,9 +95,9 @@ mod tests {
 
     #[test]
     fn round_trip_chunks() {
-        let f = glb(b"{ }", Some(&[1, 2, 3, 4]));
+        let f = glb(b"{  }", Some(&[1, 2, 3, 4]));
         let g = parse(&f).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(g.json, b"{ }");
+        assert_eq!(g.json, b"{  }");
         assert_eq!(g.bin, Some(&[1u8, 2, 3, 4][..]));
     }
 
