@@ -19,7 +19,11 @@ fn each_damaged_input_is_reported_clearly() {
                 continue;
             }
             Ok(Ok(scene)) => {
-                failures.push(format!("{}: loaded ({} triangles) instead of failing", case.name, scene.triangle_count()));
+                failures.push(format!(
+                    "{}: loaded ({} triangles) instead of failing",
+                    case.name,
+                    scene.triangle_count()
+                ));
                 continue;
             }
             Ok(Err(e)) => e.to_string(),

@@ -89,7 +89,12 @@ fn orientation_test_arrows_point_at_their_targets() {
             .map(|(t, c)| (t, arrow.positions.iter().map(|p| p.distance(*c)).fold(f32::INFINITY, f32::min)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap_or((usize::MAX, f32::INFINITY));
-        assert_eq!(best_target, i, "Arrow{n} points nearest to Target{} (distance {best_dist})", names[best_target.min(5)]);
+        assert_eq!(
+            best_target,
+            i,
+            "Arrow{n} points nearest to Target{} (distance {best_dist})",
+            names[best_target.min(5)]
+        );
         let span = centroid(arrow).distance(targets[i]);
         assert!(best_dist < 0.5 * span, "Arrow{n}: tip is {best_dist} from its target, arrow centre {span}");
     }
@@ -99,11 +104,16 @@ fn orientation_test_arrows_point_at_their_targets() {
 /// (u grows with +x, v grows with -y) and the four squares show the four quadrants.
 #[test]
 fn texture_coordinate_test_orientation() {
-    let Some(path) = common::asset("khronos/TextureCoordinateTest/glTF-Binary/TextureCoordinateTest.glb") else { return };
+    let Some(path) = common::asset("khronos/TextureCoordinateTest/glTF-Binary/TextureCoordinateTest.glb") else {
+        return;
+    };
     let scene = must_load(&path);
-    for (node, u_right, v_bottom) in
-        [("TopLeftObj", false, false), ("TopRightObj", true, false), ("BottomLeftObj", false, true), ("BottomRightObj", true, true)]
-    {
+    for (node, u_right, v_bottom) in [
+        ("TopLeftObj", false, false),
+        ("TopRightObj", true, false),
+        ("BottomLeftObj", false, true),
+        ("BottomRightObj", true, true),
+    ] {
         let m = mesh(&scene, node);
         let uv = m.uvs.as_ref().unwrap_or_else(|| panic!("{node} has no UVs"));
         for i in 0..m.positions.len() {
@@ -177,7 +187,7 @@ fn texture_transform_test_uvs() {
         ("Offset U", [0.5, 0.0], 0.0, [1.0, 1.0]),
         ("Offset V", [0.0, 0.5], 0.0, [1.0, 1.0]),
         ("Offset UV", [0.5, 0.5], 0.0, [1.0, 1.0]),
-        ("Rotation", [0.0, 0.0], 0.392_699_1, [1.0, 1.0]),
+        ("Rotation", [0.0, 0.0], std::f32::consts::FRAC_PI_8, [1.0, 1.0]),
         ("Scale", [0.0, 0.0], 0.0, [1.5, 1.5]),
         ("All", [-0.2, -0.1], 0.3, [1.5, 1.5]),
     ];
@@ -192,7 +202,10 @@ fn texture_transform_test_uvs() {
             assert!(uv[i].distance(want) < 1e-5, "{node} corner {i}: {} != {want}", uv[i]);
         }
         let mat = &scene.materials[m.material as usize];
-        assert!(mat.base_color_texture.as_ref().is_some_and(|t| t.transform.is_some()), "{node}: transform not recorded");
+        assert!(
+            mat.base_color_texture.as_ref().is_some_and(|t| t.transform.is_some()),
+            "{node}: transform not recorded"
+        );
     }
 }
 
@@ -202,11 +215,15 @@ fn texture_transform_test_uvs() {
 fn helsinki_obj_and_glb_agree() {
     let Some(dir) = common::asset("helsinki") else { return };
     for tile in ["Tile_+1992_+2682", "Tile_+1993_+2682", "Tile_+1997_+2684"] {
-        let obj = load(&dir.join(format!("obj/{tile}/{tile}.obj")), &ImportOptions { up: UpAxis::Z, ..Default::default() })
-            .unwrap_or_else(|e| panic!("{e}"));
+        let obj =
+            load(&dir.join(format!("obj/{tile}/{tile}.obj")), &ImportOptions { up: UpAxis::Z, ..Default::default() })
+                .unwrap_or_else(|e| panic!("{e}"));
         let glb = must_load(&dir.join(format!("glb/{tile}.glb")));
         assert_eq!(obj.triangle_count(), glb.triangle_count(), "{tile}: triangle count");
-        let (a, b) = (obj.bounds().unwrap_or_else(|| panic!("{tile}: no bounds")), glb.bounds().unwrap_or_else(|| panic!("{tile}")));
+        let (a, b) = (
+            obj.bounds().unwrap_or_else(|| panic!("{tile}: no bounds")),
+            glb.bounds().unwrap_or_else(|| panic!("{tile}")),
+        );
         assert!(a.min.distance(b.min) < 1e-3 && a.max.distance(b.max) < 1e-3, "{tile}: OBJ bounds {a:?} vs GLB {b:?}");
         // Same texture size, unlit photo texture, UVs in range (OBJ's v is flipped to glTF's).
         assert_eq!(obj.images.len(), 1);
@@ -214,12 +231,16 @@ fn helsinki_obj_and_glb_agree() {
         assert!(obj.materials.iter().any(|m| m.unlit && m.base_color_texture.is_some()));
         let uv_sum = |s: &Scene| s.meshes.iter().flat_map(|m| m.uvs.iter().flatten()).copied().sum::<Vec2>();
         let n = obj.vertex_count().max(1) as f32;
-        assert!((uv_sum(&obj) / n).distance(uv_sum(&glb) / glb.vertex_count().max(1) as f32) < 1e-3, "{tile}: mean UV differs");
+        assert!(
+            (uv_sum(&obj) / n).distance(uv_sum(&glb) / glb.vertex_count().max(1) as f32) < 1e-3,
+            "{tile}: mean UV differs"
+        );
         // Z-up conversion: the tile is 250 m x 250 m horizontally, tens of metres high.
         let size = a.size();
         assert!(size.x > 240.0 && size.z > 240.0 && size.y < 60.0, "{tile}: size {size} is not Y-up");
         // Reading it as Y-up instead must give a different (wrong) orientation.
-        let wrong = load(&dir.join(format!("obj/{tile}/{tile}.obj")), &ImportOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let wrong = load(&dir.join(format!("obj/{tile}/{tile}.obj")), &ImportOptions::default())
+            .unwrap_or_else(|e| panic!("{e}"));
         assert!(wrong.bounds().is_some_and(|b| b.size().y > 240.0));
     }
 }

@@ -57,11 +57,11 @@ pub fn glb_bytes(json: &Value, bin: &[u8]) -> Vec<u8> {
     let mut json = json.clone();
     json["buffers"][0] = json!({"byteLength": bin.len()});
     let mut j = serde_json::to_vec(&json).unwrap_or_default();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let mut b = bin.to_vec();
-    while b.len() % 4 != 0 {
+    while !b.len().is_multiple_of(4) {
         b.push(0);
     }
     let total = 12 + 8 + j.len() + 8 + b.len();
@@ -93,8 +93,12 @@ fn textured(dir: &Path, image_uri: &str) -> PathBuf {
         }
     }
     json["buffers"][0]["byteLength"] = json!(bin.len());
-    json["bufferViews"].as_array_mut().map(|v| v.push(json!({"buffer": 0, "byteOffset": uv_offset, "byteLength": 24})));
-    json["accessors"].as_array_mut().map(|a| a.push(json!({"bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC2"})));
+    if let Some(v) = json["bufferViews"].as_array_mut() {
+        v.push(json!({"buffer": 0, "byteOffset": uv_offset, "byteLength": 24}));
+    }
+    if let Some(a) = json["accessors"].as_array_mut() {
+        a.push(json!({"bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC2"}));
+    }
     json["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(2);
     json["meshes"][0]["primitives"][0]["material"] = json!(0);
     json["materials"] = json!([{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]);
@@ -163,7 +167,8 @@ pub fn cases() -> Vec<Case> {
             name: "invalid json",
             write: |d| {
                 let p = d.join("bad.gltf");
-                std::fs::write(&p, b"{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [").unwrap_or_else(|e| panic!("{e}"));
+                std::fs::write(&p, b"{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [")
+                    .unwrap_or_else(|e| panic!("{e}"));
                 p
             },
             expect: &["invalid JSON", "line 1"],
@@ -186,11 +191,16 @@ pub fn cases() -> Vec<Case> {
             },
             expect: &["tri.bin", "cannot read"],
         },
-        Case { name: "missing texture", write: |d| textured(d, "missing.png"), expect: &["image 0", "missing.png", "cannot read"] },
+        Case {
+            name: "missing texture",
+            write: |d| textured(d, "missing.png"),
+            expect: &["image 0", "missing.png", "cannot read"],
+        },
         Case {
             name: "corrupt texture",
             write: |d| {
-                std::fs::write(d.join("corrupt.png"), b"\x89PNG\r\n\x1a\nthis is not a png").unwrap_or_else(|e| panic!("{e}"));
+                std::fs::write(d.join("corrupt.png"), b"\x89PNG\r\n\x1a\nthis is not a png")
+                    .unwrap_or_else(|e| panic!("{e}"));
                 textured(d, "corrupt.png")
             },
             expect: &["image 0", "decode"],

@@ -17,11 +17,13 @@ mod error;
 pub mod export;
 mod gltf;
 mod obj;
+mod obj_export;
 
 pub use decode::{MAX_IMAGE_BYTES, MAX_IMAGE_SIDE, decode_image};
 pub use error::ImportError;
 pub use gltf::SUPPORTED_REQUIRED as SUPPORTED_GLTF_EXTENSIONS;
 pub use obj::ObjMaterialMode;
+pub use obj_export::{ObjExportError, ObjExportOptions, write_obj};
 
 use ref_scene::Scene;
 use std::path::Path;

@@ -1,0 +1,181 @@
+//! End-to-end tests of the `ref-dataset` binary in temporary folders.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ref-dataset"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().unwrap_or_else(|e| panic!("cannot run ref-dataset: {e}"))
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = run(args);
+    assert!(o.status.success(), "ref-dataset {args:?} failed: {}", stderr(&o));
+    stdout(&o)
+}
+
+fn info_json(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["scene", "info", "--json"];
+    all.extend_from_slice(args);
+    serde_json::from_str(&ok(&all)).unwrap_or_else(|e| panic!("scene info {args:?}: bad JSON: {e}"))
+}
+
+#[test]
+fn default_scene_info_describes_the_city() {
+    let text = ok(&["scene", "info"]);
+    assert!(text.contains("procedural city (seed 0)"), "{text}");
+    let json = info_json(&[]);
+    assert!(json["triangles"].as_u64().unwrap_or(0) > 10_000, "{json}");
+    assert!(json["textures"].as_array().is_some_and(|t| !t.is_empty()));
+    let size = &json["bounds"]["size_m"];
+    assert!(size[0].as_f64().unwrap_or(0.0) > 100.0 && size[2].as_f64().unwrap_or(0.0) > 100.0, "{size}");
+}
+
+#[test]
+fn scene_info_works_on_every_shared_asset() {
+    let Some(assets) = common::asset("") else { return };
+    let mut files = common::files_with_ext(&assets, &["gltf", "glb"]);
+    let objs = common::files_with_ext(&assets, &["obj"]);
+    assert!(!objs.is_empty());
+    files.extend(objs.iter().cloned());
+    for f in &files {
+        let path = f.to_string_lossy().into_owned();
+        let mut args = vec!["scene", "info", "--json", path.as_str()];
+        if path.ends_with(".obj") {
+            args.extend(["--up", "z"]);
+        }
+        let json: serde_json::Value = serde_json::from_str(&ok(&args)).unwrap_or_else(|e| panic!("{path}: {e}"));
+        assert!(json["triangles"].as_u64().is_some(), "{path}");
+        assert!(json["memory"]["total_bytes"].as_u64().is_some(), "{path}");
+    }
+    // Text form of a textured photogrammetry tile names its texture size.
+    let tile = assets.join("helsinki/glb/Tile_+1997_+2684.glb");
+    let text = ok(&["scene", "info", &tile.to_string_lossy()]);
+    assert!(text.contains("4096x4096") && text.contains("triangles  45931"), "{text}");
+}
+
+#[test]
+fn damaged_inputs_exit_2_with_one_clear_error() {
+    for case in common::bad_cases::cases() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let path = (case.write)(dir.path());
+        let o = run(&["scene", "info", &path.to_string_lossy()]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{}: exit code {:?}, stderr {err}", case.name, o.status.code());
+        assert!(!err.contains("panicked"), "{}: panicked: {err}", case.name);
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        assert!(err.starts_with("error: ") && err.contains(&name), "{}: {err}", case.name);
+        assert_eq!(err.trim_end().lines().count(), 1, "{}: one line expected: {err}", case.name);
+        assert!(stdout(&o).is_empty(), "{}: nothing on stdout", case.name);
+    }
+}
+
+#[test]
+fn bad_arguments_exit_2() {
+    for args in
+        [&["scene", "info", "city:notanumber"][..], &["scene", "frobnicate"], &["scene", "synth", "--jpeg", "0"]]
+    {
+        let o = run(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    }
+}
+
+fn synth(out: &Path, seed: &str, threads: &str) {
+    let o = bin()
+        .args(["scene", "synth", "--seed", seed, "--out", &out.to_string_lossy()])
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(o.status.success(), "synth failed: {}", stderr(&o));
+}
+
+#[test]
+fn synth_writes_a_deterministic_glb_that_reimports_identically() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let (a, b) = (dir.path().join("a.glb"), dir.path().join("sub/b.glb"));
+    synth(&a, "3", "1");
+    synth(&b, "3", "2");
+    let (ba, bb) = (std::fs::read(&a).unwrap_or_default(), std::fs::read(&b).unwrap_or_default());
+    assert!(!ba.is_empty());
+    assert!(ba == bb, "the same seed must give byte-identical GLBs with 1 and 2 threads");
+    // Nothing but the two outputs was left behind (no temporary files).
+    let leftovers: Vec<_> =
+        std::fs::read_dir(dir.path()).into_iter().flatten().flatten().map(|e| e.file_name()).collect();
+    assert_eq!(leftovers.len(), 2, "{leftovers:?}");
+
+    // The GLB holds the same scene as the in-memory generator.
+    let scene =
+        ref_synth::generate(&ref_synth::CityConfig { seed: 3, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
+    let back = ref_import::load(&a, &ref_import::ImportOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back.triangle_count(), scene.triangle_count());
+    assert_eq!(back.images.len(), scene.images.len());
+    for (x, y) in back.images.iter().zip(&scene.images) {
+        assert!(x.pixels == y.pixels, "PNG textures must round-trip losslessly");
+    }
+    let (p, q) =
+        (back.bounds().unwrap_or_else(|| panic!("no bounds")), scene.bounds().unwrap_or_else(|| panic!("no bounds")));
+    assert!(p.min.distance(q.min) < 1e-3 && p.max.distance(q.max) < 1e-3);
+    let json = info_json(&[&a.to_string_lossy()]);
+    assert_eq!(json["triangles"].as_u64(), Some(scene.triangle_count() as u64));
+
+    // A different seed gives a different city.
+    let c = dir.path().join("c.glb");
+    synth(&c, "4", "2");
+    assert!(std::fs::read(&c).unwrap_or_default() != ba);
+}
+
+#[test]
+fn synth_into_an_unwritable_place_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let blocker = dir.path().join("file");
+    std::fs::write(&blocker, b"x").unwrap_or_else(|e| panic!("{e}"));
+    let out = blocker.join("city.glb");
+    let o = run(&["scene", "synth", "--out", &out.to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("file"), "{}", stderr(&o));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).into_iter().flatten().flatten().collect();
+    assert_eq!(left.len(), 1, "only the blocking file may remain");
+}
+
+/// The default city passes the Khronos glTF validator with no errors and no warnings.
+/// Needs Node.js and `npm ci` in tools/gltf-validate; skipped without them unless
+/// `REF_REQUIRE_VALIDATOR=1` (CI).
+#[test]
+fn default_city_passes_the_khronos_validator() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tool = root.join("tools/gltf-validate");
+    let have_node = Command::new("node").arg("--version").output().is_ok_and(|o| o.status.success());
+    if !have_node || !tool.join("node_modules/gltf-validator").is_dir() {
+        assert!(
+            std::env::var("REF_REQUIRE_VALIDATOR").as_deref() != Ok("1"),
+            "REF_REQUIRE_VALIDATOR=1 but node or tools/gltf-validate/node_modules is missing (run npm ci there)"
+        );
+        eprintln!("skipped: node or tools/gltf-validate/node_modules not found (cd tools/gltf-validate && npm ci)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let glb = dir.path().join("city.glb");
+    synth(&glb, "0", "2");
+    let o = Command::new("node")
+        .arg(tool.join("validate.mjs"))
+        .arg("--strict")
+        .arg(&glb)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let report = format!("{}{}", stdout(&o), stderr(&o));
+    assert!(o.status.success(), "validator failed:\n{report}");
+    assert!(report.contains("0 errors, 0 warnings"), "{report}");
+}
