@@ -73,7 +73,12 @@ pub struct Sampler {
 
 impl Default for Sampler {
     fn default() -> Self {
-        Self { mag_filter: Filter::Linear, min_filter: MinFilter::LinearMipmapLinear, wrap_s: Wrap::Repeat, wrap_t: Wrap::Repeat }
+        Self {
+            mag_filter: Filter::Linear,
+            min_filter: MinFilter::LinearMipmapLinear,
+            wrap_s: Wrap::Repeat,
+            wrap_t: Wrap::Repeat,
+        }
     }
 }
 

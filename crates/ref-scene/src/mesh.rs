@@ -97,18 +97,35 @@ impl Mesh {
             if let Some(len) = len
                 && len != n
             {
-                return Err(SceneError::AttributeLength { mesh: self.id, name: self.name.clone(), attribute, len, vertices: n });
+                return Err(SceneError::AttributeLength {
+                    mesh: self.id,
+                    name: self.name.clone(),
+                    attribute,
+                    len,
+                    vertices: n,
+                });
             }
         }
         for (vertex, p) in self.positions.iter().enumerate() {
             if !p.is_finite() {
-                return Err(SceneError::NonFinite { mesh: self.id, name: self.name.clone(), vertex, value: p.to_array() });
+                return Err(SceneError::NonFinite {
+                    mesh: self.id,
+                    name: self.name.clone(),
+                    vertex,
+                    value: p.to_array(),
+                });
             }
         }
         for (triangle, t) in self.triangles.iter().enumerate() {
             for &index in t {
                 if index as usize >= n {
-                    return Err(SceneError::IndexOutOfRange { mesh: self.id, name: self.name.clone(), triangle, index, vertices: n });
+                    return Err(SceneError::IndexOutOfRange {
+                        mesh: self.id,
+                        name: self.name.clone(),
+                        triangle,
+                        index,
+                        vertices: n,
+                    });
                 }
             }
         }
