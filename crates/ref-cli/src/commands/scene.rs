@@ -1,0 +1,377 @@
+//! `ref-dataset scene info|synth`.
+
+use crate::default_scene::{DEFAULT_SCENE, SceneSpec};
+use crate::output::write_atomic;
+use anyhow::Context as _;
+use clap::{Args, Subcommand, ValueEnum};
+use ref_import::{ImportOptions, ObjMaterialMode, UpAxis};
+use ref_scene::{Bounds, Scene, Warning};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Debug, Subcommand)]
+pub enum SceneCommand {
+    /// Print triangles, vertices, materials, textures, bounds, memory and warnings.
+    Info(InfoArgs),
+    /// Generate the procedural textured city and write it as a GLB file.
+    Synth(SynthArgs),
+}
+
+/// Up axis of OBJ files (glTF is always Y-up).
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum UpArg {
+    /// +Y up (OBJ convention).
+    Y,
+    /// +Z up (photogrammetry and GIS exports, e.g. Helsinki, UrbanScene3D).
+    Z,
+}
+
+/// Shading of OBJ materials.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ObjMaterialsArg {
+    /// Textured materials unlit (photo textures), others lit.
+    Auto,
+    /// All lit.
+    Lit,
+    /// All unlit.
+    Unlit,
+}
+
+/// Options shared by every command that loads a scene.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// Up axis of OBJ files.
+    #[arg(long, value_enum, default_value = "y")]
+    pub up: UpArg,
+    /// Shading of OBJ materials.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub obj_materials: ObjMaterialsArg,
+}
+
+impl ImportArgs {
+    pub fn options(&self) -> ImportOptions {
+        ImportOptions {
+            up: match self.up {
+                UpArg::Y => UpAxis::Y,
+                UpArg::Z => UpAxis::Z,
+            },
+            obj_materials: match self.obj_materials {
+                ObjMaterialsArg::Auto => ObjMaterialMode::Auto,
+                ObjMaterialsArg::Lit => ObjMaterialMode::Lit,
+                ObjMaterialsArg::Unlit => ObjMaterialMode::Unlit,
+            },
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// Scene file (.gltf, .glb, .obj), or `city` / `city:SEED` for the procedural city.
+    #[arg(default_value = DEFAULT_SCENE)]
+    pub scene: String,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub import: ImportArgs,
+}
+
+/// What `scene synth` generates.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SynthKind {
+    /// The procedural textured city (the embedded default scene).
+    City,
+    /// A photogrammetry-like heightfield tile with one large texture atlas (for load and
+    /// memory benchmarks: `--triangles 10000000 --texture-px 16384`).
+    Tile,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// What to generate.
+    #[arg(long, value_enum, default_value = "city")]
+    pub kind: SynthKind,
+    /// Seed of the layout and textures.
+    #[arg(long, default_value_t = ref_synth::CityConfig::default().seed)]
+    pub seed: u64,
+    /// Output path: `.glb`, or `.obj` (written with its `.mtl` and textures beside it).
+    #[arg(long, default_value = "scenes/city.glb")]
+    pub out: PathBuf,
+    /// Encode textures as JPEG with this quality (1-100) instead of lossless PNG.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=100))]
+    pub jpeg: Option<u8>,
+    /// Texture side in pixels (city default 512, tile default 16384).
+    #[arg(long)]
+    pub texture_px: Option<u32>,
+    /// Side of the square scene in metres (city default 600, tile default 250).
+    #[arg(long)]
+    pub size_m: Option<f32>,
+    /// Triangle count of a tile (default 10 million).
+    #[arg(long, default_value_t = ref_synth::TileConfig::default().triangles)]
+    pub triangles: u64,
+    /// Up axis of an `.obj` output.
+    #[arg(long, value_enum, default_value = "y")]
+    pub up: UpArg,
+}
+
+pub fn run(command: SceneCommand) -> anyhow::Result<()> {
+    match command {
+        SceneCommand::Info(args) => info(&args),
+        SceneCommand::Synth(args) => synth(&args),
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct MaterialInfo<'a> {
+    name: &'a str,
+    base_color_factor: [f32; 4],
+    texture: Option<u32>,
+    tex_coord: Option<u32>,
+    alpha_mode: ref_scene::AlphaMode,
+    double_sided: bool,
+    unlit: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct TextureInfo<'a> {
+    name: &'a str,
+    image: &'a str,
+    width: u32,
+    height: u32,
+    format: ref_scene::PixelFormat,
+    sampler: ref_scene::Sampler,
+}
+
+#[derive(Debug, Serialize)]
+struct Memory {
+    geometry_bytes: usize,
+    texture_bytes: usize,
+    /// Textures plus their mip chains (4/3), as the renderer holds them.
+    texture_with_mips_bytes: usize,
+    total_bytes: usize,
+}
+
+#[derive(Debug, Serialize)]
+struct BoundsInfo {
+    min_m: [f32; 3],
+    max_m: [f32; 3],
+    size_m: [f32; 3],
+}
+
+#[derive(Debug, Serialize)]
+struct Info<'a> {
+    scene: String,
+    meshes: usize,
+    triangles: usize,
+    vertices: usize,
+    bounds: Option<BoundsInfo>,
+    materials: Vec<MaterialInfo<'a>>,
+    textures: Vec<TextureInfo<'a>>,
+    memory: Memory,
+    load_seconds: f64,
+    /// Peak resident memory of this process so far (Linux `VmHWM`), when available.
+    peak_rss_bytes: Option<u64>,
+    warnings: &'a [Warning],
+}
+
+/// Peak resident set size of this process (Linux `/proc/self/status` `VmHWM`).
+fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+fn describe<'a>(label: String, scene: &'a Scene, load_seconds: f64) -> Info<'a> {
+    let texture_bytes: usize = scene.images.iter().map(|i| i.pixels.len()).sum();
+    let geometry_bytes = scene.memory_bytes() - texture_bytes;
+    Info {
+        scene: label,
+        meshes: scene.meshes.len(),
+        triangles: scene.triangle_count(),
+        vertices: scene.vertex_count(),
+        bounds: scene.bounds().map(|b: Bounds| BoundsInfo {
+            min_m: b.min.to_array(),
+            max_m: b.max.to_array(),
+            size_m: b.size().to_array(),
+        }),
+        materials: scene
+            .materials
+            .iter()
+            .map(|m| MaterialInfo {
+                name: &m.name,
+                base_color_factor: m.base_color_factor.to_array(),
+                texture: m.base_color_texture.as_ref().map(|t| t.texture),
+                tex_coord: m.base_color_texture.as_ref().map(|t| t.tex_coord),
+                alpha_mode: m.alpha_mode,
+                double_sided: m.double_sided,
+                unlit: m.unlit,
+            })
+            .collect(),
+        textures: scene
+            .textures
+            .iter()
+            .filter_map(|t| {
+                let img = scene.images.get(t.image as usize)?;
+                Some(TextureInfo {
+                    name: &t.name,
+                    image: &img.name,
+                    width: img.width,
+                    height: img.height,
+                    format: img.format,
+                    sampler: t.sampler,
+                })
+            })
+            .collect(),
+        memory: Memory {
+            geometry_bytes,
+            texture_bytes,
+            texture_with_mips_bytes: texture_bytes / 3 * 4,
+            total_bytes: geometry_bytes + texture_bytes / 3 * 4,
+        },
+        load_seconds,
+        peak_rss_bytes: peak_rss_bytes(),
+        warnings: &scene.warnings,
+    }
+}
+
+fn mib(bytes: usize) -> String {
+    format!("{:.1} MiB", bytes as f64 / (1024.0 * 1024.0))
+}
+
+fn info(args: &InfoArgs) -> anyhow::Result<()> {
+    let spec = SceneSpec::parse(&args.scene)?;
+    let start = Instant::now();
+    let scene = spec.load(&args.import.options())?;
+    let seconds = start.elapsed().as_secs_f64();
+    let info = describe(spec.label(), &scene, seconds);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+        return Ok(());
+    }
+    println!("scene      {}", info.scene);
+    println!("meshes     {}", info.meshes);
+    println!("triangles  {}", info.triangles);
+    println!("vertices   {}", info.vertices);
+    if let Some(b) = &info.bounds {
+        let f = |v: [f32; 3]| format!("({:.3}, {:.3}, {:.3})", v[0], v[1], v[2]);
+        println!("bounds     min {} max {} m", f(b.min_m), f(b.max_m));
+        println!("size       {} m (x, y up, z)", f(b.size_m));
+    }
+    println!("materials  {}", info.materials.len());
+    for (i, m) in info.materials.iter().enumerate() {
+        let tex = m
+            .texture
+            .map_or("no texture".to_owned(), |t| format!("texture {t} (TEXCOORD_{})", m.tex_coord.unwrap_or(0)));
+        let shading = if m.unlit { "unlit" } else { "lit" };
+        println!("  [{i}] {}: {tex}, {shading}, alpha {:?}", m.name, m.alpha_mode);
+    }
+    println!("textures   {}", info.textures.len());
+    for (i, t) in info.textures.iter().enumerate() {
+        println!(
+            "  [{i}] {}: {}x{} {:?}, wrap {:?}/{:?}, min {:?}, mag {:?}",
+            t.image,
+            t.width,
+            t.height,
+            t.format,
+            t.sampler.wrap_s,
+            t.sampler.wrap_t,
+            t.sampler.min_filter,
+            t.sampler.mag_filter
+        );
+    }
+    println!(
+        "memory     {} geometry + {} textures ({} with mipmaps)",
+        mib(info.memory.geometry_bytes),
+        mib(info.memory.texture_bytes),
+        mib(info.memory.texture_with_mips_bytes)
+    );
+    println!("load time  {seconds:.2} s");
+    if let Some(peak) = info.peak_rss_bytes {
+        println!("peak RSS   {}", mib(peak as usize));
+    }
+    println!("warnings   {}", info.warnings.len());
+    for w in info.warnings {
+        println!("  - {w}");
+    }
+    Ok(())
+}
+
+fn synth(args: &SynthArgs) -> anyhow::Result<()> {
+    let scene = match args.kind {
+        SynthKind::City => {
+            let d = ref_synth::CityConfig::default();
+            let config = ref_synth::CityConfig {
+                seed: args.seed,
+                size_m: args.size_m.unwrap_or(d.size_m),
+                texture_px: args.texture_px.unwrap_or(d.texture_px),
+                ..d
+            };
+            ref_synth::generate(&config).with_context(|| format!("generating the procedural city (seed {})", args.seed))?
+        }
+        SynthKind::Tile => {
+            let d = ref_synth::TileConfig::default();
+            let config = ref_synth::TileConfig {
+                seed: args.seed,
+                triangles: args.triangles,
+                texture_px: args.texture_px.unwrap_or(d.texture_px),
+                size_m: args.size_m.unwrap_or(d.size_m),
+            };
+            ref_synth::tile(&config).context("generating the benchmark tile")?
+        }
+    };
+    let is_obj = args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    let size = if is_obj {
+        let up = match args.up {
+            UpArg::Y => UpAxis::Y,
+            UpArg::Z => UpAxis::Z,
+        };
+        write_obj_atomic(&scene, &args.out, &ref_import::ObjExportOptions { up, jpeg_quality: args.jpeg })?
+    } else {
+        let options = ref_import::export::ExportOptions {
+            image_encoding: match args.jpeg {
+                Some(quality) => ref_import::export::ImageEncoding::Jpeg { quality },
+                None => ref_import::export::ImageEncoding::Png,
+            },
+            generator: format!("ref-dataset {} (scene synth --seed {})", env!("CARGO_PKG_VERSION"), args.seed),
+        };
+        let glb = ref_import::export::write_glb(&scene, &options).context("encoding the scene as GLB")?;
+        write_atomic(&args.out, &glb)?;
+        glb.len()
+    };
+    println!(
+        "wrote {} ({} triangles, {} textures, {:.1} MiB)",
+        args.out.display(),
+        scene.triangle_count(),
+        scene.textures.len(),
+        size as f64 / (1024.0 * 1024.0)
+    );
+    Ok(())
+}
+
+/// Writes the OBJ, MTL and textures into a temporary sibling folder, then moves each into
+/// place; returns the total size.
+fn write_obj_atomic(scene: &Scene, out: &std::path::Path, options: &ref_import::ObjExportOptions) -> anyhow::Result<usize> {
+    let dir = match out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&dir).with_context(|| format!("{}: cannot create folder", dir.display()))?;
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        std::fs::create_dir_all(&tmp).with_context(|| format!("{}: cannot create folder", tmp.display()))?;
+        ref_import::write_obj(scene, &tmp.join(&name), options)?;
+        let mut total = 0;
+        for entry in std::fs::read_dir(&tmp).with_context(|| format!("{}: cannot list", tmp.display()))? {
+            let entry = entry?;
+            total += entry.metadata()?.len() as usize;
+            let target = dir.join(entry.file_name());
+            std::fs::rename(entry.path(), &target).with_context(|| format!("{}: cannot move into place", target.display()))?;
+        }
+        Ok(total)
+    })();
+    let _ = std::fs::remove_dir_all(&tmp);
+    result
+}

@@ -1,0 +1,40 @@
+//! `ref-dataset`: the command-line front end of the UrbanScenes3D-Air benchmark.
+//!
+//! One module per subcommand under `commands/`; each turns its arguments into the library
+//! crates' config structs and reports errors with context. Any error exits with code 2.
+
+mod commands;
+mod default_scene;
+mod output;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Drone visual place recognition under yaw rotation: scenes, rendering, evaluation.
+#[derive(Debug, Parser)]
+#[command(name = "ref-dataset", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Inspect, import and generate scenes.
+    #[command(subcommand)]
+    Scene(commands::scene::SceneCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Scene(c) => commands::scene::run(c),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
