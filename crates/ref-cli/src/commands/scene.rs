@@ -308,7 +308,8 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
                 texture_px: args.texture_px.unwrap_or(d.texture_px),
                 ..d
             };
-            ref_synth::generate(&config).with_context(|| format!("generating the procedural city (seed {})", args.seed))?
+            ref_synth::generate(&config)
+                .with_context(|| format!("generating the procedural city (seed {})", args.seed))?
         }
         SynthKind::Tile => {
             let d = ref_synth::TileConfig::default();
@@ -352,7 +353,11 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
 
 /// Writes the OBJ, MTL and textures into a temporary sibling folder, then moves each into
 /// place; returns the total size.
-fn write_obj_atomic(scene: &Scene, out: &std::path::Path, options: &ref_import::ObjExportOptions) -> anyhow::Result<usize> {
+fn write_obj_atomic(
+    scene: &Scene,
+    out: &std::path::Path,
+    options: &ref_import::ObjExportOptions,
+) -> anyhow::Result<usize> {
     let dir = match out.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
         _ => PathBuf::from("."),
@@ -368,7 +373,8 @@ fn write_obj_atomic(scene: &Scene, out: &std::path::Path, options: &ref_import::
             let entry = entry?;
             total += entry.metadata()?.len() as usize;
             let target = dir.join(entry.file_name());
-            std::fs::rename(entry.path(), &target).with_context(|| format!("{}: cannot move into place", target.display()))?;
+            std::fs::rename(entry.path(), &target)
+                .with_context(|| format!("{}: cannot move into place", target.display()))?;
         }
         Ok(total)
     })();
