@@ -10,6 +10,15 @@ use ref_scene::Scene;
 use serde_json::{Value, json};
 use std::path::Path;
 
+fn components(ty: &str) -> usize {
+    match ty {
+        "VEC2" => 2,
+        "VEC3" => 3,
+        "VEC4" => 4,
+        _ => 1,
+    }
+}
+
 /// Builds glTF JSON with one embedded buffer from typed parts.
 #[derive(Default)]
 struct Builder {
@@ -40,12 +49,7 @@ impl Builder {
     fn f32s(&mut self, data: &[f32], ty: &str, minmax: bool) -> usize {
         let bytes: Vec<u8> = data.iter().flat_map(|f| f.to_le_bytes()).collect();
         let view = self.view(&bytes, None);
-        let n = match ty {
-            "VEC2" => 2,
-            "VEC3" => 3,
-            "VEC4" => 4,
-            _ => 1,
-        };
+        let n = components(ty);
         let mut a = json!({"bufferView": view, "componentType": 5126, "count": data.len() / n, "type": ty});
         if minmax {
             let col = |k: usize| data.iter().skip(k).step_by(n).copied();
@@ -58,12 +62,7 @@ impl Builder {
     fn u16s(&mut self, data: &[u16], ty: &str, component: u32, normalized: bool) -> usize {
         let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
         let view = self.view(&bytes, None);
-        let n = match ty {
-            "VEC2" => 2,
-            "VEC3" => 3,
-            "VEC4" => 4,
-            _ => 1,
-        };
+        let n = components(ty);
         self.accessor(json!({"bufferView": view, "componentType": component, "count": data.len() / n, "type": ty, "normalized": normalized}))
     }
 

@@ -8,7 +8,7 @@
 use crate::{ImportError, ImportOptions, UpAxis, decode::decode_image};
 use glam::{Vec2, Vec3, Vec4};
 use rayon::prelude::*;
-use ref_scene::{Material, Mesh, Sampler, Scene, Texture, TextureRef, Warning, WarningKind};
+use ref_scene::{Image, Material, Mesh, Sampler, Scene, Texture, TextureRef, Warning, WarningKind};
 use std::collections::BTreeMap;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
@@ -39,6 +39,53 @@ fn convert(up: UpAxis, x: f32, y: f32, z: f32) -> Vec3 {
     }
 }
 
+/// Where a `map_Kd` file is: next to the MTL that names it, else next to the OBJ. `map_Kd`
+/// may carry options before the file name (`-s 1 1 1 file.jpg`); the name is the last token.
+fn texture_path(mtl_dirs: &[PathBuf], obj_dir: &Path, map_kd: &str) -> PathBuf {
+    let file = map_kd.split_whitespace().last().unwrap_or(map_kd);
+    let candidates: Vec<PathBuf> = mtl_dirs.iter().map(|d| d.join(file)).chain(std::iter::once(obj_dir.join(file))).collect();
+    candidates.iter().find(|p| p.exists()).cloned().unwrap_or_else(|| candidates[0].clone())
+}
+
+fn read_texture(obj_path: &Path, file: &Path) -> Result<Image, ImportError> {
+    let label = file.display().to_string();
+    let bytes = std::fs::read(file).map_err(|source| ImportError::Image {
+        path: obj_path.to_owned(),
+        image: label.clone(),
+        problem: format!("cannot read texture file: {source}"),
+    })?;
+    decode_image(&label, &bytes).map_err(|problem| ImportError::Image { path: obj_path.to_owned(), image: label, problem })
+}
+
+/// Decodes the textures of the `mtllib`s named in the first 64 KiB of the OBJ (where exporters
+/// put them), so that decoding overlaps with parsing. Best effort: anything it misses or fails
+/// on is read again, and reported, by the main path.
+fn prefetch_textures(obj_path: &Path, dir: &Path) -> BTreeMap<PathBuf, Image> {
+    use std::io::Read as _;
+    let mut head = Vec::new();
+    let Ok(file) = std::fs::File::open(obj_path) else { return BTreeMap::new() };
+    if file.take(64 * 1024).read_to_end(&mut head).is_err() {
+        return BTreeMap::new();
+    }
+    let text = String::from_utf8_lossy(&head);
+    let mut files = Vec::new();
+    for line in text.lines() {
+        let Some(name) = line.trim_start().strip_prefix("mtllib ") else { continue };
+        let mtl = dir.join(name.trim());
+        let Ok((materials, _)) = tobj::load_mtl(&mtl) else { continue };
+        let mtl_dir = [mtl.parent().unwrap_or(dir).to_owned()];
+        for m in materials {
+            if let Some(map_kd) = &m.diffuse_texture {
+                let f = texture_path(&mtl_dir, dir, map_kd);
+                if !files.contains(&f) {
+                    files.push(f);
+                }
+            }
+        }
+    }
+    files.into_par_iter().filter_map(|f| read_texture(obj_path, &f).ok().map(|img| (f, img))).collect()
+}
+
 pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError> {
     let file = std::fs::File::open(path).map_err(|e| ImportError::io(path, e))?;
     let mut reader = BufReader::with_capacity(1 << 20, file);
@@ -48,7 +95,8 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
     let mtl_dirs: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
     let load_options =
         tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
-    let loaded = tobj::load_obj_buf(&mut reader, &load_options, |mtl: &Path| {
+    // The textures (often one large JPEG atlas) are decoded while the OBJ text is parsed.
+    let (prefetched, loaded) = rayon::join(|| prefetch_textures(path, &dir), || tobj::load_obj_buf(&mut reader, &load_options, |mtl: &Path| {
         let full = dir.join(mtl);
         let result = std::fs::File::open(&full)
             .map_err(|source| ImportError::Reference {
@@ -77,7 +125,7 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
                 Err(tobj::LoadError::OpenFileFailed)
             }
         }
-    });
+    }));
     if let Some(e) = mtl_error.into_inner().ok().flatten() {
         return Err(e);
     }
@@ -95,12 +143,7 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
     for m in &obj_materials {
         let texture = match &m.diffuse_texture {
             Some(name) => {
-                // `map_Kd` may carry options before the file name (`-s 1 1 1 file.jpg`); the
-                // file name is the last token.
-                let file = name.split_whitespace().last().unwrap_or(name);
-                let candidates: Vec<PathBuf> =
-                    mtl_dirs.iter().map(|d| d.join(file)).chain(std::iter::once(dir.join(file))).collect();
-                let resolved = candidates.iter().find(|p| p.exists()).cloned().unwrap_or_else(|| candidates[0].clone());
+                let resolved = texture_path(&mtl_dirs, &dir, name);
                 let next = texture_files.len() as u32;
                 let t = *texture_of.entry(resolved.clone()).or_insert_with(|| {
                     texture_files.push(resolved);
@@ -134,20 +177,12 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
     let default_material = scene.materials.len() as u32;
     scene.materials.push(Material { double_sided: true, ..Material::default() });
 
+    let prefetched = Mutex::new(prefetched);
     scene.images = texture_files
         .par_iter()
-        .map(|file| {
-            let label = file.display().to_string();
-            let bytes = std::fs::read(file).map_err(|source| ImportError::Image {
-                path: path.to_owned(),
-                image: label.clone(),
-                problem: format!("cannot read texture file: {source}"),
-            })?;
-            decode_image(&label, &bytes).map_err(|problem| ImportError::Image {
-                path: path.to_owned(),
-                image: label,
-                problem,
-            })
+        .map(|file| match prefetched.lock().ok().and_then(|mut p| p.remove(file)) {
+            Some(image) => Ok(image),
+            None => read_texture(path, file),
         })
         .collect::<Result<Vec<_>, _>>()?;
     scene.textures = texture_files

@@ -4,6 +4,7 @@
 
 use crate::ImportError;
 use gltf::json::{self, accessor::ComponentType, accessor::Type, validation::Checked};
+use std::borrow::Cow;
 use std::path::Path;
 
 /// An accessor without a buffer view is all zeros plus sparse values; its size then comes only
@@ -15,7 +16,7 @@ const MAX_ZERO_FILLED_COMPONENTS: u64 = 1 << 27;
 pub struct Accessors<'a> {
     pub path: &'a Path,
     pub root: &'a json::Root,
-    pub buffers: &'a [Vec<u8>],
+    pub buffers: &'a [Cow<'a, [u8]>],
 }
 
 fn components(t: Type) -> usize {

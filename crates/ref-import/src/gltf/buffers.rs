@@ -4,6 +4,7 @@
 use crate::ImportError;
 use base64::Engine as _;
 use gltf::json;
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 /// Where a URI points.
@@ -56,14 +57,19 @@ pub fn read_uri(gltf_path: &Path, element: &str, uri: &str) -> Result<Vec<u8>, I
 }
 
 /// Loads every buffer and checks it holds its declared `byteLength`.
-pub fn load_buffers(gltf_path: &Path, root: &json::Root, bin: Option<&[u8]>) -> Result<Vec<Vec<u8>>, ImportError> {
+/// The GLB BIN chunk is borrowed, not copied (it can be hundreds of megabytes).
+pub fn load_buffers<'a>(
+    gltf_path: &Path,
+    root: &json::Root,
+    bin: Option<&'a [u8]>,
+) -> Result<Vec<Cow<'a, [u8]>>, ImportError> {
     let mut out = Vec::with_capacity(root.buffers.len());
     for (i, buffer) in root.buffers.iter().enumerate() {
         let element = format!("buffers[{i}]");
         let declared = buffer.byte_length.0;
         let bytes = match (&buffer.uri, i, bin) {
-            (Some(uri), _, _) => read_uri(gltf_path, &element, uri)?,
-            (None, 0, Some(bin)) => bin.to_vec(),
+            (Some(uri), _, _) => Cow::Owned(read_uri(gltf_path, &element, uri)?),
+            (None, 0, Some(bin)) => Cow::Borrowed(bin),
             (None, _, _) => {
                 return Err(ImportError::invalid(
                     gltf_path,

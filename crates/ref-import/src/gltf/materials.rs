@@ -7,6 +7,7 @@ use glam::{Vec2, Vec4};
 use gltf::json::{self, validation::Checked};
 use rayon::prelude::*;
 use ref_scene::{AlphaMode, Filter, Image, Material, MinFilter, Sampler, Texture, TextureRef, TextureTransform, Wrap};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -15,7 +16,8 @@ use std::path::Path;
 pub struct Materials {
     pub materials: Vec<Material>,
     pub textures: Vec<Texture>,
-    pub images: Vec<Image>,
+    /// glTF image index of each scene image, in scene order (decoded by [`decode_images`]).
+    pub image_sources: Vec<usize>,
 }
 
 impl Materials {
@@ -58,12 +60,12 @@ fn sampler(root: &json::Root, texture: &json::Texture, path: &Path, element: &st
     Ok(Sampler { mag_filter, min_filter, wrap_s: wrap(&s.wrap_s)?, wrap_t: wrap(&s.wrap_t)? })
 }
 
-fn image_bytes(
+fn image_bytes<'b>(
     path: &Path,
     root: &json::Root,
-    buffers: &[Vec<u8>],
+    buffers: &'b [Cow<'b, [u8]>],
     index: usize,
-) -> Result<(String, Vec<u8>), ImportError> {
+) -> Result<(String, Cow<'b, [u8]>), ImportError> {
     let element = format!("images[{index}]");
     let image = root.images.get(index).ok_or_else(|| {
         ImportError::invalid(path, &element, format!("image {index} does not exist ({} defined)", root.images.len()))
@@ -84,7 +86,7 @@ fn image_bytes(
                 },
                 other => other,
             })?;
-            Ok((label, bytes))
+            Ok((label, Cow::Owned(bytes)))
         }
         (None, Some(view)) => {
             let v = root.buffer_views.get(view.value()).ok_or_else(|| {
@@ -97,7 +99,7 @@ fn image_bytes(
             let bytes = start
                 .checked_add(v.byte_length.0)
                 .filter(|&e| e <= data.len() as u64)
-                .map(|end| data[start as usize..end as usize].to_vec())
+                .map(|end| Cow::Borrowed(&data[start as usize..end as usize]))
                 .ok_or_else(|| {
                     ImportError::invalid(
                         path,
@@ -126,7 +128,7 @@ fn transform(info: &json::texture::Info) -> (u32, Option<TextureTransform>) {
     }
 }
 
-pub fn build(path: &Path, root: &json::Root, buffers: &[Vec<u8>]) -> Result<Materials, ImportError> {
+pub fn build(path: &Path, root: &json::Root) -> Result<Materials, ImportError> {
     let mut textures = Vec::new();
     let mut texture_of: BTreeMap<usize, u32> = BTreeMap::new();
     let mut image_of: BTreeMap<usize, u32> = BTreeMap::new();
@@ -191,19 +193,18 @@ pub fn build(path: &Path, root: &json::Root, buffers: &[Vec<u8>]) -> Result<Mate
     }
     materials.push(Material::default());
 
-    // Decode the used images in parallel; order (and so indices) is fixed by `image_of`.
     let mut order: Vec<(u32, usize)> = image_of.iter().map(|(&img, &s)| (s, img)).collect();
     order.sort_unstable();
-    let images = order
+    Ok(Materials { materials, textures, image_sources: order.into_iter().map(|(_, img)| img).collect() })
+}
+
+/// Decodes the used images in parallel; order (and so indices) is fixed by `image_sources`.
+pub fn decode_images(path: &Path, root: &json::Root, buffers: &[Cow<'_, [u8]>], sources: &[usize]) -> Result<Vec<Image>, ImportError> {
+    sources
         .par_iter()
-        .map(|&(_, img)| {
+        .map(|&img| {
             let (label, bytes) = image_bytes(path, root, buffers, img)?;
-            decode_image(&label, &bytes).map_err(|problem| ImportError::Image {
-                path: path.to_owned(),
-                image: label,
-                problem,
-            })
+            decode_image(&label, &bytes).map_err(|problem| ImportError::Image { path: path.to_owned(), image: label, problem })
         })
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(Materials { materials, textures, images })
+        .collect()
 }

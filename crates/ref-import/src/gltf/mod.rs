@@ -146,17 +146,21 @@ pub fn import(path: &Path, bytes: &[u8]) -> Result<Scene, ImportError> {
     note_ignored(&root, &mut warnings);
 
     let buffers = buffers::load_buffers(path, &root, bin)?;
-    let mats = materials::build(path, &root, &buffers)?;
+    let mats = materials::build(path, &root)?;
     let hierarchy = nodes::build(path, &root)?;
     let ctx = primitive::Context {
         acc: accessor::Accessors { path, root: &root, buffers: &buffers },
         materials: &mats,
         hierarchy: &hierarchy,
     };
-    let outputs = hierarchy.scene_nodes.par_iter().map(|&n| ctx.node(n)).collect::<Result<Vec<_>, _>>()?;
-
-    let mut scene =
-        Scene { materials: mats.materials, textures: mats.textures, images: mats.images, ..Scene::default() };
+    // Texture decoding (often one large JPEG) overlaps with geometry conversion.
+    let (images, outputs) = rayon::join(
+        || materials::decode_images(path, &root, &buffers, &mats.image_sources),
+        || hierarchy.scene_nodes.par_iter().map(|&n| ctx.node(n)).collect::<Result<Vec<_>, _>>(),
+    );
+    let outputs = outputs?;
+    let images = images?;
+    let mut scene = Scene { materials: mats.materials, textures: mats.textures, images, ..Scene::default() };
     let mut degenerate = 0;
     for out in outputs {
         degenerate += out.degenerate;
