@@ -43,7 +43,8 @@ fn convert(up: UpAxis, x: f32, y: f32, z: f32) -> Vec3 {
 /// may carry options before the file name (`-s 1 1 1 file.jpg`); the name is the last token.
 fn texture_path(mtl_dirs: &[PathBuf], obj_dir: &Path, map_kd: &str) -> PathBuf {
     let file = map_kd.split_whitespace().last().unwrap_or(map_kd);
-    let candidates: Vec<PathBuf> = mtl_dirs.iter().map(|d| d.join(file)).chain(std::iter::once(obj_dir.join(file))).collect();
+    let candidates: Vec<PathBuf> =
+        mtl_dirs.iter().map(|d| d.join(file)).chain(std::iter::once(obj_dir.join(file))).collect();
     candidates.iter().find(|p| p.exists()).cloned().unwrap_or_else(|| candidates[0].clone())
 }
 
@@ -54,7 +55,11 @@ fn read_texture(obj_path: &Path, file: &Path) -> Result<Image, ImportError> {
         image: label.clone(),
         problem: format!("cannot read texture file: {source}"),
     })?;
-    decode_image(&label, &bytes).map_err(|problem| ImportError::Image { path: obj_path.to_owned(), image: label, problem })
+    decode_image(&label, &bytes).map_err(|problem| ImportError::Image {
+        path: obj_path.to_owned(),
+        image: label,
+        problem,
+    })
 }
 
 /// Decodes the textures of the `mtllib`s named in the first 64 KiB of the OBJ (where exporters
@@ -96,36 +101,41 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
     let load_options =
         tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
     // The textures (often one large JPEG atlas) are decoded while the OBJ text is parsed.
-    let (prefetched, loaded) = rayon::join(|| prefetch_textures(path, &dir), || tobj::load_obj_buf(&mut reader, &load_options, |mtl: &Path| {
-        let full = dir.join(mtl);
-        let result = std::fs::File::open(&full)
-            .map_err(|source| ImportError::Reference {
-                path: path.to_owned(),
-                element: format!("mtllib {}", mtl.display()),
-                file: full.clone(),
-                source,
+    let (prefetched, loaded) = rayon::join(
+        || prefetch_textures(path, &dir),
+        || {
+            tobj::load_obj_buf(&mut reader, &load_options, |mtl: &Path| {
+                let full = dir.join(mtl);
+                let result = std::fs::File::open(&full)
+                    .map_err(|source| ImportError::Reference {
+                        path: path.to_owned(),
+                        element: format!("mtllib {}", mtl.display()),
+                        file: full.clone(),
+                        source,
+                    })
+                    .and_then(|f| {
+                        tobj::load_mtl_buf(&mut BufReader::new(f)).map_err(|e| ImportError::Malformed {
+                            path: full.clone(),
+                            problem: format!("MTL parse error (library of {}): {e}", path.display()),
+                        })
+                    });
+                match result {
+                    Ok(m) => {
+                        if let Ok(mut dirs) = mtl_dirs.lock() {
+                            dirs.push(full.parent().unwrap_or(&dir).to_owned());
+                        }
+                        Ok(m)
+                    }
+                    Err(e) => {
+                        if let Ok(mut slot) = mtl_error.lock() {
+                            slot.get_or_insert(e);
+                        }
+                        Err(tobj::LoadError::OpenFileFailed)
+                    }
+                }
             })
-            .and_then(|f| {
-                tobj::load_mtl_buf(&mut BufReader::new(f)).map_err(|e| ImportError::Malformed {
-                    path: full.clone(),
-                    problem: format!("MTL parse error (library of {}): {e}", path.display()),
-                })
-            });
-        match result {
-            Ok(m) => {
-                if let Ok(mut dirs) = mtl_dirs.lock() {
-                    dirs.push(full.parent().unwrap_or(&dir).to_owned());
-                }
-                Ok(m)
-            }
-            Err(e) => {
-                if let Ok(mut slot) = mtl_error.lock() {
-                    slot.get_or_insert(e);
-                }
-                Err(tobj::LoadError::OpenFileFailed)
-            }
-        }
-    }));
+        },
+    );
     if let Some(e) = mtl_error.into_inner().ok().flatten() {
         return Err(e);
     }

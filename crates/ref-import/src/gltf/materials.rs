@@ -199,12 +199,21 @@ pub fn build(path: &Path, root: &json::Root) -> Result<Materials, ImportError> {
 }
 
 /// Decodes the used images in parallel; order (and so indices) is fixed by `image_sources`.
-pub fn decode_images(path: &Path, root: &json::Root, buffers: &[Cow<'_, [u8]>], sources: &[usize]) -> Result<Vec<Image>, ImportError> {
+pub fn decode_images(
+    path: &Path,
+    root: &json::Root,
+    buffers: &[Cow<'_, [u8]>],
+    sources: &[usize],
+) -> Result<Vec<Image>, ImportError> {
     sources
         .par_iter()
         .map(|&img| {
             let (label, bytes) = image_bytes(path, root, buffers, img)?;
-            decode_image(&label, &bytes).map_err(|problem| ImportError::Image { path: path.to_owned(), image: label, problem })
+            decode_image(&label, &bytes).map_err(|problem| ImportError::Image {
+                path: path.to_owned(),
+                image: label,
+                problem,
+            })
         })
         .collect()
 }
