@@ -59,3 +59,41 @@ fn the_valid_base_cases_load() {
         assert_eq!(scene.triangle_count(), 1, "{}", p.display());
     }
 }
+
+/// Truncations and byte flips of real files never panic: every damaged copy either loads or
+/// gives an error (deterministic pseudo-random damage, so a failure reproduces).
+#[test]
+fn random_damage_never_panics() {
+    let Some(k) = common::asset("khronos") else { return };
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut panics = Vec::new();
+    for rel in
+        ["Duck/glTF-Binary/Duck.glb", "BoxInterleaved/glTF-Binary/BoxInterleaved.glb", "Fox_modified_normals/Fox.glb"]
+    {
+        let path = k.join(rel);
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let json_end = 20 + u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
+        let mut variants: Vec<Vec<u8>> = (0..40).map(|i| bytes[..bytes.len() * i / 40].to_vec()).collect();
+        for _ in 0..150 {
+            let mut v = bytes.clone();
+            // Half the flips hit the JSON chunk (structure), half the binary chunk (data).
+            let at =
+                if next() % 2 == 0 { 20 + (next() as usize) % (json_end - 20) } else { (next() as usize) % v.len() };
+            v[at] = (next() & 0xFF) as u8;
+            variants.push(v);
+        }
+        for (i, v) in variants.iter().enumerate() {
+            let r = std::panic::catch_unwind(|| ref_import::import_gltf_bytes(&path, v).map(|s| s.triangle_count()));
+            if r.is_err() {
+                panics.push(format!("{rel} variant {i}"));
+            }
+        }
+    }
+    assert!(panics.is_empty(), "panicked on: {panics:?}");
+}

@@ -270,7 +270,8 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
     println!("textures   {}", info.textures.len());
     for (i, t) in info.textures.iter().enumerate() {
         println!(
-            "  [{i}] {}: {}x{} {:?}, wrap {:?}/{:?}, min {:?}, mag {:?}",
+            "  [{i}] {} (image '{}'): {}x{} {:?}, wrap {:?}/{:?}, min {:?}, mag {:?}",
+            t.name,
             t.image,
             t.width,
             t.height,

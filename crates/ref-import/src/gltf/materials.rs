@@ -60,6 +60,16 @@ fn sampler(root: &json::Root, texture: &json::Texture, path: &Path, element: &st
     Ok(Sampler { mag_filter, min_filter, wrap_s: wrap(&s.wrap_s)?, wrap_t: wrap(&s.wrap_t)? })
 }
 
+/// The image's own name, else its file URI, else `image N` (messages use [`image_bytes`]'s
+/// label, which adds the index).
+fn image_name(root: &json::Root, index: usize) -> String {
+    let image = root.images.get(index);
+    image
+        .and_then(|i| i.name.clone())
+        .or_else(|| image.and_then(|i| i.uri.clone()).filter(|u| !u.starts_with("data:")))
+        .unwrap_or_else(|| format!("image {index}"))
+}
+
 fn image_bytes<'b>(
     path: &Path,
     root: &json::Root,
@@ -209,7 +219,7 @@ pub fn decode_images(
         .par_iter()
         .map(|&img| {
             let (label, bytes) = image_bytes(path, root, buffers, img)?;
-            decode_image(&label, &bytes).map_err(|problem| ImportError::Image {
+            decode_image(&image_name(root, img), &bytes).map_err(|problem| ImportError::Image {
                 path: path.to_owned(),
                 image: label,
                 problem,
