@@ -179,3 +179,38 @@ fn default_city_passes_the_khronos_validator() {
     assert!(o.status.success(), "validator failed:\n{report}");
     assert!(report.contains("0 errors, 0 warnings"), "{report}");
 }
+
+#[test]
+fn synth_tile_as_obj_round_trips_through_scene_info() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("tile.obj");
+    let text = ok(&[
+        "scene",
+        "synth",
+        "--kind",
+        "tile",
+        "--triangles",
+        "2000",
+        "--texture-px",
+        "64",
+        "--up",
+        "z",
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    assert!(text.contains("2048 triangles"), "{text}");
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["tile.mtl", "tile.obj", "tile_0.png"], "OBJ, MTL and texture, no temporary folder");
+    let z = info_json(&[&out.to_string_lossy(), "--up", "z"]);
+    assert_eq!(z["triangles"].as_u64(), Some(2048));
+    assert_eq!(z["textures"][0]["width"].as_u64(), Some(64));
+    // Read back Z-up, the tile is flat in x-z (250 m) and low in y, as generated.
+    let size = &z["bounds"]["size_m"];
+    assert!(size[0].as_f64().unwrap_or(0.0) > 249.0 && size[1].as_f64().unwrap_or(99.0) < 20.0, "{size}");
+}

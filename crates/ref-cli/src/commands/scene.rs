@@ -14,7 +14,7 @@ use std::time::Instant;
 pub enum SceneCommand {
     /// Print triangles, vertices, materials, textures, bounds, memory and warnings.
     Info(InfoArgs),
-    /// Generate the procedural textured city and write it as a GLB file.
+    /// Generate the procedural city (or a benchmark tile) and write it as GLB or OBJ.
     Synth(SynthArgs),
 }
 
