@@ -27,6 +27,15 @@ pub enum UpArg {
     Z,
 }
 
+impl From<UpArg> for UpAxis {
+    fn from(up: UpArg) -> UpAxis {
+        match up {
+            UpArg::Y => UpAxis::Y,
+            UpArg::Z => UpAxis::Z,
+        }
+    }
+}
+
 /// Shading of OBJ materials.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ObjMaterialsArg {
@@ -52,10 +61,7 @@ pub struct ImportArgs {
 impl ImportArgs {
     pub fn options(&self) -> ImportOptions {
         ImportOptions {
-            up: match self.up {
-                UpArg::Y => UpAxis::Y,
-                UpArg::Z => UpAxis::Z,
-            },
+            up: self.up.into(),
             obj_materials: match self.obj_materials {
                 ObjMaterialsArg::Auto => ObjMaterialMode::Auto,
                 ObjMaterialsArg::Lit => ObjMaterialMode::Lit,
@@ -325,11 +331,11 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
     };
     let is_obj = args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj"));
     let size = if is_obj {
-        let up = match args.up {
-            UpArg::Y => UpAxis::Y,
-            UpArg::Z => UpAxis::Z,
-        };
-        write_obj_atomic(&scene, &args.out, &ref_import::ObjExportOptions { up, jpeg_quality: args.jpeg })?
+        write_obj_atomic(
+            &scene,
+            &args.out,
+            &ref_import::ObjExportOptions { up: args.up.into(), jpeg_quality: args.jpeg },
+        )?
     } else {
         let options = ref_import::export::ExportOptions {
             image_encoding: match args.jpeg {

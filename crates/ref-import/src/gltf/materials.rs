@@ -60,16 +60,20 @@ fn sampler(root: &json::Root, texture: &json::Texture, path: &Path, element: &st
     Ok(Sampler { mag_filter, min_filter, wrap_s: wrap(&s.wrap_s)?, wrap_t: wrap(&s.wrap_t)? })
 }
 
-/// The image's own name, else its file URI, else `image N` (messages use [`image_bytes`]'s
-/// label, which adds the index).
-fn image_name(root: &json::Root, index: usize) -> String {
-    let image = root.images.get(index);
-    image
-        .and_then(|i| i.name.clone())
-        .or_else(|| image.and_then(|i| i.uri.clone()).filter(|u| !u.starts_with("data:")))
-        .unwrap_or_else(|| format!("image {index}"))
+/// The image's own name, else its file URI; `None` for an unnamed embedded image.
+fn image_name(image: &json::Image) -> Option<String> {
+    image.name.clone().or_else(|| image.uri.clone().filter(|u| !u.starts_with("data:")))
 }
 
+/// How messages name image `index`: `3 ('wall.png')`, or `3 (embedded)`.
+fn image_label(index: usize, image: &json::Image) -> String {
+    match image_name(image) {
+        Some(name) => format!("{index} ('{name}')"),
+        None => format!("{index} (embedded)"),
+    }
+}
+
+/// The image's bytes and its label for messages.
 fn image_bytes<'b>(
     path: &Path,
     root: &json::Root,
@@ -80,14 +84,9 @@ fn image_bytes<'b>(
     let image = root.images.get(index).ok_or_else(|| {
         ImportError::invalid(path, &element, format!("image {index} does not exist ({} defined)", root.images.len()))
     })?;
-    let label = |fallback: &str| {
-        let name = image.name.clone().unwrap_or_else(|| fallback.to_owned());
-        format!("{index} ('{name}')")
-    };
+    let label = image_label(index, image);
     match (&image.uri, image.buffer_view) {
         (Some(uri), _) => {
-            let shown = if uri.starts_with("data:") { "embedded data URI" } else { uri.as_str() };
-            let label = label(shown);
             let bytes = read_uri(path, &element, uri).map_err(|e| match e {
                 ImportError::Reference { file, source, .. } => ImportError::Image {
                     path: path.to_owned(),
@@ -117,7 +116,7 @@ fn image_bytes<'b>(
                         "runs past the end of its buffer",
                     )
                 })?;
-            Ok((label("embedded"), bytes))
+            Ok((label, bytes))
         }
         (None, None) => Err(ImportError::invalid(path, element, "has neither a uri nor a bufferView")),
     }
@@ -219,7 +218,8 @@ pub fn decode_images(
         .par_iter()
         .map(|&img| {
             let (label, bytes) = image_bytes(path, root, buffers, img)?;
-            decode_image(&image_name(root, img), &bytes).map_err(|problem| ImportError::Image {
+            let name = root.images.get(img).and_then(image_name).unwrap_or_else(|| format!("image {img}"));
+            decode_image(&name, &bytes).map_err(|problem| ImportError::Image {
                 path: path.to_owned(),
                 image: label,
                 problem,
