@@ -1,0 +1,114 @@
+//! Geometry stage of one chunk: transform vertices to clip space, reject, cull, light, clip
+//! and set up its triangles (in their order, so the output is deterministic).
+
+use glam::{Mat3, Vec3, Vec4};
+
+use crate::clip::{ATTRS, ClipVertex, Planes};
+use crate::config::CullMode;
+use crate::frame::FrameStats;
+use crate::scene::{Chunk, RasterScene};
+use crate::setup::{Tri, setup};
+
+/// World-to-clip transform and what the stage needs of the config.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ViewTransform {
+    /// `clip = m * p_in_world + t`, clip = (X, Y, W).
+    pub m: Mat3,
+    pub t: Vec3,
+    pub planes: Planes,
+    pub width: u32,
+    pub height: u32,
+    pub cull: CullMode,
+    /// Unit vector towards the sun, world frame.
+    pub sun: Vec3,
+    pub ambient: f32,
+}
+
+impl ViewTransform {
+    #[inline]
+    pub fn clip_of(&self, p: Vec3) -> Vec3 {
+        self.m * p + self.t
+    }
+
+    /// Whether a chunk's bounding box is wholly outside the view.
+    pub fn rejects_box(&self, min: Vec3, max: Vec3) -> bool {
+        let corners: [Vec3; 8] = std::array::from_fn(|i| {
+            self.clip_of(Vec3::new(
+                if i & 1 == 0 { min.x } else { max.x },
+                if i & 2 == 0 { min.y } else { max.y },
+                if i & 4 == 0 { min.z } else { max.z },
+            ))
+        });
+        self.planes.rejects_all(&corners)
+    }
+}
+
+/// Triangles of one chunk set up for rasterisation, and counters.
+pub(crate) fn process_chunk(scene: &RasterScene, chunk: &Chunk, view: &ViewTransform) -> (Vec<Tri>, FrameStats) {
+    let mut stats = FrameStats { triangles_submitted: chunk.triangles.len() as u64, ..FrameStats::default() };
+    let draw = &scene.draws[chunk.mesh as usize];
+    let material = &scene.materials[draw.material as usize];
+    let cull_back = match view.cull {
+        CullMode::None => false,
+        CullMode::Back => true,
+        CullMode::Material => !material.double_sided,
+    };
+    let clip: Vec<Vec3> = chunk.positions.iter().map(|&p| view.clip_of(p)).collect();
+    let codes: Vec<u16> = clip.iter().map(|&c| view.planes.outcode(c)).collect();
+    let mut out = Vec::with_capacity(chunk.triangles.len() / 2);
+    let mut polygon = Vec::with_capacity(12);
+    for tri in &chunk.triangles {
+        let [i0, i1, i2] = tri.map(|i| i as usize);
+        let (k0, k1, k2) = (codes[i0], codes[i1], codes[i2]);
+        if (k0 & k1 & k2) >> 8 != 0 {
+            continue;
+        }
+        let c = [clip[i0], clip[i1], clip[i2]];
+        // Orientation in homogeneous coordinates, valid even across the camera plane:
+        // counter-clockwise (glTF front) faces have a negative determinant here.
+        let det = c[0].dot(c[1].cross(c[2]));
+        let front = det < 0.0;
+        if cull_back && !front {
+            continue;
+        }
+        let uv = |i: usize| chunk.uvs.as_ref().map_or([0.0, 0.0], |u| [u[i].x, u[i].y]);
+        let color = |i: usize| -> Vec4 {
+            let vc = chunk.colors.as_ref().map_or(Vec4::ONE, |c| c[i]);
+            let mut col = material.base * vc;
+            if material.lit {
+                let p = &chunk.positions;
+                let n = match &chunk.normals {
+                    Some(n) => n[i].normalize_or_zero(),
+                    None => (p[i1] - p[i0]).cross(p[i2] - p[i0]).normalize_or_zero(),
+                };
+                let n = if front { n } else { -n };
+                let l = view.ambient + (1.0 - view.ambient) * n.dot(view.sun).max(0.0);
+                col = Vec4::new(col.x * l, col.y * l, col.z * l, col.w);
+            }
+            col
+        };
+        let vertex = |i: usize, col: Vec4| -> ClipVertex {
+            let [u, v] = uv(i);
+            let attr: [f32; ATTRS] = [u, v, col.x, col.y, col.z, col.w];
+            ClipVertex { pos: clip[i], attr }
+        };
+        let verts = [vertex(i0, color(i0)), vertex(i1, color(i1)), vertex(i2, color(i2))];
+        let clip_mask = (k0 | k1 | k2) & 0x3f;
+        if clip_mask == 0 {
+            if let Some(t) = setup(&verts, chunk.mesh, view.width, view.height) {
+                out.push(t);
+            }
+            continue;
+        }
+        stats.triangles_clipped += 1;
+        view.planes.clip(&verts, clip_mask, &mut polygon);
+        for k in 1..polygon.len().saturating_sub(1) {
+            let fan = [polygon[0], polygon[k], polygon[k + 1]];
+            if let Some(t) = setup(&fan, chunk.mesh, view.width, view.height) {
+                out.push(t);
+            }
+        }
+    }
+    stats.triangles_rasterised = out.len() as u64;
+    (out, stats)
+}

@@ -1,0 +1,102 @@
+//! Shading: perspective-correct attributes at a point, texture lookup, alpha test.
+//!
+//! Vertex colours already carry the material's base colour factor and, for lit materials,
+//! the Lambert term (computed per vertex in the geometry stage); the shader multiplies them by
+//! the filtered texture.
+
+use glam::Vec2;
+
+use crate::scene::RasterScene;
+use crate::setup::Tri;
+use crate::texture::{MipTexture, SampleParams};
+
+/// Shading state of one triangle, resolved once before its pixels.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TriShader<'a> {
+    /// The mesh the shader was made for (for caching by mesh).
+    pub mesh: u32,
+    texture: Option<&'a MipTexture>,
+    alpha_cutoff: Option<f32>,
+    params: &'a SampleParams,
+}
+
+impl<'a> TriShader<'a> {
+    pub fn new(scene: &'a RasterScene, tri: &Tri, params: &'a SampleParams) -> TriShader<'a> {
+        let draw = &scene.draws[tri.mesh as usize];
+        let material = &scene.materials[draw.material as usize];
+        let texture = match material.texture {
+            Some(t) if draw.has_uvs => scene.textures.get(t as usize),
+            _ => None,
+        };
+        TriShader { mesh: tri.mesh, texture, alpha_cutoff: material.alpha_cutoff, params }
+    }
+
+    /// Whether shading reads a texture (and so needs UV derivatives).
+    pub fn textured(&self) -> bool {
+        self.texture.is_some()
+    }
+
+    /// Linear RGBA at pixel position `(x, y)`. `derivs` are the quad's UV derivatives along
+    /// x and y; without them (a helper pixel of the quad was beyond the horizon) the analytic
+    /// derivatives at `(x, y)` are used.
+    #[inline]
+    pub fn rgba(&self, tri: &Tri, x: f32, y: f32, derivs: Option<(Vec2, Vec2)>) -> [f32; 4] {
+        let iw = tri.plane(0, x, y);
+        let w = 1.0 / iw;
+        let mut rgba = [tri.plane(3, x, y) * w, tri.plane(4, x, y) * w, tri.plane(5, x, y) * w, tri.plane(6, x, y) * w];
+        if let Some(texture) = self.texture {
+            let pu = tri.plane(1, x, y);
+            let pv = tri.plane(2, x, y);
+            let uv = Vec2::new(pu * w, pv * w);
+            let (ddx, ddy) = derivs.unwrap_or_else(|| {
+                // d(p / iw) = (dp * iw - p * diw) / iw^2
+                let [_, iwx, iwy] = tri.planes[0];
+                let [_, ux, uy] = tri.planes[1];
+                let [_, vx, vy] = tri.planes[2];
+                let w2 = w * w;
+                (
+                    Vec2::new((ux * iw - pu * iwx) * w2, (vx * iw - pv * iwx) * w2),
+                    Vec2::new((uy * iw - pu * iwy) * w2, (vy * iw - pv * iwy) * w2),
+                )
+            });
+            let t = texture.sample(uv, ddx, ddy, self.params);
+            for c in 0..4 {
+                rgba[c] *= t[c];
+            }
+        }
+        rgba
+    }
+
+    /// Linear RGB at pixel position `(x, y)` (see [`TriShader::rgba`]).
+    #[inline]
+    pub fn shade(&self, tri: &Tri, x: f32, y: f32, derivs: Option<(Vec2, Vec2)>) -> [f32; 3] {
+        let [r, g, b, _] = self.rgba(tri, x, y, derivs);
+        [r, g, b]
+    }
+
+    /// Alpha at `(x, y)`, or `None` when the material's alpha test discards it.
+    #[inline]
+    pub fn alpha(&self, tri: &Tri, x: f32, y: f32, derivs: Option<(Vec2, Vec2)>) -> Option<f32> {
+        let a = self.rgba(tri, x, y, derivs)[3];
+        match self.alpha_cutoff {
+            Some(cutoff) if a.is_nan() || a < cutoff => None,
+            _ => Some(a),
+        }
+    }
+
+    /// UV derivatives of a 2x2 quad whose top-left pixel is `(x, y)`, by finite differences
+    /// between pixel centres (coarse derivatives, as hardware computes them). `None` when a
+    /// centre lies beyond the triangle's horizon (1/W <= 0 there).
+    #[inline]
+    pub fn quad_derivatives(&self, tri: &Tri, x: i32, y: i32) -> Option<(Vec2, Vec2)> {
+        let uv = |px: f32, py: f32| -> Option<Vec2> {
+            let iw = tri.plane(0, px, py);
+            (iw > 0.0).then(|| Vec2::new(tri.plane(1, px, py), tri.plane(2, px, py)) / iw)
+        };
+        let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+        let a = uv(cx, cy)?;
+        let b = uv(cx + 1.0, cy)?;
+        let c = uv(cx, cy + 1.0)?;
+        Some((b - a, c - a))
+    }
+}

@@ -1,0 +1,458 @@
+//! Textures as the sampler sees them: sRGB8 mip chains built in linear space, and filtered
+//! lookups (nearest, bilinear, trilinear, anisotropic) with the glTF wrap modes.
+//!
+//! Texels stay 8-bit sRGB in memory (4 bytes each, like an `SRGB8_ALPHA8` texture on a GPU) and
+//! are decoded to linear before filtering, so filtering happens in linear light. Each mip level
+//! is a box filter of the one above it, computed in linear light and rounded back to sRGB,
+//! which is what `glGenerateMipmap` does for sRGB textures. Non-power-of-two sizes use a box
+//! with fractional weights, so every source texel contributes exactly its area.
+
+use glam::Vec2;
+use rayon::prelude::*;
+use ref_scene::{Filter, Image, MinFilter, PixelFormat, Sampler, Wrap};
+
+use crate::color::{Encoder, decode_table};
+use crate::config::FilterPolicy;
+
+/// How mip levels are combined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum MipMode {
+    /// Level 0 only.
+    None,
+    /// The nearest level.
+    Nearest,
+    /// Blend of the two nearest levels (trilinear with linear texel filtering).
+    Linear,
+}
+
+/// One level of a mip chain: `width * height` RGBA texels, sRGB colour and linear alpha.
+/// While the chain is built, `texels` is row-major; once built, it is stored in 4x4 texel
+/// blocks (64 bytes, one cache line each, blocks row-major), so that a bilinear footprint
+/// usually touches one cache line instead of two rows far apart.
+#[derive(Clone, Debug)]
+struct Level {
+    width: u32,
+    height: u32,
+    texels: Vec<[u8; 4]>,
+}
+
+impl Level {
+    /// Blocks per row of the blocked layout.
+    #[inline]
+    fn blocks_x(&self) -> usize {
+        (self.width as usize).div_ceil(4)
+    }
+
+    /// Index of texel `(x, y)` in the blocked layout.
+    #[inline]
+    fn at(&self, x: usize, y: usize) -> usize {
+        (((y >> 2) * self.blocks_x() + (x >> 2)) << 4) | ((y & 3) << 2) | (x & 3)
+    }
+
+    /// The same level in the blocked layout (from row-major).
+    fn blocked(&self) -> Level {
+        let bx = self.blocks_x();
+        let by = (self.height as usize).div_ceil(4);
+        let mut out = Level { width: self.width, height: self.height, texels: vec![[0; 4]; bx * by * 16] };
+        let w = self.width as usize;
+        for (y, row) in self.texels.chunks_exact(w).enumerate() {
+            for (x, t) in row.iter().enumerate() {
+                let i = out.at(x, y);
+                out.texels[i] = *t;
+            }
+        }
+        out
+    }
+}
+
+/// A texture ready for sampling.
+#[derive(Clone, Debug)]
+pub struct MipTexture {
+    levels: Vec<Level>,
+    wrap_s: Wrap,
+    wrap_t: Wrap,
+    /// The asset sampler's filters: magnification linear, minification linear, mip mode.
+    asset_filters: (bool, bool, MipMode),
+    /// Whether any texel has alpha below 255.
+    pub has_alpha: bool,
+}
+
+/// Per-draw sampling parameters.
+#[derive(Clone, Copy, Debug)]
+pub struct SampleParams {
+    /// Maximum anisotropy ratio (1 = isotropic trilinear).
+    pub max_anisotropy: u32,
+    /// Added to the level of detail (negative is sharper).
+    pub lod_bias: f32,
+    /// Use the mip chain (off: level 0 only, which aliases under minification).
+    pub mipmaps: bool,
+    /// Whose filters apply.
+    pub policy: FilterPolicy,
+}
+
+/// Filters resolved for one lookup.
+#[derive(Clone, Copy, Debug)]
+struct Filters {
+    mag_linear: bool,
+    min_linear: bool,
+    mip: MipMode,
+}
+
+impl MipTexture {
+    /// Builds the texture and its full mip chain from a decoded image.
+    pub fn new(image: &Image, sampler: &Sampler) -> MipTexture {
+        let texels: Vec<[u8; 4]> = match image.format {
+            PixelFormat::Rgb8 => image.pixels.chunks_exact(3).map(|p| [p[0], p[1], p[2], 255]).collect(),
+            PixelFormat::Rgba8 => image.pixels.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect(),
+        };
+        let has_alpha = texels.iter().any(|t| t[3] != 255);
+        let (min_linear, mip) = match sampler.min_filter {
+            MinFilter::Nearest => (false, MipMode::None),
+            MinFilter::Linear => (true, MipMode::None),
+            MinFilter::NearestMipmapNearest => (false, MipMode::Nearest),
+            MinFilter::LinearMipmapNearest => (true, MipMode::Nearest),
+            MinFilter::NearestMipmapLinear => (false, MipMode::Linear),
+            MinFilter::LinearMipmapLinear => (true, MipMode::Linear),
+        };
+        let asset_filters = (sampler.mag_filter == Filter::Linear, min_linear, mip);
+        let mut levels = vec![Level { width: image.width.max(1), height: image.height.max(1), texels }];
+        while let Some(last) = levels.last() {
+            if last.width == 1 && last.height == 1 {
+                break;
+            }
+            let next = downsample(last);
+            levels.push(next);
+        }
+        let levels = levels.par_iter().map(Level::blocked).collect();
+        MipTexture { levels, wrap_s: sampler.wrap_s, wrap_t: sampler.wrap_t, asset_filters, has_alpha }
+    }
+
+    fn filters(&self, params: &SampleParams) -> Filters {
+        let mut f = match params.policy {
+            FilterPolicy::Quality => Filters { mag_linear: true, min_linear: true, mip: MipMode::Linear },
+            FilterPolicy::Asset => {
+                let (mag_linear, min_linear, mip) = self.asset_filters;
+                Filters { mag_linear, min_linear, mip }
+            }
+        };
+        if !params.mipmaps {
+            f.mip = MipMode::None;
+        }
+        f
+    }
+
+    /// Number of mip levels.
+    pub fn level_count(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Size of level 0 in texels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.levels[0].width, self.levels[0].height)
+    }
+
+    /// Texel of `level` at `(x, y)` as stored (sRGB colour, linear alpha); `None` outside.
+    pub fn texel(&self, level: usize, x: u32, y: u32) -> Option<[u8; 4]> {
+        let l = self.levels.get(level)?;
+        if x >= l.width || y >= l.height {
+            return None;
+        }
+        l.texels.get(l.at(x as usize, y as usize)).copied()
+    }
+
+    /// Bytes held by all levels (blocked layout, padded to whole 4x4 blocks).
+    pub fn memory_bytes(&self) -> usize {
+        self.levels.iter().map(|l| l.texels.len() * 4).sum()
+    }
+
+    /// Filtered linear RGBA at `uv` (glTF convention: (0, 0) is the top-left of the image),
+    /// given the screen-space derivatives of `uv` along x and y (per pixel).
+    pub fn sample(&self, uv: Vec2, ddx: Vec2, ddy: Vec2, params: &SampleParams) -> [f32; 4] {
+        let f = self.filters(params);
+        let base = &self.levels[0];
+        let size = Vec2::new(base.width as f32, base.height as f32);
+        let (dx, dy) = (ddx * size, ddy * size);
+        let (lx2, ly2) = (dx.length_squared(), dy.length_squared());
+        let (major2, minor2, axis) = if lx2 >= ly2 { (lx2, ly2, ddx) } else { (ly2, lx2, ddy) };
+        if !(major2.is_finite() && uv.is_finite()) {
+            return self.sample_level(0, uv, f.mag_linear);
+        }
+        let mut probes = 1u32;
+        let mut lod = if major2 > 0.0 { 0.5 * fast_log2(major2) } else { f32::NEG_INFINITY };
+        if params.max_anisotropy > 1 && f.mip != MipMode::None && major2 > 0.0 {
+            // Probes: the anisotropy ratio rounded to nearest, so that nearly isotropic
+            // footprints take one probe; the level of detail is that of one probe's share.
+            let ratio = if minor2 > 0.0 { (major2 / minor2).sqrt() } else { f32::INFINITY };
+            probes = ((ratio.min(params.max_anisotropy as f32) + 0.5) as u32).clamp(1, params.max_anisotropy);
+            lod -= fast_log2(probes as f32);
+        }
+        lod += params.lod_bias;
+        if probes == 1 {
+            return self.sample_lod(uv, lod, f);
+        }
+        let mut acc = [0.0f32; 4];
+        for i in 0..probes {
+            let t = (i as f32 + 0.5) / probes as f32 - 0.5;
+            let s = self.sample_lod(uv + axis * t, lod, f);
+            for c in 0..4 {
+                acc[c] += s[c];
+            }
+        }
+        let inv = 1.0 / probes as f32;
+        acc.map(|v| v * inv)
+    }
+
+    fn sample_lod(&self, uv: Vec2, lod: f32, f: Filters) -> [f32; 4] {
+        if lod <= 0.0 || f.mip == MipMode::None {
+            let linear = if lod <= 0.0 { f.mag_linear } else { f.min_linear };
+            return self.sample_level(0, uv, linear);
+        }
+        let max_level = (self.levels.len() - 1) as f32;
+        let lod = lod.min(max_level);
+        match f.mip {
+            MipMode::Nearest => self.sample_level((lod + 0.5).floor() as usize, uv, f.min_linear),
+            _ => {
+                let l0 = lod.floor();
+                let t = lod - l0;
+                let a = self.sample_level(l0 as usize, uv, f.min_linear);
+                if t == 0.0 {
+                    return a;
+                }
+                let b = self.sample_level(l0 as usize + 1, uv, f.min_linear);
+                [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
+            }
+        }
+    }
+
+    fn sample_level(&self, level: usize, uv: Vec2, linear: bool) -> [f32; 4] {
+        let l = &self.levels[level.min(self.levels.len() - 1)];
+        let lut = decode_table();
+        let decode = |t: [u8; 4]| -> [f32; 4] {
+            [lut[t[0] as usize], lut[t[1] as usize], lut[t[2] as usize], f32::from(t[3]) * (1.0 / 255.0)]
+        };
+        let x = uv.x * l.width as f32;
+        let y = uv.y * l.height as f32;
+        if !linear {
+            let xi = wrap(floor_i64(x), l.width, self.wrap_s);
+            let yi = wrap(floor_i64(y), l.height, self.wrap_t);
+            return decode(l.texels[l.at(xi, yi)]);
+        }
+        let (x, y) = (x - 0.5, y - 0.5);
+        let (xf, yf) = (floor_i64(x), floor_i64(y));
+        let (fx, fy) = (x - xf as f32, y - yf as f32);
+        let (xa, xb) = wrap_pair(xf, l.width, self.wrap_s);
+        let (ya, yb) = wrap_pair(yf, l.height, self.wrap_t);
+        let a = decode(l.texels[l.at(xa, ya)]);
+        let b = decode(l.texels[l.at(xb, ya)]);
+        let c = decode(l.texels[l.at(xa, yb)]);
+        let d = decode(l.texels[l.at(xb, yb)]);
+        let mut out = [0.0f32; 4];
+        for k in 0..4 {
+            let top = a[k] + (b[k] - a[k]) * fx;
+            let bottom = c[k] + (d[k] - c[k]) * fx;
+            out[k] = top + (bottom - top) * fy;
+        }
+        out
+    }
+}
+
+/// log2 of a positive finite value to about 3e-5 (exponent plus a quintic in the mantissa,
+/// exact at powers of two),
+/// for levels of detail: much cheaper than `f32::log2` and just as deterministic.
+#[inline]
+fn fast_log2(v: f32) -> f32 {
+    let bits = v.to_bits();
+    let exponent = ((bits >> 23) & 0xff) as i32 - 127;
+    let t = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000) - 1.0;
+    let p = t * (1.441_825_8 + t * (-0.708_682_1 + t * (0.415_421_95 + t * (-0.194_422_67 + t * 0.045_885_527))));
+    exponent as f32 + p
+}
+
+/// `floor` as an integer, saturating for huge or NaN values (which then wrap or clamp).
+#[inline]
+fn floor_i64(v: f32) -> i64 {
+    let i = v as i64;
+    if (i as f32) > v { i - 1 } else { i }
+}
+
+/// Wrapped indices of texel `i` and its right (or lower) neighbour.
+#[inline]
+fn wrap_pair(i: i64, n: u32, mode: Wrap) -> (usize, usize) {
+    let n64 = i64::from(n);
+    if i >= 0 && i + 1 < n64 {
+        return (i as usize, i as usize + 1);
+    }
+    match mode {
+        Wrap::Repeat => {
+            let a = if n.is_power_of_two() { i & (n64 - 1) } else { i.rem_euclid(n64) };
+            let b = if a + 1 == n64 { 0 } else { a + 1 };
+            (a as usize, b as usize)
+        }
+        _ => (wrap(i, n, mode), wrap(i + 1, n, mode)),
+    }
+}
+
+/// Maps a texel coordinate into `0..n` by a glTF wrap mode.
+#[inline]
+fn wrap(i: i64, n: u32, mode: Wrap) -> usize {
+    let n = i64::from(n);
+    let v = match mode {
+        Wrap::Repeat if n & (n - 1) == 0 => i & (n - 1),
+        Wrap::Repeat => i.rem_euclid(n),
+        Wrap::ClampToEdge => i.clamp(0, n - 1),
+        Wrap::MirroredRepeat => {
+            let m = i.rem_euclid(2 * n);
+            if m >= n { 2 * n - 1 - m } else { m }
+        }
+    };
+    v as usize
+}
+
+/// Source texels and weights of each destination texel of a box filter from `src` to `dst`
+/// texels (`dst <= src`): destination texel `i` covers `[i * src / dst, (i + 1) * src / dst)`.
+fn box_weights(src: u32, dst: u32) -> Vec<Vec<(usize, f32)>> {
+    let ratio = f64::from(src) / f64::from(dst);
+    (0..dst)
+        .map(|i| {
+            let lo = f64::from(i) * ratio;
+            let hi = f64::from(i + 1) * ratio;
+            let mut taps = Vec::new();
+            let mut j = lo.floor() as u32;
+            while f64::from(j) < hi && j < src {
+                let a = lo.max(f64::from(j));
+                let b = hi.min(f64::from(j + 1));
+                if b > a {
+                    taps.push((j as usize, ((b - a) / ratio) as f32));
+                }
+                j += 1;
+            }
+            taps
+        })
+        .collect()
+}
+
+/// The next mip level: half size (rounded down, at least 1), box-filtered in linear light.
+fn downsample(src: &Level) -> Level {
+    let width = (src.width / 2).max(1);
+    let height = (src.height / 2).max(1);
+    let wx = box_weights(src.width, width);
+    let wy = box_weights(src.height, height);
+    let lut = decode_table();
+    let enc = Encoder::default();
+    let sw = src.width as usize;
+    let mut texels = vec![[0u8; 4]; width as usize * height as usize];
+    texels.par_chunks_mut(width as usize).enumerate().for_each(|(y, row)| {
+        for (x, out) in row.iter_mut().enumerate() {
+            let mut acc = [0.0f32; 4];
+            for &(sy, wyv) in &wy[y] {
+                for &(sx, wxv) in &wx[x] {
+                    let w = wxv * wyv;
+                    let t = src.texels[sy * sw + sx];
+                    acc[0] += lut[t[0] as usize] * w;
+                    acc[1] += lut[t[1] as usize] * w;
+                    acc[2] += lut[t[2] as usize] * w;
+                    acc[3] += f32::from(t[3]) * w;
+                }
+            }
+            *out = [enc.encode(acc[0]), enc.encode(acc[1]), enc.encode(acc[2]), (acc[3] + 0.5).clamp(0.0, 255.0) as u8];
+        }
+    });
+    Level { width, height, texels }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn image(width: u32, height: u32, f: impl Fn(u32, u32) -> [u8; 3]) -> Image {
+        let mut pixels = Vec::new();
+        for y in 0..height {
+            for x in 0..width {
+                pixels.extend_from_slice(&f(x, y));
+            }
+        }
+        Image { name: "test".into(), width, height, format: PixelFormat::Rgb8, pixels }
+    }
+
+    #[test]
+    fn box_weights_sum_to_one_and_cover_the_source() {
+        for (src, dst) in [(8, 4), (7, 3), (5, 2), (3, 1), (1, 1), (1023, 511)] {
+            let w = box_weights(src, dst);
+            let mut per_src = vec![0.0f64; src as usize];
+            for taps in &w {
+                let s: f32 = taps.iter().map(|t| t.1).sum();
+                assert!((s - 1.0).abs() < 1e-5, "{src}->{dst}: {s}");
+                for &(j, v) in taps {
+                    per_src[j] += f64::from(v);
+                }
+            }
+            let expected = f64::from(dst) / f64::from(src);
+            for v in per_src {
+                assert!((v - expected).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn mips_average_in_linear_light() {
+        // Black/white checkerboard: the 1x1 level is linear grey 0.5, which is sRGB byte 188.
+        let img = image(4, 4, |x, y| if (x + y) % 2 == 0 { [255; 3] } else { [0; 3] });
+        let t = MipTexture::new(&img, &Sampler::default());
+        assert_eq!(t.level_count(), 3);
+        assert_eq!(t.texel(2, 0, 0), Some([188, 188, 188, 255]));
+        assert_eq!(t.texel(1, 1, 1), Some([188, 188, 188, 255]));
+    }
+
+    #[test]
+    fn fast_log2_is_close() {
+        for i in 1..10_000 {
+            let v = i as f32 * 0.37;
+            assert!((fast_log2(v) - v.log2()).abs() < 5e-5, "{v}");
+        }
+        assert_eq!(fast_log2(1.0), 0.0);
+        assert_eq!(fast_log2(1024.0), 10.0);
+    }
+
+    #[test]
+    fn wrap_modes() {
+        assert_eq!(wrap(-1, 4, Wrap::Repeat), 3);
+        assert_eq!(wrap(-1, 3, Wrap::Repeat), 2);
+        assert_eq!(wrap(-7, 3, Wrap::Repeat), 2);
+        assert_eq!(wrap_pair(3, 4, Wrap::Repeat), (3, 0));
+        assert_eq!(wrap_pair(-1, 4, Wrap::Repeat), (3, 0));
+        assert_eq!(wrap_pair(-1, 5, Wrap::Repeat), (4, 0));
+        assert_eq!(wrap_pair(9, 5, Wrap::Repeat), (4, 0));
+        assert_eq!(wrap_pair(3, 4, Wrap::ClampToEdge), (3, 3));
+        assert_eq!(wrap_pair(-1, 4, Wrap::MirroredRepeat), (0, 0));
+        assert_eq!(wrap(4, 4, Wrap::Repeat), 0);
+        assert_eq!(wrap(-1, 4, Wrap::ClampToEdge), 0);
+        assert_eq!(wrap(9, 4, Wrap::ClampToEdge), 3);
+        assert_eq!(wrap(4, 4, Wrap::MirroredRepeat), 3);
+        assert_eq!(wrap(-1, 4, Wrap::MirroredRepeat), 0);
+        assert_eq!(wrap(8, 4, Wrap::MirroredRepeat), 0);
+    }
+
+    #[test]
+    fn bilinear_hits_texel_centres_exactly() {
+        let img = image(4, 2, |x, y| [(x * 60) as u8, (y * 200) as u8, 7]);
+        let t = MipTexture::new(&img, &Sampler::default());
+        let lut = decode_table();
+        let p = SampleParams { max_anisotropy: 1, lod_bias: 0.0, mipmaps: true, policy: FilterPolicy::Quality };
+        let tiny = Vec2::splat(1e-4);
+        let s = t.sample(Vec2::new(2.5 / 4.0, 1.5 / 2.0), tiny, tiny, &p);
+        assert_eq!(s[0], lut[120]);
+        assert_eq!(s[1], lut[200]);
+        assert_eq!(s[3], 1.0);
+    }
+
+    #[test]
+    fn minification_picks_coarser_levels() {
+        // 2x2 block pattern: at a footprint of 4 texels the result is the chain's average.
+        let img = image(16, 16, |x, _| if (x / 2) % 2 == 0 { [255; 3] } else { [0; 3] });
+        let t = MipTexture::new(&img, &Sampler::default());
+        let p = SampleParams { max_anisotropy: 1, lod_bias: 0.0, mipmaps: true, policy: FilterPolicy::Quality };
+        let d = Vec2::new(4.0 / 16.0, 0.0);
+        let s = t.sample(Vec2::new(0.3, 0.3), d, Vec2::new(0.0, 4.0 / 16.0), &p);
+        assert!((s[0] - 0.5).abs() < 0.01, "{s:?}");
+    }
+}
