@@ -214,3 +214,61 @@ fn synth_tile_as_obj_round_trips_through_scene_info() {
     let size = &z["bounds"]["size_m"];
     assert!(size[0].as_f64().unwrap_or(0.0) > 249.0 && size[1].as_f64().unwrap_or(99.0) < 20.0, "{size}");
 }
+
+#[test]
+fn bench_render_reports_throughput_and_round_trips_its_views_file() {
+    let Some(glb) = common::asset("khronos/BoxTextured/glTF-Binary/BoxTextured.glb") else { return };
+    let glb = glb.to_string_lossy().into_owned();
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("tempdir: {e}"));
+    let views = dir.path().join("views.json");
+    let views_s = views.to_string_lossy().into_owned();
+    let common_args = ["--size", "64x48", "--repeats", "1", "--altitude-m", "3", "--json"];
+    let mut args = vec!["bench", "render", "--scene", glb.as_str(), "--write-views", views_s.as_str()];
+    args.extend_from_slice(&common_args);
+    let report: serde_json::Value = serde_json::from_str(&ok(&args)).unwrap_or_else(|e| panic!("bad JSON: {e}"));
+    assert_eq!(report["views_per_rig_frame"], 8);
+    assert_eq!(report["width"], 64);
+    assert_eq!(report["samples"], 4);
+    assert!(report["views_per_s"].as_f64().is_some_and(|v| v > 0.0), "{report}");
+    assert!(
+        report["triangles_rasterised_per_view"].as_f64().is_some_and(|v| v > 0.0),
+        "the box must be in view: {report}"
+    );
+
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&views).unwrap_or_else(|e| panic!("views file: {e}")))
+            .unwrap_or_else(|e| panic!("views JSON: {e}"));
+    assert_eq!(file["views"].as_array().map(Vec::len), Some(8));
+    assert_eq!(file["width"], 64);
+
+    // The same cameras read back give the same work.
+    let again: serde_json::Value =
+        serde_json::from_str(&ok(&["bench", "render", "--views-file", views_s.as_str(), "--repeats", "1", "--json"]))
+            .unwrap_or_else(|e| panic!("bad JSON: {e}"));
+    for key in ["triangles_rasterised_per_view", "shader_invocations_per_view", "width", "height", "samples"] {
+        assert_eq!(again[key], report[key], "{key}");
+    }
+}
+
+#[test]
+fn bench_render_rejects_bad_arguments_with_exit_2() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("tempdir: {e}"));
+    let missing = dir.path().join("missing.json");
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, "{\"scene\": \"city\"}").unwrap_or_else(|e| panic!("write: {e}"));
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["--size".into(), "0x48".into()], "--size"),
+        (vec!["--size".into(), "640by480".into()], "--size"),
+        (vec!["--samples".into(), "3".into()], "samples"),
+        (vec!["--views-file".into(), missing.to_string_lossy().into_owned()], "missing.json"),
+        (vec!["--views-file".into(), bad.to_string_lossy().into_owned()], "bad.json"),
+    ];
+    for (extra, needle) in cases {
+        let mut args = vec!["bench".to_owned(), "render".to_owned(), "--repeats".to_owned(), "1".to_owned()];
+        args.extend(extra);
+        let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = run(&argv);
+        assert_eq!(o.status.code(), Some(2), "{argv:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{argv:?}: {}", stderr(&o));
+    }
+}

@@ -23,12 +23,16 @@ enum Command {
     /// Inspect, import and generate scenes.
     #[command(subcommand)]
     Scene(commands::scene::SceneCommand),
+    /// Benchmarks (rasteriser throughput).
+    #[command(subcommand)]
+    Bench(commands::bench::BenchCommand),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(c) => commands::scene::run(c),
+        Command::Bench(c) => commands::bench::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

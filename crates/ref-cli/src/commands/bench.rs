@@ -1,0 +1,371 @@
+//! `ref-dataset bench render`: rasteriser throughput on a scene, for a rig of downward views.
+//!
+//! Renders the paper's 8-camera rig (yaws 0, 15, 30, 45, 60, 75, 90, 180 degrees, looking
+//! straight down) from above the scene centre, `--repeats` times after one warm-up, and
+//! reports rig frames/s, views/s, Mpix/s, Msamples/s and triangles/s (median and best).
+//! `--write-views` writes the same cameras in the views format of `bench/llvmpipe_render.py`,
+//! so a peer renderer can draw exactly the same frames.
+
+use crate::default_scene::{DEFAULT_SCENE, SceneSpec};
+use crate::output::write_atomic;
+use anyhow::{Context as _, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use glam::DVec3;
+use ref_raster::{AntiAliasing, Camera, RasterConfig, RasterScene, render_views};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::scene::ImportArgs;
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Rasteriser throughput for the 8-camera rig over a scene.
+    Render(RenderArgs),
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum AaArg {
+    /// Multisampling (shade once per pixel).
+    Msaa,
+    /// Supersampling (shade every sample).
+    Ssaa,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Scene file (.gltf, .glb, .obj), or `city` / `city:SEED` [default: city].
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x480")]
+    pub size: String,
+    /// Samples per pixel (1, 2, 4, 8, 16).
+    #[arg(long, default_value_t = RasterConfig::default().samples)]
+    pub samples: u32,
+    /// Anti-aliasing mode.
+    #[arg(long, value_enum, default_value = "msaa")]
+    pub aa: AaArg,
+    /// Horizontal field of view in degrees (77.32 gives fx = 400 px at 640 px).
+    #[arg(long, default_value_t = 77.3196)]
+    pub fov_x_deg: f64,
+    /// Height of the cameras above the top of the scene's bounds, metres.
+    #[arg(long, default_value_t = 120.0)]
+    pub altitude_m: f64,
+    /// Timed rig frames (after one warm-up frame).
+    #[arg(long, default_value_t = 10)]
+    pub repeats: u32,
+    /// Render the cameras of a views file (the format `--write-views` writes; its `scene`
+    /// is used unless `--scene` is given) instead of the default rig.
+    #[arg(long, conflicts_with = "write_views")]
+    pub views_file: Option<PathBuf>,
+    /// Write the cameras as a views file for `bench/llvmpipe_render.py` (the embedded city
+    /// is exported next to it as a GLB).
+    #[arg(long)]
+    pub write_views: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub import: ImportArgs,
+}
+
+/// The paper's reference rig yaws, degrees.
+const RIG_YAWS_DEG: [f64; 8] = [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0, 180.0];
+
+#[derive(Debug, Serialize)]
+struct Report {
+    scene: String,
+    scene_triangles: usize,
+    chunks: usize,
+    texture_mib: f64,
+    width: u32,
+    height: u32,
+    samples: u32,
+    antialiasing: String,
+    views_per_rig_frame: usize,
+    repeats: u32,
+    threads: usize,
+    prepare_s: f64,
+    warmup_s: f64,
+    rig_frame_s_median: f64,
+    rig_frame_s_min: f64,
+    rig_frames_per_s: f64,
+    views_per_s: f64,
+    mpix_per_s: f64,
+    msamples_per_s: f64,
+    mtriangles_submitted_per_s: f64,
+    mtriangles_rasterised_per_s: f64,
+    triangles_submitted_per_view: f64,
+    triangles_rasterised_per_view: f64,
+    shader_invocations_per_view: f64,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ViewsFile {
+    scene: String,
+    width: u32,
+    height: u32,
+    samples: u32,
+    repeats: u32,
+    views: Vec<ViewEntry>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ViewEntry {
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    near_m: f64,
+    far_m: f64,
+    world_from_camera: [[f64; 4]; 4],
+}
+
+pub fn run(command: BenchCommand) -> anyhow::Result<()> {
+    match command {
+        BenchCommand::Render(args) => render(&args),
+    }
+}
+
+pub fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
+    let parse = || -> Option<(u32, u32)> {
+        let (w, h) = s.split_once(['x', 'X'])?;
+        Some((w.trim().parse().ok()?, h.trim().parse().ok()?))
+    };
+    match parse() {
+        Some((w, h)) if w > 0 && h > 0 => Ok((w, h)),
+        _ => bail!("--size '{s}': expected WIDTHxHEIGHT, e.g. 640x480"),
+    }
+}
+
+/// The rig's cameras above the centre of `bounds`.
+fn rig_cameras(bounds: &ref_scene::Bounds, width: u32, height: u32, fov_x_deg: f64, altitude_m: f64) -> Vec<Camera> {
+    let c = bounds.center().as_dvec3();
+    let eye = DVec3::new(c.x, f64::from(bounds.max.y) + altitude_m, c.z);
+    RIG_YAWS_DEG
+        .iter()
+        .map(|yaw| {
+            let mut camera = Camera::from_fov(width, height, fov_x_deg, Camera::nadir_pose(eye, yaw.to_radians()));
+            camera.near_m = 1.0;
+            camera.far_m = altitude_m + f64::from(bounds.size().y) + 10_000.0;
+            camera
+        })
+        .collect()
+}
+
+fn render(args: &RenderArgs) -> anyhow::Result<()> {
+    let (width, height) = parse_size(&args.size)?;
+    if args.repeats == 0 {
+        bail!("--repeats must be at least 1");
+    }
+    let views = match &args.views_file {
+        Some(path) => Some(read_views(path)?),
+        None => None,
+    };
+    let scene_arg = match (&args.scene, &views) {
+        (Some(s), _) => s.clone(),
+        (None, Some((_, scene))) => scene.clone(),
+        (None, None) => DEFAULT_SCENE.to_owned(),
+    };
+    let (width, height, samples) = match &views {
+        Some((file, _)) => (file.width, file.height, file.samples),
+        None => (width, height, args.samples),
+    };
+    let config = RasterConfig {
+        samples,
+        antialiasing: match args.aa {
+            AaArg::Msaa => AntiAliasing::Msaa,
+            AaArg::Ssaa => AntiAliasing::Ssaa,
+        },
+        ..RasterConfig::default()
+    };
+    config.validate().context("bench render")?;
+    let spec = SceneSpec::parse(&scene_arg)?;
+    let scene = spec.load(&args.import.options()).with_context(|| format!("loading {}", spec.label()))?;
+    let bounds = scene.bounds().with_context(|| format!("{}: the scene has no geometry", spec.label()))?;
+    let cameras = match &views {
+        Some((file, _)) => file
+            .views
+            .iter()
+            .map(|v| view_camera(v, file.width, file.height))
+            .collect::<anyhow::Result<Vec<_>>>()
+            .with_context(|| format!("{}", args.views_file.as_deref().unwrap_or(Path::new("")).display()))?,
+        None => rig_cameras(&bounds, width, height, args.fov_x_deg, args.altitude_m),
+    };
+    if cameras.is_empty() {
+        bail!("no views to render");
+    }
+
+    if let Some(path) = &args.write_views {
+        write_views(path, &spec, &scene, &cameras, args)?;
+    }
+
+    let t = Instant::now();
+    let prepared = RasterScene::new(&scene).with_context(|| format!("preparing {}", spec.label()))?;
+    let prepare_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let warm = render_views(&prepared, &cameras, &config).context("rendering")?;
+    let warmup_s = t.elapsed().as_secs_f64();
+    let mut times = Vec::with_capacity(args.repeats as usize);
+    for _ in 0..args.repeats {
+        let t = Instant::now();
+        let frames = render_views(&prepared, &cameras, &config).context("rendering")?;
+        times.push(t.elapsed().as_secs_f64());
+        std::hint::black_box(frames);
+    }
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    let min = times[0];
+    let views = cameras.len() as f64;
+    let sum = |f: &dyn Fn(&ref_raster::FrameStats) -> u64| warm.iter().map(|fr| f(&fr.stats)).sum::<u64>() as f64;
+    let submitted = sum(&|s| s.triangles_submitted);
+    let rasterised = sum(&|s| s.triangles_rasterised);
+    let shaded = sum(&|s| s.shader_invocations);
+    let pixels = f64::from(width) * f64::from(height) * views;
+    let report = Report {
+        scene: spec.label(),
+        scene_triangles: prepared.triangle_count(),
+        chunks: prepared.chunk_count(),
+        texture_mib: prepared.texture_bytes() as f64 / (1024.0 * 1024.0),
+        width,
+        height,
+        samples: config.samples,
+        antialiasing: format!("{:?}", config.antialiasing).to_lowercase(),
+        views_per_rig_frame: cameras.len(),
+        repeats: args.repeats,
+        threads: rayon::current_num_threads(),
+        prepare_s,
+        warmup_s,
+        rig_frame_s_median: median,
+        rig_frame_s_min: min,
+        rig_frames_per_s: 1.0 / median,
+        views_per_s: views / median,
+        mpix_per_s: pixels / median / 1e6,
+        msamples_per_s: pixels * f64::from(config.samples) / median / 1e6,
+        mtriangles_submitted_per_s: submitted / median / 1e6,
+        mtriangles_rasterised_per_s: rasterised / median / 1e6,
+        triangles_submitted_per_view: submitted / views,
+        triangles_rasterised_per_view: rasterised / views,
+        shader_invocations_per_view: shaded / views,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_report(&report);
+    }
+    Ok(())
+}
+
+fn print_report(r: &Report) {
+    println!(
+        "scene        {} ({} triangles, {} chunks, textures {:.1} MiB)",
+        r.scene, r.scene_triangles, r.chunks, r.texture_mib
+    );
+    println!(
+        "rig          {} views of {}x{}, {} samples ({}), {} threads",
+        r.views_per_rig_frame, r.width, r.height, r.samples, r.antialiasing, r.threads
+    );
+    println!("prepare      {:.3} s (chunks, mip chains); warm-up rig frame {:.3} s", r.prepare_s, r.warmup_s);
+    println!(
+        "rig frame    {:.1} ms median, {:.1} ms best of {}  ->  {:.2} rig frames/s, {:.1} views/s",
+        r.rig_frame_s_median * 1e3,
+        r.rig_frame_s_min * 1e3,
+        r.repeats,
+        r.rig_frames_per_s,
+        r.views_per_s
+    );
+    println!("throughput   {:.1} Mpix/s, {:.1} Msamples/s", r.mpix_per_s, r.msamples_per_s);
+    println!(
+        "triangles    {:.2} M/s submitted ({:.0} per view), {:.2} M/s rasterised ({:.0} per view)",
+        r.mtriangles_submitted_per_s,
+        r.triangles_submitted_per_view,
+        r.mtriangles_rasterised_per_s,
+        r.triangles_rasterised_per_view
+    );
+    println!("shading      {:.0} shader invocations per view", r.shader_invocations_per_view);
+}
+
+/// Reads a views file; returns it and its scene path resolved against the file's folder.
+fn read_views(path: &Path) -> anyhow::Result<(ViewsFile, String)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let file: ViewsFile =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a views file", path.display()))?;
+    let scene = Path::new(&file.scene);
+    let scene = if scene.is_relative() && file.scene != DEFAULT_SCENE && !file.scene.starts_with("city:") {
+        path.parent().unwrap_or(Path::new(".")).join(scene).display().to_string()
+    } else {
+        file.scene.clone()
+    };
+    Ok((file, scene))
+}
+
+fn view_camera(v: &ViewEntry, width: u32, height: u32) -> anyhow::Result<Camera> {
+    let m = v.world_from_camera;
+    if m[3] != [0.0, 0.0, 0.0, 1.0] {
+        bail!("world_from_camera: the last row must be [0, 0, 0, 1]");
+    }
+    let col = |j: usize| DVec3::new(m[0][j], m[1][j], m[2][j]);
+    let camera = Camera {
+        width,
+        height,
+        fx_px: v.fx,
+        fy_px: v.fy,
+        cx_px: v.cx,
+        cy_px: v.cy,
+        near_m: v.near_m,
+        far_m: v.far_m,
+        world_from_camera: glam::DAffine3::from_cols(col(0), col(1), col(2), col(3)),
+    };
+    camera.validate()?;
+    Ok(camera)
+}
+
+fn write_views(
+    path: &Path,
+    spec: &SceneSpec,
+    scene: &ref_scene::Scene,
+    cameras: &[Camera],
+    args: &RenderArgs,
+) -> anyhow::Result<()> {
+    let scene_path = match spec {
+        SceneSpec::File(p) => std::fs::canonicalize(p).with_context(|| format!("{}: cannot resolve", p.display()))?,
+        SceneSpec::City { .. } => {
+            let glb = path.with_extension("glb");
+            let options = ref_import::export::ExportOptions {
+                generator: format!("ref-dataset {}", env!("CARGO_PKG_VERSION")),
+                ..ref_import::export::ExportOptions::default()
+            };
+            let bytes = ref_import::export::write_glb(scene, &options).context("exporting the city for the peer")?;
+            write_atomic(&glb, &bytes)?;
+            std::fs::canonicalize(&glb).with_context(|| format!("{}: cannot resolve", glb.display()))?
+        }
+    };
+    let views = cameras
+        .iter()
+        .map(|c| {
+            let m = c.world_from_camera;
+            let row = |i: usize| [m.matrix3.x_axis[i], m.matrix3.y_axis[i], m.matrix3.z_axis[i], m.translation[i]];
+            ViewEntry {
+                fx: c.fx_px,
+                fy: c.fy_px,
+                cx: c.cx_px,
+                cy: c.cy_px,
+                near_m: c.near_m,
+                far_m: c.far_m,
+                world_from_camera: [row(0), row(1), row(2), [0.0, 0.0, 0.0, 1.0]],
+            }
+        })
+        .collect();
+    let file = ViewsFile {
+        scene: scene_path.display().to_string(),
+        width: cameras[0].width,
+        height: cameras[0].height,
+        samples: args.samples,
+        repeats: args.repeats,
+        views,
+    };
+    write_atomic(path, serde_json::to_string_pretty(&file)?.as_bytes())
+}
