@@ -101,6 +101,9 @@ impl RasterContext<'_> {
     }
 }
 
+/// Largest bounding-box side, in pixels, of a triangle rasterised with 32-bit edge values.
+const SMALL_PX: i32 = 64;
+
 /// Per-triangle constants of the coverage and depth loops. A 2x2 quad has `L = 4 * NS`
 /// lanes, lane `q * NS + s` being sample `s` of quad pixel `q` (0 top-left, 1 top-right,
 /// 2 bottom-left, 3 bottom-right); the loops over lanes have constant trip counts, so the
@@ -113,6 +116,12 @@ struct TriRaster<const L: usize> {
     y1: i32,
     /// Edge function offset of each lane's sample from the quad's top-left corner.
     lane_edge: [[i64; L]; 3],
+    /// The same in 32 bits, valid when `small`.
+    lane_edge32: [[i32; L]; 3],
+    /// Every edge spans at most [`SMALL_PX`] along x and y, so every edge value
+    /// within a pixel of it fits in 32 bits and coverage runs on twice as many lanes per
+    /// vector instruction.
+    small: bool,
     /// Edge function offset of each quad pixel's centre from the quad's corner.
     centre_edge: [[i64; 4]; 3],
     /// 1/W offset of each lane's sample from the quad's top-left corner.
@@ -144,7 +153,17 @@ impl<const L: usize> LaneOffsets<L> {
 
 impl<const L: usize> TriRaster<L> {
     fn empty() -> TriRaster<L> {
-        TriRaster { x0: 0, y0: 0, x1: 0, y1: 0, lane_edge: [[0; L]; 3], centre_edge: [[0; 4]; 3], lane_iw: [0.0; L] }
+        TriRaster {
+            x0: 0,
+            y0: 0,
+            x1: 0,
+            y1: 0,
+            lane_edge: [[0; L]; 3],
+            lane_edge32: [[0; L]; 3],
+            small: false,
+            centre_edge: [[0; 4]; 3],
+            lane_iw: [0.0; L],
+        }
     }
 
     /// Sets up for triangle `t` in the tile; false when it has no pixel there.
@@ -162,6 +181,21 @@ impl<const L: usize> TriRaster<L> {
             for l in 0..L {
                 self.lane_edge[e][l] = a * lanes.x[l] + b * lanes.y[l];
             }
+        }
+        // Edge deltas |a|, |b| <= SMALL_PX * 256 = 2^14 put all vertices within SMALL_PX of
+        // each other, so every position visited (the bounding box, clamped to the image, plus
+        // one pixel) is within SMALL_PX + 2 pixels of a vertex: |E| <= 2 * 2^14 * 2^14.1 < 2^30.
+        let limit = i64::from(SMALL_PX) * SUBPIXEL;
+        self.small = t.edges.iter().all(|&[a, b, _]| a.abs() <= limit && b.abs() <= limit);
+        if self.small {
+            for e in 0..3 {
+                for l in 0..L {
+                    self.lane_edge32[e][l] = self.lane_edge[e][l] as i32;
+                }
+            }
+        }
+        for e in 0..3 {
+            let [a, b, _] = t.edges[e];
             for q in 0..4 {
                 let (qx, qy) = ((q & 1) as i64 * SUBPIXEL, (q >> 1) as i64 * SUBPIXEL);
                 self.centre_edge[e][q] = a * (qx + SUBPIXEL / 2) + b * (qy + SUBPIXEL / 2);
@@ -192,6 +226,17 @@ impl<const L: usize> TriRaster<L> {
     /// Coverage mask of the quad with edge values `base` at its top-left corner.
     #[inline(always)]
     fn coverage(&self, base: [i64; 3]) -> u64 {
+        if self.small {
+            let b32 = [base[0] as i32, base[1] as i32, base[2] as i32];
+            let mut m = 0u64;
+            for l in 0..L {
+                let v = (b32[0] + self.lane_edge32[0][l])
+                    | (b32[1] + self.lane_edge32[1][l])
+                    | (b32[2] + self.lane_edge32[2][l]);
+                m |= u64::from(v >= 0) << l;
+            }
+            return m;
+        }
         let mut m = 0u64;
         for l in 0..L {
             let v =
