@@ -50,17 +50,7 @@ fn prepare(scene: &Scene) -> RasterScene {
 
 /// A pinhole camera with square pixels and a centred principal point.
 fn pinhole(width: u32, height: u32, f_px: f64, world_from_camera: DAffine3) -> Camera {
-    Camera {
-        width,
-        height,
-        fx_px: f_px,
-        fy_px: f_px,
-        cx_px: f64::from(width) / 2.0,
-        cy_px: f64::from(height) / 2.0,
-        near_m: 0.1,
-        far_m: 10_000.0,
-        world_from_camera,
-    }
+    Camera::pinhole(width, height, f_px, world_from_camera)
 }
 
 fn look_at(eye: DVec3, target: DVec3, up: DVec3) -> DAffine3 {
@@ -853,7 +843,8 @@ fn load_asset(path: &Path) -> Scene {
     ref_import::load(path, &ref_import::ImportOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// A glTF wrap mode applied to a texel index.
+/// A glTF wrap mode applied to a texel index (written again here on purpose: the test predicts
+/// colours with its own oracle, not with the renderer it checks).
 fn wrap_index(i: i64, n: u32, mode: Wrap) -> u32 {
     let n = i64::from(n);
     let v = match mode {

@@ -37,21 +37,26 @@ pub struct Camera {
 }
 
 impl Camera {
-    /// A camera with square pixels, a centred principal point and the given horizontal
-    /// field of view.
-    pub fn from_fov(width: u32, height: u32, fov_x_deg: f64, world_from_camera: DAffine3) -> Camera {
-        let fx_px = f64::from(width) / 2.0 / (fov_x_deg.to_radians() / 2.0).tan();
+    /// A camera with square pixels of focal length `focal_px`, a centred principal point and
+    /// clip range 0.1 m to 10 km.
+    pub fn pinhole(width: u32, height: u32, focal_px: f64, world_from_camera: DAffine3) -> Camera {
         Camera {
             width,
             height,
-            fx_px,
-            fy_px: fx_px,
+            fx_px: focal_px,
+            fy_px: focal_px,
             cx_px: f64::from(width) / 2.0,
             cy_px: f64::from(height) / 2.0,
             near_m: 0.1,
             far_m: 10_000.0,
             world_from_camera,
         }
+    }
+
+    /// A [`Camera::pinhole`] with the given horizontal field of view.
+    pub fn from_fov(width: u32, height: u32, fov_x_deg: f64, world_from_camera: DAffine3) -> Camera {
+        let focal_px = f64::from(width) / 2.0 / (fov_x_deg.to_radians() / 2.0).tan();
+        Camera::pinhole(width, height, focal_px, world_from_camera)
     }
 
     /// A pose at `eye` looking at `target`, with image "up" (camera -y) as close as possible
