@@ -1227,3 +1227,173 @@ fn texture_coordinate_test_orientation() {
         assert_catches_flips(&label, &report, 100);
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Alpha MASK, Lambert shading, back-face culling, bad input.
+// ---------------------------------------------------------------------------------------
+
+/// A square of side `2 * half` at height `y`, facing up (+y), with UVs (0,0) at the -x,-z
+/// corner: counter-clockwise seen from above.
+fn up_quad(name: &str, material: u32, y: f32, half: f32) -> Mesh {
+    let p = vec![
+        Vec3::new(-half, y, -half),
+        Vec3::new(half, y, -half),
+        Vec3::new(half, y, half),
+        Vec3::new(-half, y, half),
+    ];
+    let uv = vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0), Vec2::new(0.0, 1.0)];
+    mesh(name, material, p, vec![[0, 2, 1], [0, 3, 2]], Some(uv))
+}
+
+fn nadir(width: u32, height: u32, f_px: f64, altitude_m: f64) -> Camera {
+    Camera::pinhole(width, height, f_px, Camera::nadir_pose(DVec3::new(0.0, altitude_m, 0.0), 0.0))
+}
+
+#[test]
+fn alpha_mask_discards_below_the_cutoff_and_shows_what_is_behind() {
+    // Top quad: texture whose left half (u < 0.5) has alpha 0 and right half alpha 255, MASK
+    // with cutoff 0.5, red. Below it: a green quad. Seen from above, the left half must show
+    // green (and the green mesh's id and depth), the right half red.
+    let (tw, th) = (8u32, 8u32);
+    let mut pixels = Vec::new();
+    for _y in 0..th {
+        for x in 0..tw {
+            pixels.extend_from_slice(&[255, 255, 255, if x < tw / 2 { 0 } else { 255 }]);
+        }
+    }
+    let mut scene = Scene::default();
+    scene.images.push(Image { name: "alpha".into(), width: tw, height: th, format: PixelFormat::Rgba8, pixels });
+    let nearest = Sampler {
+        mag_filter: Filter::Nearest,
+        min_filter: MinFilter::Nearest,
+        wrap_s: Wrap::ClampToEdge,
+        wrap_t: Wrap::ClampToEdge,
+    };
+    scene.textures.push(Texture { name: "alpha".into(), image: 0, sampler: nearest });
+    scene.materials.push(Material {
+        base_color_texture: Some(TextureRef { texture: 0, tex_coord: 0, transform: None }),
+        alpha_mode: ref_scene::AlphaMode::Mask { cutoff: 0.5 },
+        ..unlit("red mask", [1.0, 0.0, 0.0])
+    });
+    scene.materials.push(unlit("green", [0.0, 1.0, 0.0]));
+    scene.meshes.push(up_quad("mask", 0, 1.0, 1.0));
+    scene.meshes.push(Mesh { id: 1, ..up_quad("ground", 1, 0.0, 4.0) });
+    let prepared = prepare(&scene);
+    // 64 x 64 px, the mask quad (2 m wide at 9 m from the camera) spans 32 px.
+    let cam = nadir(64, 64, 144.0, 10.0);
+    for (samples, aa) in [(1, AntiAliasing::Msaa), (4, AntiAliasing::Msaa), (4, AntiAliasing::Ssaa)] {
+        let config =
+            RasterConfig { samples, antialiasing: aa, filter_policy: FilterPolicy::Asset, ..RasterConfig::default() };
+        let f = render(&prepared, &cam, &config).unwrap();
+        // Pixel columns 16..48 hold the quad; 16..32 is u < 0.5. Stay 2 px inside the edges.
+        for y in 18..46 {
+            for x in 18..30 {
+                assert_eq!(f.rgb_at(x, y), Some([0, 255, 0]), "{samples} {aa:?}: ({x},{y}) is alpha 0");
+                assert_eq!(f.mesh_id[(y * 64 + x) as usize], 2);
+                assert!((f.depth_at(x, y).unwrap() - 10.0).abs() < 1e-4);
+            }
+            for x in 34..46 {
+                assert_eq!(f.rgb_at(x, y), Some([255, 0, 0]), "{samples} {aa:?}: ({x},{y}) is opaque");
+                assert_eq!(f.mesh_id[(y * 64 + x) as usize], 1);
+                assert!((f.depth_at(x, y).unwrap() - 9.0).abs() < 1e-4);
+            }
+        }
+    }
+}
+
+#[test]
+fn untextured_lit_materials_get_lambert_from_the_sun() {
+    // A lit grey quad facing up under a sun at 60 degrees from the zenith: linear colour
+    // = base * (ambient + (1 - ambient) * cos 60) exactly (flat normal, constant over the quad),
+    // so the sRGB byte is the exact encoding of that value (tolerance: none).
+    let mut scene = Scene::default();
+    scene.materials.push(Material {
+        name: "lit".into(),
+        base_color_factor: Vec4::new(0.8, 0.6, 0.4, 1.0),
+        ..Material::default()
+    });
+    scene.meshes.push(up_quad("lit", 0, 0.0, 5.0));
+    let prepared = prepare(&scene);
+    let cam = nadir(32, 32, 40.0, 10.0);
+    let sun = [60f32.to_radians().sin(), 60f32.to_radians().cos(), 0.0];
+    for ambient in [0.0f32, 0.35] {
+        let config = RasterConfig { sun_direction: sun, ambient, ..RasterConfig::default() };
+        let f = render(&prepared, &cam, &config).unwrap();
+        let l = ambient + (1.0 - ambient) * 0.5;
+        let expected = [encode(0.8 * l), encode(0.6 * l), encode(0.4 * l)];
+        for (x, y) in [(16, 16), (3, 5), (28, 30)] {
+            let got = f.rgb_at(x, y).unwrap();
+            for c in 0..3 {
+                assert!(got[c].abs_diff(expected[c]) <= 1, "ambient {ambient}: ({x},{y}) {got:?} vs {expected:?}");
+            }
+        }
+        // Seen from below, the face turned away from the sun gets the ambient term only.
+        let below = Camera::pinhole(32, 32, 40.0, look_at(DVec3::new(0.0, -10.0, 0.0), DVec3::ZERO, DVec3::Z));
+        let f = render(&prepared, &below, &config).unwrap();
+        let got = f.rgb_at(16, 16).unwrap();
+        assert_eq!(got, [encode(0.8 * ambient), encode(0.6 * ambient), encode(0.4 * ambient)]);
+    }
+}
+
+#[test]
+fn back_face_culling_is_off_by_default_and_follows_the_config() {
+    let mut scene = Scene::default();
+    scene.materials.push(unlit("single-sided", [1.0, 1.0, 1.0]));
+    scene.materials.push(Material { double_sided: true, ..unlit("double-sided", [1.0, 1.0, 1.0]) });
+    scene.meshes.push(up_quad("a", 0, 0.0, 5.0));
+    let mut two = scene.clone();
+    two.meshes[0].material = 1;
+    let below = Camera::pinhole(16, 16, 8.0, look_at(DVec3::new(0.0, -10.0, 0.0), DVec3::ZERO, DVec3::Z));
+    let above = nadir(16, 16, 8.0, 10.0);
+    for (scene, double_sided) in [(scene, false), (two, true)] {
+        let prepared = prepare(&scene);
+        let drawn = |cam: &Camera, cull: CullMode| {
+            let f = render(&prepared, cam, &RasterConfig { cull, ..RasterConfig::default() }).unwrap();
+            f.mesh_id[8 * 16 + 8] == 1
+        };
+        assert!(drawn(&above, CullMode::None) && drawn(&below, CullMode::None), "default draws both sides");
+        assert!(drawn(&above, CullMode::Back) && !drawn(&below, CullMode::Back), "front is counter-clockwise");
+        assert!(drawn(&above, CullMode::Material));
+        assert_eq!(drawn(&below, CullMode::Material), double_sided, "Material culls single-sided only");
+    }
+}
+
+#[test]
+fn bad_cameras_configs_and_scenes_are_rejected_with_the_reason() {
+    let mut scene = Scene::default();
+    scene.materials.push(unlit("m", [1.0, 1.0, 1.0]));
+    scene.meshes.push(up_quad("q", 0, 0.0, 1.0));
+    let prepared = prepare(&scene);
+    let good = nadir(16, 16, 8.0, 10.0);
+    let message = |r: Result<Frame, ref_raster::RasterError>| r.err().map(|e| e.to_string()).unwrap_or_default();
+    let mut c = good;
+    c.width = 0;
+    assert!(message(render(&prepared, &c, &RasterConfig::default())).contains("image size"));
+    let mut c = good;
+    c.near_m = 0.0;
+    assert!(message(render(&prepared, &c, &RasterConfig::default())).contains("clip range"));
+    let mut c = good;
+    c.fx_px = f64::NAN;
+    assert!(message(render(&prepared, &c, &RasterConfig::default())).contains("fx_px"));
+    let mut c = good;
+    c.world_from_camera.matrix3 *= 2.0;
+    assert!(message(render(&prepared, &c, &RasterConfig::default())).contains("rotation"));
+    let config = RasterConfig { samples: 3, ..RasterConfig::default() };
+    assert!(message(render(&prepared, &good, &config)).contains("samples"));
+    let config = RasterConfig { tile_px: 7, ..RasterConfig::default() };
+    assert!(message(render(&prepared, &good, &config)).contains("tile_px"));
+    let mut c = good;
+    c.height = 0;
+    let e =
+        render_views(&prepared, &[good, c], &RasterConfig::default()).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("view 1"), "{e}");
+
+    let mut broken = scene.clone();
+    broken.meshes[0].triangles.push([0, 1, 9]);
+    let e = RasterScene::new(&broken).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("mesh 0 'q'") && e.contains("refers past"), "{e}");
+    let mut broken = scene.clone();
+    broken.meshes[0].material = 5;
+    let e = RasterScene::new(&broken).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("material 5 does not exist"), "{e}");
+}
