@@ -34,13 +34,19 @@ struct Level {
     width: u32,
     height: u32,
     texels: Vec<[u8; 4]>,
+    /// Blocks per row of the blocked layout.
+    blocks_x: usize,
 }
 
 impl Level {
+    fn new(width: u32, height: u32, texels: Vec<[u8; 4]>) -> Level {
+        Level { width, height, texels, blocks_x: (width as usize).div_ceil(4) }
+    }
+
     /// Blocks per row of the blocked layout.
     #[inline]
     fn blocks_x(&self) -> usize {
-        (self.width as usize).div_ceil(4)
+        self.blocks_x
     }
 
     /// Index of texel `(x, y)` in the blocked layout.
@@ -53,7 +59,7 @@ impl Level {
     fn blocked(&self) -> Level {
         let bx = self.blocks_x();
         let by = (self.height as usize).div_ceil(4);
-        let mut out = Level { width: self.width, height: self.height, texels: vec![[0; 4]; bx * by * 16] };
+        let mut out = Level::new(self.width, self.height, vec![[0; 4]; bx * by * 16]);
         let w = self.width as usize;
         for (y, row) in self.texels.chunks_exact(w).enumerate() {
             for (x, t) in row.iter().enumerate() {
@@ -75,6 +81,8 @@ pub struct MipTexture {
     asset_filters: (bool, bool, MipMode),
     /// Whether any texel has alpha below 255.
     pub has_alpha: bool,
+    /// sRGB byte to linear.
+    decode: &'static [f32; 256],
 }
 
 /// Per-draw sampling parameters.
@@ -115,7 +123,7 @@ impl MipTexture {
             MinFilter::LinearMipmapLinear => (true, MipMode::Linear),
         };
         let asset_filters = (sampler.mag_filter == Filter::Linear, min_linear, mip);
-        let mut levels = vec![Level { width: image.width.max(1), height: image.height.max(1), texels }];
+        let mut levels = vec![Level::new(image.width.max(1), image.height.max(1), texels)];
         while let Some(last) = levels.last() {
             if last.width == 1 && last.height == 1 {
                 break;
@@ -124,7 +132,14 @@ impl MipTexture {
             levels.push(next);
         }
         let levels = levels.par_iter().map(Level::blocked).collect();
-        MipTexture { levels, wrap_s: sampler.wrap_s, wrap_t: sampler.wrap_t, asset_filters, has_alpha }
+        MipTexture {
+            levels,
+            wrap_s: sampler.wrap_s,
+            wrap_t: sampler.wrap_t,
+            asset_filters,
+            has_alpha,
+            decode: decode_table(),
+        }
     }
 
     fn filters(&self, params: &SampleParams) -> Filters {
@@ -226,7 +241,7 @@ impl MipTexture {
 
     fn sample_level(&self, level: usize, uv: Vec2, linear: bool) -> [f32; 4] {
         let l = &self.levels[level.min(self.levels.len() - 1)];
-        let lut = decode_table();
+        let lut = self.decode;
         let decode = |t: [u8; 4]| -> [f32; 4] {
             [lut[t[0] as usize], lut[t[1] as usize], lut[t[2] as usize], f32::from(t[3]) * (1.0 / 255.0)]
         };
@@ -357,7 +372,7 @@ fn downsample(src: &Level) -> Level {
             *out = [enc.encode(acc[0]), enc.encode(acc[1]), enc.encode(acc[2]), (acc[3] + 0.5).clamp(0.0, 255.0) as u8];
         }
     });
-    Level { width, height, texels }
+    Level::new(width, height, texels)
 }
 
 #[cfg(test)]
