@@ -1397,3 +1397,24 @@ fn bad_cameras_configs_and_scenes_are_rejected_with_the_reason() {
     let e = RasterScene::new(&broken).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.contains("material 5 does not exist"), "{e}");
 }
+
+#[test]
+fn tile_size_does_not_change_the_output() {
+    // Tiles only schedule work: 2x2 quads never straddle tiles (tile sides are even) and the
+    // bins are conservative, so any tile size gives the same bits.
+    let Some(path) = common::asset("khronos/BoxTextured/glTF-Binary/BoxTextured.glb") else { return };
+    let scene = ref_import::load(&path, &ref_import::ImportOptions::default()).unwrap();
+    let prepared = prepare(&scene);
+    let cam = Camera::pinhole(203, 151, 160.0, look_at(DVec3::new(1.2, 0.9, 1.7), DVec3::ZERO, DVec3::Y));
+    let frames: Vec<Frame> = [8u32, 64, 512]
+        .iter()
+        .map(|&tile_px| render(&prepared, &cam, &RasterConfig { tile_px, ..RasterConfig::default() }).unwrap())
+        .collect();
+    assert!(frames[0].mesh_id.iter().any(|&m| m != 0), "the box is in view");
+    for f in &frames[1..] {
+        assert_eq!(f.rgb, frames[0].rgb);
+        assert_eq!(f.mesh_id, frames[0].mesh_id);
+        assert!(f.depth_m.iter().zip(&frames[0].depth_m).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert_eq!(f.stats.samples_covered, frames[0].stats.samples_covered);
+    }
+}
