@@ -75,12 +75,36 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
         }
     };
     let sky_rgb = ctx.sky.map(|c| enc.encode(c));
+    // Colours of a quad whose 4 x samples all show one textured triangle, shaded together.
+    let mut quad_rgb: Option<[[f32; 3]; 4]> = None;
     for i in 0..buf.stride * ((buf.height as usize + 1) & !1) {
         // Quad order: pixels of one 2x2 quad one after the other.
         let (quad, q) = (i / 4, i % 4);
         let quads_x = buf.stride / 2;
         let x = ((quad % quads_x) * 2 + (q & 1)) as i32;
         let y = ((quad / quads_x) * 2 + (q >> 1)) as i32;
+        if q == 0 {
+            quad_rgb = None;
+            let at0 = (y as usize * buf.stride + x as usize) * ns;
+            let ti = buf.tri[at0];
+            if !ssaa && ti != NO_TRI && x + 1 < buf.width && y + 1 < buf.height {
+                let row = buf.stride * ns;
+                let same = |at: usize| buf.tri[at..at + 2 * ns].iter().all(|&t| t == ti);
+                if same(at0) && same(at0 + row) {
+                    let t = &tris[ti as usize];
+                    let shader = shader_for(t);
+                    let (px, py) = (buf.x0 + x, buf.y0 + y);
+                    if let Some(d) = derivatives(&shader, ti, (px, py)) {
+                        let point = |k: i32| {
+                            let (qx, qy) = (px + (k & 1), py + (k >> 1));
+                            let (cx, cy) = (qx as f32 + 0.5, qy as f32 + 0.5);
+                            if centre_inside(t, qx, qy) { (cx, cy) } else { (cx + off[0][0], cy + off[0][1]) }
+                        };
+                        quad_rgb = Some(shader.shade_quad(t, [point(0), point(1), point(2), point(3)], d));
+                    }
+                }
+            }
+        }
         {
             if x >= buf.width || y >= buf.height {
                 continue;
@@ -101,6 +125,9 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
             // Colour.
             let rgb = if uniform && ids[0] == NO_TRI {
                 ctx.sky
+            } else if let Some(colours) = quad_rgb {
+                out.shader_invocations += 1;
+                colours[q]
             } else if uniform && !ssaa {
                 let t = &tris[ids[0] as usize];
                 let shader = shader_for(t);

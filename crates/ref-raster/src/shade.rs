@@ -67,6 +67,29 @@ impl<'a> TriShader<'a> {
         rgba
     }
 
+    /// Linear RGB at four points of one 2x2 quad that share the quad's UV derivatives:
+    /// the texture's level of detail is computed once. Same values as four [`TriShader::shade`]
+    /// calls with `Some(derivs)`.
+    #[inline]
+    pub fn shade_quad(&self, tri: &Tri, points: [(f32, f32); 4], derivs: (Vec2, Vec2)) -> [[f32; 3]; 4] {
+        let mut rgba = [[0f32; 4]; 4];
+        let mut uvs = [Vec2::ZERO; 4];
+        for (k, &(x, y)) in points.iter().enumerate() {
+            let w = 1.0 / tri.plane(0, x, y);
+            rgba[k] = [tri.plane(3, x, y) * w, tri.plane(4, x, y) * w, tri.plane(5, x, y) * w, tri.plane(6, x, y) * w];
+            uvs[k] = Vec2::new(tri.plane(1, x, y) * w, tri.plane(2, x, y) * w);
+        }
+        if let Some(texture) = self.texture {
+            let t = texture.sample_quad(uvs, derivs.0, derivs.1, self.params);
+            for k in 0..4 {
+                for c in 0..4 {
+                    rgba[k][c] *= t[k][c];
+                }
+            }
+        }
+        rgba.map(|[r, g, b, _]| [r, g, b])
+    }
+
     /// Linear RGB at pixel position `(x, y)` (see [`TriShader::rgba`]).
     #[inline]
     pub fn shade(&self, tri: &Tri, x: f32, y: f32, derivs: Option<(Vec2, Vec2)>) -> [f32; 3] {

@@ -98,6 +98,17 @@ pub struct SampleParams {
     pub policy: FilterPolicy,
 }
 
+/// Level of detail, anisotropic probes and filters of one pixel footprint.
+#[derive(Clone, Copy, Debug)]
+struct Footprint {
+    f: Filters,
+    /// NaN when the derivatives are not finite (then level 0 is sampled).
+    lod: f32,
+    probes: u32,
+    /// Major axis of the footprint in UV units.
+    axis: Vec2,
+}
+
 /// Filters resolved for one lookup.
 #[derive(Clone, Copy, Debug)]
 struct Filters {
@@ -183,14 +194,27 @@ impl MipTexture {
     /// Filtered linear RGBA at `uv` (glTF convention: (0, 0) is the top-left of the image),
     /// given the screen-space derivatives of `uv` along x and y (per pixel).
     pub fn sample(&self, uv: Vec2, ddx: Vec2, ddy: Vec2, params: &SampleParams) -> [f32; 4] {
+        let fp = self.footprint(ddx, ddy, params);
+        self.sample_footprint(uv, &fp)
+    }
+
+    /// [`MipTexture::sample`] for the four pixels of a 2x2 quad, which share their UV
+    /// derivatives and so their level of detail: computed once, the same result as four calls.
+    pub fn sample_quad(&self, uvs: [Vec2; 4], ddx: Vec2, ddy: Vec2, params: &SampleParams) -> [[f32; 4]; 4] {
+        let fp = self.footprint(ddx, ddy, params);
+        uvs.map(|uv| self.sample_footprint(uv, &fp))
+    }
+
+    /// Level of detail and probes of a pixel footprint.
+    fn footprint(&self, ddx: Vec2, ddy: Vec2, params: &SampleParams) -> Footprint {
         let f = self.filters(params);
         let base = &self.levels[0];
         let size = Vec2::new(base.width as f32, base.height as f32);
         let (dx, dy) = (ddx * size, ddy * size);
         let (lx2, ly2) = (dx.length_squared(), dy.length_squared());
         let (major2, minor2, axis) = if lx2 >= ly2 { (lx2, ly2, ddx) } else { (ly2, lx2, ddy) };
-        if !(major2.is_finite() && uv.is_finite()) {
-            return self.sample_level(0, uv, f.mag_linear);
+        if !major2.is_finite() {
+            return Footprint { f, lod: f32::NAN, probes: 1, axis };
         }
         let mut probes = 1u32;
         let mut lod = if major2 > 0.0 { 0.5 * fast_log2(major2) } else { f32::NEG_INFINITY };
@@ -202,18 +226,26 @@ impl MipTexture {
             lod -= fast_log2(probes as f32);
         }
         lod += params.lod_bias;
-        if probes == 1 {
-            return self.sample_lod(uv, lod, f);
+        Footprint { f, lod, probes, axis }
+    }
+
+    #[inline]
+    fn sample_footprint(&self, uv: Vec2, fp: &Footprint) -> [f32; 4] {
+        if fp.lod.is_nan() || !uv.is_finite() {
+            return self.sample_level(0, uv, fp.f.mag_linear);
+        }
+        if fp.probes == 1 {
+            return self.sample_lod(uv, fp.lod, fp.f);
         }
         let mut acc = [0.0f32; 4];
-        for i in 0..probes {
-            let t = (i as f32 + 0.5) / probes as f32 - 0.5;
-            let s = self.sample_lod(uv + axis * t, lod, f);
+        for i in 0..fp.probes {
+            let t = (i as f32 + 0.5) / fp.probes as f32 - 0.5;
+            let s = self.sample_lod(uv + fp.axis * t, fp.lod, fp.f);
             for c in 0..4 {
                 acc[c] += s[c];
             }
         }
-        let inv = 1.0 / probes as f32;
+        let inv = 1.0 / fp.probes as f32;
         acc.map(|v| v * inv)
     }
 
