@@ -1,0 +1,62 @@
+//! Drone camera rigs and trajectories, as files and as poses.
+//!
+//! A [`Rig`] is a set of cameras fixed to the drone body, each yawed, pitched and rolled
+//! relative to a nadir (straight-down) camera; a [`Trajectory`] is a polyline over the scene
+//! with an altitude rule, a spacing rule and a heading rule. [`Trajectory::sample`] gives the
+//! drone poses along it and [`Rig::cameras`] the cameras of one pose, as
+//! [`ref_raster::Camera`]s ready to render.
+//!
+//! # Frames and units
+//! - World: the scene frame, right-handed, +Y up, metres. Trajectory waypoints are given as
+//!   `[x, z]` in metres (the ground plane).
+//! - Drone body: origin at the drone, +X forward (the heading), +Y up, +Z to the right; the
+//!   heading is the yaw of body +X about world +Y, counter-clockwise seen from above, from
+//!   world +X: heading 0 flies towards +X, 90 degrees towards -Z.
+//! - Camera: OpenCV (x right, y down, z forward along the optical axis). A rig camera with
+//!   yaw, pitch and roll 0 looks straight down with image "up" (-y) pointing forward (body
+//!   +X), so the image's top edge faces the direction of flight. Its yaw turns it about the
+//!   body's vertical axis, counter-clockwise seen from above (the paper's yaw offsets); pitch
+//!   tilts the optical axis forward (positive) from nadir; roll turns the image about the
+//!   optical axis. `world_from_camera = world_from_body * body_from_camera`.
+//! - Angles in files are degrees (`yaw_deg`), distances metres (`altitude_m`).
+
+mod rig;
+mod trajectory;
+
+pub use rig::{CameraModel, Rig, RigCamera, body_from_camera};
+pub use trajectory::{Altitude, DronePose, HeadingRule, Spacing, Trajectory};
+
+/// Errors of rig and trajectory files.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What happened.
+        source: std::io::Error,
+    },
+    /// A file is not valid JSON of the expected shape.
+    #[error("{path}: {problem}")]
+    Parse {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The parser's message (with line and column).
+        problem: String,
+    },
+    /// A value is out of range.
+    #[error("{what}: {problem}")]
+    Invalid {
+        /// The element (file, camera or field).
+        what: String,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+/// Reads a JSON file into `T` (unknown fields rejected by `T`'s serde attributes).
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_owned(), source })?;
+    serde_json::from_str(&text).map_err(|e| RigError::Parse { path: path.to_owned(), problem: e.to_string() })
+}

@@ -1,0 +1,58 @@
+//! The rig's yaw convention checked through the renderer: from the same drone pose, the
+//! camera yawed 90 degrees sees the nadir camera's image turned by a quarter.
+
+use glam::DVec3;
+use ref_raster::{RasterConfig, RasterScene, render_views};
+use ref_rig::{CameraModel, DronePose, Rig, RigCamera};
+
+#[test]
+fn yaw_90_camera_sees_the_yaw_0_image_turned_a_quarter() {
+    let scene = ref_synth::generate(&ref_synth::CityConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let prepared = RasterScene::new(&scene).unwrap_or_else(|e| panic!("{e}"));
+    let cam = |yaw_deg: f64| RigCamera { name: String::new(), yaw_deg, pitch_deg: 0.0, roll_deg: 0.0 };
+    // Square images with a centred principal point: a quarter turn maps pixel centres onto
+    // pixel centres. One sample per pixel, so the sample positions turn with the image.
+    let rig = Rig {
+        model: CameraModel { width: 128, height: 128, fov_x_deg: 60.0, ..CameraModel::default() },
+        cameras: vec![cam(0.0), cam(90.0)],
+    };
+    rig.validate().unwrap_or_else(|e| panic!("{e}"));
+    let pose = DronePose { index: 0, distance_m: 0.0, position: DVec3::new(37.0, 120.0, -21.0), heading_rad: 0.4 };
+    let config = RasterConfig { samples: 1, ..RasterConfig::default() };
+    let frames =
+        render_views(&prepared, &rig.cameras(pose.world_from_body()), &config).unwrap_or_else(|e| panic!("{e}"));
+    let (old, new) = (&frames[0], &frames[1]);
+    let n = 128usize;
+    // Yawing the camera counter-clockwise (seen from above) turns the image content clockwise:
+    // new(x, y) = old(y, n - 1 - x). The opposite turn must not match.
+    let (mut same, mut opposite) = (0usize, 0usize);
+    for y in 0..n {
+        for x in 0..n {
+            let a = &new.rgb[(y * n + x) * 3..(y * n + x) * 3 + 3];
+            let b = &old.rgb[((n - 1 - x) * n + y) * 3..((n - 1 - x) * n + y) * 3 + 3];
+            let c = &old.rgb[(x * n + (n - 1 - y)) * 3..(x * n + (n - 1 - y)) * 3 + 3];
+            let close = |p: &[u8], q: &[u8]| p.iter().zip(q).all(|(u, v)| u.abs_diff(*v) <= 2);
+            same += usize::from(close(a, b));
+            opposite += usize::from(close(a, c));
+        }
+    }
+    // Coverage turns exactly (the sub-pixel grid turns onto itself), but texture filtering
+    // does not quite: quad derivatives are coarse (taken along a quad's top row and left
+    // column, which the turn swaps), so the level of detail, and a colour by a level or two,
+    // can differ. Within 2 levels per channel at 99% of pixels; the wrong turn matches far
+    // fewer.
+    assert!(same * 100 >= 99 * n * n, "only {same} of {} pixels match the quarter turn", n * n);
+    assert!(opposite * 2 < n * n, "the opposite turn matches {opposite} pixels too");
+}
+
+#[test]
+fn the_trajectory_example_in_the_readme_parses_and_samples() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../trajectories/README.md");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let json = text.split("```json").nth(1).and_then(|s| s.split("```").next()).unwrap_or_default();
+    let t: ref_rig::Trajectory = serde_json::from_str(json).unwrap_or_else(|e| panic!("README example: {e}\n{json}"));
+    t.validate().unwrap_or_else(|e| panic!("{e}"));
+    let poses = t.sample(&|_, _| 0.0);
+    assert_eq!(poses.len(), 200);
+    assert!((t.length_m() - 600.0).abs() < 1e-9);
+}
