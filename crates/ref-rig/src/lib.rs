@@ -23,7 +23,7 @@
 mod rig;
 mod trajectory;
 
-pub use rig::{CameraModel, Rig, RigCamera, body_from_camera};
+pub use rig::{CameraModel, PAPER_YAWS_DEG, Rig, RigCamera, body_from_camera};
 pub use trajectory::{Altitude, DronePose, HeadingRule, Spacing, Trajectory};
 
 /// Errors of rig and trajectory files.
@@ -59,4 +59,19 @@ pub enum RigError {
 pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RigError> {
     let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_owned(), source })?;
     serde_json::from_str(&text).map_err(|e| RigError::Parse { path: path.to_owned(), problem: e.to_string() })
+}
+
+/// Reads a JSON file and validates it; validation errors are prefixed with the path.
+pub(crate) fn load_validated<T: serde::de::DeserializeOwned>(
+    path: &std::path::Path,
+    validate: impl Fn(&T) -> Result<(), RigError>,
+) -> Result<T, RigError> {
+    let value: T = read_json(path)?;
+    validate(&value).map_err(|e| match e {
+        RigError::Invalid { what, problem } => {
+            RigError::Invalid { what: format!("{}: {what}", path.display()), problem }
+        }
+        other => other,
+    })?;
+    Ok(value)
 }

@@ -5,7 +5,7 @@ use ref_raster::Camera;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::{RigError, read_json};
+use crate::{RigError, load_validated};
 
 /// The intrinsics every camera of a rig shares: a pinhole with square pixels and a centred
 /// principal point, from the image size and the horizontal field of view.
@@ -120,14 +120,7 @@ impl Rig {
 
     /// Reads and validates a rig file (JSON).
     pub fn load(path: &Path) -> Result<Rig, RigError> {
-        let rig: Rig = read_json(path)?;
-        rig.validate().map_err(|e| match e {
-            RigError::Invalid { what, problem } => {
-                RigError::Invalid { what: format!("{}: {what}", path.display()), problem }
-            }
-            other => other,
-        })?;
-        Ok(rig)
+        load_validated(path, Rig::validate)
     }
 
     /// Checks the model and every camera's angles; names must be unique.

@@ -4,7 +4,7 @@ use glam::{DAffine3, DMat3, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::{RigError, read_json};
+use crate::{RigError, load_validated};
 
 /// Height of the drone.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -96,14 +96,7 @@ impl DronePose {
 impl Trajectory {
     /// Reads and validates a trajectory file.
     pub fn load(path: &Path) -> Result<Trajectory, RigError> {
-        let t: Trajectory = read_json(path)?;
-        t.validate().map_err(|e| match e {
-            RigError::Invalid { what, problem } => {
-                RigError::Invalid { what: format!("{}: {what}", path.display()), problem }
-            }
-            other => other,
-        })?;
-        Ok(t)
+        load_validated(path, Trajectory::validate)
     }
 
     /// Total arc length, metres.

@@ -56,3 +56,28 @@ fn the_trajectory_example_in_the_readme_parses_and_samples() {
     assert_eq!(poses.len(), 200);
     assert!((t.length_m() - 600.0).abs() < 1e-9);
 }
+
+#[test]
+fn rig_and_trajectory_files_load_and_bad_ones_name_the_file() {
+    let dir = std::env::temp_dir().join(format!("ref-rig-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let good = dir.join("rig.json");
+    let text = serde_json::to_string_pretty(&Rig::reference()).unwrap_or_default();
+    std::fs::write(&good, &text).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(Rig::load(&good).unwrap_or_else(|e| panic!("{e}")), Rig::reference());
+    let cases = [
+        ("unknown.json", text.replacen("\"yaw_deg\"", "\"yaw\"", 1), "yaw"),
+        ("pitch.json", text.replacen("\"pitch_deg\": 0.0", "\"pitch_deg\": 120.0", 1), "pitch_deg"),
+        ("broken.json", text[..text.len() / 2].to_owned(), "EOF"),
+    ];
+    for (name, body, needle) in cases {
+        let p = dir.join(name);
+        std::fs::write(&p, body).unwrap_or_else(|e| panic!("{e}"));
+        let e = Rig::load(&p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains(name) && e.contains(needle), "{name}: {e}");
+    }
+    let missing = dir.join("missing.json");
+    let e = ref_rig::Trajectory::load(&missing).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("missing.json"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -70,9 +70,6 @@ pub struct RenderArgs {
     pub import: ImportArgs,
 }
 
-/// The paper's reference rig yaws, degrees.
-const RIG_YAWS_DEG: [f64; 8] = [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0, 180.0];
-
 #[derive(Debug, Serialize)]
 struct Report {
     scene: String,
@@ -145,7 +142,7 @@ pub fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
 fn rig_cameras(bounds: &ref_scene::Bounds, width: u32, height: u32, fov_x_deg: f64, altitude_m: f64) -> Vec<Camera> {
     let c = bounds.center().as_dvec3();
     let eye = DVec3::new(c.x, f64::from(bounds.max.y) + altitude_m, c.z);
-    RIG_YAWS_DEG
+    ref_rig::PAPER_YAWS_DEG
         .iter()
         .map(|yaw| {
             let mut camera = Camera::from_fov(width, height, fov_x_deg, Camera::nadir_pose(eye, yaw.to_radians()));
