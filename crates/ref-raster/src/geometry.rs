@@ -72,14 +72,21 @@ pub(crate) fn process_chunk(scene: &RasterScene, chunk: &Chunk, view: &ViewTrans
             continue;
         }
         let uv = |i: usize| chunk.uvs.as_ref().map_or([0.0, 0.0], |u| [u[i].x, u[i].y]);
+        // Flat normal of a lit triangle without vertex normals, once per triangle.
+        let face_normal = match (material.lit, &chunk.normals) {
+            (true, None) => {
+                let p = &chunk.positions;
+                (p[i1] - p[i0]).cross(p[i2] - p[i0]).normalize_or_zero()
+            }
+            _ => Vec3::ZERO,
+        };
         let color = |i: usize| -> Vec4 {
             let vc = chunk.colors.as_ref().map_or(Vec4::ONE, |c| c[i]);
             let mut col = material.base * vc;
             if material.lit {
-                let p = &chunk.positions;
                 let n = match &chunk.normals {
                     Some(n) => n[i].normalize_or_zero(),
-                    None => (p[i1] - p[i0]).cross(p[i2] - p[i0]).normalize_or_zero(),
+                    None => face_normal,
                 };
                 let n = if front { n } else { -n };
                 let l = view.ambient + (1.0 - view.ambient) * n.dot(view.sun).max(0.0);

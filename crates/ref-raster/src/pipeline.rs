@@ -127,8 +127,7 @@ fn render_valid(scene: &RasterScene, camera: &Camera, config: &RasterConfig) -> 
         stats,
     };
     for (i, (px, s)) in tiles.into_iter().enumerate() {
-        frame.stats.samples_covered += s.samples_covered;
-        frame.stats.shader_invocations += s.shader_invocations;
+        frame.stats.add(&s);
         let (x0, y0, w, h) = tiling.rect(i);
         let (x0, y0, w, h) = (x0 as usize, y0 as usize, w as usize, h as usize);
         for row in 0..h {

@@ -122,8 +122,6 @@ struct TriRaster<const L: usize> {
     /// within a pixel of it fits in 32 bits and coverage runs on twice as many lanes per
     /// vector instruction.
     small: bool,
-    /// Edge function offset of each quad pixel's centre from the quad's corner.
-    centre_edge: [[i64; 4]; 3],
     /// 1/W offset of each lane's sample from the quad's top-left corner.
     lane_iw: [f32; L],
 }
@@ -161,7 +159,6 @@ impl<const L: usize> TriRaster<L> {
             lane_edge: [[0; L]; 3],
             lane_edge32: [[0; L]; 3],
             small: false,
-            centre_edge: [[0; 4]; 3],
             lane_iw: [0.0; L],
         }
     }
@@ -192,13 +189,6 @@ impl<const L: usize> TriRaster<L> {
                 for l in 0..L {
                     self.lane_edge32[e][l] = self.lane_edge[e][l] as i32;
                 }
-            }
-        }
-        for e in 0..3 {
-            let [a, b, _] = t.edges[e];
-            for q in 0..4 {
-                let (qx, qy) = ((q & 1) as i64 * SUBPIXEL, (q >> 1) as i64 * SUBPIXEL);
-                self.centre_edge[e][q] = a * (qx + SUBPIXEL / 2) + b * (qy + SUBPIXEL / 2);
             }
         }
         let [_, iw_dx, iw_dy] = t.planes[0];
@@ -312,7 +302,7 @@ fn raster_tile_n<const NS: usize, const L: usize>(
                 let depths = r.lane_depths(t.plane(0, x as f32, y as f32));
                 let at = ((y - buf.y0) as usize * buf.stride + (x - buf.x0) as usize) * NS;
                 if let Some(shader) = &alpha {
-                    cov = alpha_test::<NS, L>(shader, t, &r, b, cov, x, y, &off_px, ssaa);
+                    cov = alpha_test::<NS>(shader, t, cov, x, y, &off_px, ssaa);
                 }
                 for half in 0..2 {
                     let lanes = (cov >> (half * 2 * NS)) & ((1u64 << (2 * NS)) - 1);
@@ -339,12 +329,9 @@ fn raster_tile_n<const NS: usize, const L: usize>(
 
 /// Drops the lanes of an alpha-tested triangle whose alpha fails the cutoff: per pixel
 /// (multisampling, at the shading point) or per sample (supersampling).
-#[allow(clippy::too_many_arguments)]
-fn alpha_test<const NS: usize, const L: usize>(
+fn alpha_test<const NS: usize>(
     shader: &TriShader<'_>,
     t: &Tri,
-    r: &TriRaster<L>,
-    base: [i64; 3],
     cov: u64,
     x: i32,
     y: i32,
@@ -368,9 +355,7 @@ fn alpha_test<const NS: usize, const L: usize>(
             }
             continue;
         }
-        let centre_in =
-            (base[0] + r.centre_edge[0][q]) | (base[1] + r.centre_edge[1][q]) | (base[2] + r.centre_edge[2][q]) >= 0;
-        let (sx, sy) = if centre_in {
+        let (sx, sy) = if t.covers_centre(x + (q as i32 & 1), y + (q as i32 >> 1)) {
             (px, py)
         } else {
             let s = pixel_cov.trailing_zeros() as usize;

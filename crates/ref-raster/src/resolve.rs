@@ -7,7 +7,7 @@
 use crate::color::Encoder;
 use crate::config::AntiAliasing;
 use crate::raster::{NO_TRI, RasterContext, TileBuffers};
-use crate::setup::{SUBPIXEL, Tri};
+use crate::setup::Tri;
 use crate::shade::TriShader;
 
 /// UV derivatives along screen x and y.
@@ -23,11 +23,12 @@ pub(crate) struct TilePixels {
     pub shader_invocations: u64,
 }
 
-/// Whether pixel `(px, py)`'s centre is inside `t` (same rule as coverage).
+/// Where multisampling shades triangle `t` in pixel `(px, py)`: the pixel centre when `t`
+/// covers it, else the triangle's first visible sample (at `offset` from the centre).
 #[inline]
-fn centre_inside(t: &Tri, px: i32, py: i32) -> bool {
-    let (fx, fy) = (i64::from(px) * SUBPIXEL + SUBPIXEL / 2, i64::from(py) * SUBPIXEL + SUBPIXEL / 2);
-    t.edges.iter().fold(0i64, |acc, e| acc | (e[0] * fx + e[1] * fy + e[2])) >= 0
+fn msaa_point(t: &Tri, px: i32, py: i32, offset: [f32; 2]) -> (f32, f32) {
+    let (cx, cy) = (px as f32 + 0.5, py as f32 + 0.5);
+    if t.covers_centre(px, py) { (cx, cy) } else { (cx + offset[0], cy + offset[1]) }
 }
 
 pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &TileBuffers) -> TilePixels {
@@ -95,123 +96,114 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
                     let shader = shader_for(t);
                     let (px, py) = (buf.x0 + x, buf.y0 + y);
                     if let Some(d) = derivatives(&shader, ti, (px, py)) {
-                        let point = |k: i32| {
-                            let (qx, qy) = (px + (k & 1), py + (k >> 1));
-                            let (cx, cy) = (qx as f32 + 0.5, qy as f32 + 0.5);
-                            if centre_inside(t, qx, qy) { (cx, cy) } else { (cx + off[0][0], cy + off[0][1]) }
-                        };
+                        let point = |k: i32| msaa_point(t, px + (k & 1), py + (k >> 1), off[0]);
                         quad_rgb = Some(shader.shade_quad(t, [point(0), point(1), point(2), point(3)], d));
                     }
                 }
             }
         }
-        {
-            if x >= buf.width || y >= buf.height {
-                continue;
-            }
-            let pixel = y as usize * buf.width as usize + x as usize;
-            let at = (y as usize * buf.stride + x as usize) * ns;
-            let ids = &buf.tri[at..at + ns];
-            if ids[0] == NO_TRI && ids.iter().all(|&i| i == NO_TRI) {
-                out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&sky_rgb);
-                continue;
-            }
-            let depth = &buf.inv_depth[at..at + ns];
-            let (px, py) = (buf.x0 + x, buf.y0 + y);
-            let (cx, cy) = (px as f32 + 0.5, py as f32 + 0.5);
-            let quad = (px & !1, py & !1);
-            let uniform = ids.iter().all(|&i| i == ids[0]);
+        if x >= buf.width || y >= buf.height {
+            continue;
+        }
+        let pixel = y as usize * buf.width as usize + x as usize;
+        let at = (y as usize * buf.stride + x as usize) * ns;
+        let ids = &buf.tri[at..at + ns];
+        if ids[0] == NO_TRI && ids.iter().all(|&i| i == NO_TRI) {
+            out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&sky_rgb);
+            continue;
+        }
+        let depth = &buf.inv_depth[at..at + ns];
+        let (px, py) = (buf.x0 + x, buf.y0 + y);
+        let (cx, cy) = (px as f32 + 0.5, py as f32 + 0.5);
+        let quad = (px & !1, py & !1);
+        let uniform = ids.iter().all(|&i| i == ids[0]);
 
-            // Colour.
-            let rgb = if uniform && ids[0] == NO_TRI {
-                ctx.sky
-            } else if let Some(colours) = quad_rgb {
-                out.shader_invocations += 1;
-                colours[q]
-            } else if uniform && !ssaa {
-                let t = &tris[ids[0] as usize];
-                let shader = shader_for(t);
-                let derivs = derivatives(&shader, ids[0], quad);
-                let (sx, sy) = if centre_inside(t, px, py) { (cx, cy) } else { (cx + off[0][0], cy + off[0][1]) };
-                out.shader_invocations += 1;
-                shader.shade(t, sx, sy, derivs)
-            } else {
-                let mut sum = [0f32; 3];
-                let mut done = 0u32;
-                for s in 0..ns {
-                    if done & (1 << s) != 0 {
-                        continue;
-                    }
-                    let ti = ids[s];
-                    let (c, weight) = if ti == NO_TRI {
-                        let count = (s..ns).filter(|&k| ids[k] == NO_TRI).count();
-                        for k in s..ns {
-                            if ids[k] == NO_TRI {
-                                done |= 1 << k;
-                            }
+        // Colour.
+        let rgb = if uniform && ids[0] == NO_TRI {
+            ctx.sky
+        } else if let Some(colours) = quad_rgb {
+            out.shader_invocations += 1;
+            colours[q]
+        } else if uniform && !ssaa {
+            let t = &tris[ids[0] as usize];
+            let shader = shader_for(t);
+            let derivs = derivatives(&shader, ids[0], quad);
+            let (sx, sy) = msaa_point(t, px, py, off[0]);
+            out.shader_invocations += 1;
+            shader.shade(t, sx, sy, derivs)
+        } else {
+            let mut sum = [0f32; 3];
+            let mut done = 0u32;
+            for s in 0..ns {
+                if done & (1 << s) != 0 {
+                    continue;
+                }
+                let ti = ids[s];
+                let (c, weight) = if ssaa && ti != NO_TRI {
+                    let t = &tris[ti as usize];
+                    let shader = shader_for(t);
+                    let derivs = derivatives(&shader, ti, quad);
+                    out.shader_invocations += 1;
+                    done |= 1 << s;
+                    (shader.shade(t, cx + off[s][0], cy + off[s][1], derivs), 1.0)
+                } else {
+                    // All samples showing the same triangle (or sky) take one colour.
+                    let mut count = 0;
+                    for k in s..ns {
+                        if ids[k] == ti {
+                            done |= 1 << k;
+                            count += 1;
                         }
-                        (ctx.sky, count as f32)
-                    } else if ssaa {
-                        let t = &tris[ti as usize];
-                        let shader = shader_for(t);
-                        let derivs = derivatives(&shader, ti, quad);
-                        out.shader_invocations += 1;
-                        done |= 1 << s;
-                        (shader.shade(t, cx + off[s][0], cy + off[s][1], derivs), 1.0)
+                    }
+                    let c = if ti == NO_TRI {
+                        ctx.sky
                     } else {
                         let t = &tris[ti as usize];
                         let shader = shader_for(t);
                         let derivs = derivatives(&shader, ti, quad);
-                        let (sx, sy) =
-                            if centre_inside(t, px, py) { (cx, cy) } else { (cx + off[s][0], cy + off[s][1]) };
-                        let mut count = 0;
-                        for k in s..ns {
-                            if ids[k] == ti {
-                                done |= 1 << k;
-                                count += 1;
-                            }
-                        }
                         out.shader_invocations += 1;
-                        (shader.shade(t, sx, sy, derivs), count as f32)
+                        let (sx, sy) = msaa_point(t, px, py, off[s]);
+                        shader.shade(t, sx, sy, derivs)
                     };
-                    sum[0] += c[0] * weight;
-                    sum[1] += c[1] * weight;
-                    sum[2] += c[2] * weight;
-                }
-                [sum[0] * inv, sum[1] * inv, sum[2] * inv]
-            };
-            out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&[
-                enc.encode(rgb[0]),
-                enc.encode(rgb[1]),
-                enc.encode(rgb[2]),
-            ]);
+                    (c, count as f32)
+                };
+                sum[0] += c[0] * weight;
+                sum[1] += c[1] * weight;
+                sum[2] += c[2] * weight;
+            }
+            [sum[0] * inv, sum[1] * inv, sum[2] * inv]
+        };
+        out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&[
+            enc.encode(rgb[0]),
+            enc.encode(rgb[1]),
+            enc.encode(rgb[2]),
+        ]);
 
-            // Representative sample: the mesh covering most samples; ties to the nearer, then
-            // the lower sample index.
-            let mut best = 0usize;
-            if uniform {
-                for s in 1..ns {
-                    if depth[s] > depth[best] {
-                        best = s;
-                    }
-                }
-            } else {
-                let mut best_count = 0usize;
-                for s in 0..ns {
-                    let m = mesh_of(ids[s]);
-                    let count = ids.iter().filter(|&&i| mesh_of(i) == m).count();
-                    if count > best_count || (count == best_count && depth[s] > depth[best]) {
-                        best = s;
-                        best_count = count;
-                    }
+        // Representative sample: the mesh covering most samples; ties to the nearer, then
+        // the lower sample index.
+        let mut best = 0usize;
+        if uniform {
+            for s in 1..ns {
+                if depth[s] > depth[best] {
+                    best = s;
                 }
             }
-            let mesh = mesh_of(ids[best]);
-            out.mesh_id[pixel] = mesh;
-            if mesh != 0 {
-                out.depth_m[pixel] = 1.0 / depth[best];
-                out.material_id[pixel] = ctx.scene.mesh_material(mesh - 1).map_or(0, |m| m + 1);
+        } else {
+            let mut best_count = 0usize;
+            for s in 0..ns {
+                let m = mesh_of(ids[s]);
+                let count = ids.iter().filter(|&&i| mesh_of(i) == m).count();
+                if count > best_count || (count == best_count && depth[s] > depth[best]) {
+                    best = s;
+                    best_count = count;
+                }
             }
+        }
+        let mesh = mesh_of(ids[best]);
+        out.mesh_id[pixel] = mesh;
+        if mesh != 0 {
+            out.depth_m[pixel] = 1.0 / depth[best];
+            out.material_id[pixel] = ctx.scene.mesh_material(mesh - 1).map_or(0, |m| m + 1);
         }
     }
     out

@@ -163,7 +163,8 @@ impl RasterScene {
             .map(|(i, mesh)| {
                 let mut order: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
                 let mut leaves = Vec::new();
-                split(mesh, &mut order[..], &mut leaves);
+                let centroids = centroids(mesh);
+                split(&centroids, &mut order[..], &mut leaves);
                 leaves.into_iter().map(|tris| make_chunk(i as u32, mesh, tris)).collect::<Vec<_>>()
             })
             .flatten()
@@ -199,14 +200,15 @@ impl RasterScene {
     }
 }
 
-fn centroid(mesh: &ref_scene::Mesh, t: u32) -> Vec3 {
-    let [a, b, c] = mesh.triangles[t as usize];
-    (mesh.positions[a as usize] + mesh.positions[b as usize] + mesh.positions[c as usize]) / 3.0
+/// Centroid of every triangle of a mesh, computed once for [`split`].
+fn centroids(mesh: &ref_scene::Mesh) -> Vec<Vec3> {
+    let p = &mesh.positions;
+    mesh.triangles.iter().map(|&[a, b, c]| (p[a as usize] + p[b as usize] + p[c as usize]) / 3.0).collect()
 }
 
 /// Splits triangle indices at the median centroid along the longest axis of their centroid
 /// bounds until each piece holds at most [`CHUNK_TRIANGLES`]; leaves keep source order.
-fn split<'a>(mesh: &ref_scene::Mesh, tris: &'a mut [u32], leaves: &mut Vec<&'a mut [u32]>) {
+fn split<'a>(centroids: &[Vec3], tris: &'a mut [u32], leaves: &mut Vec<&'a mut [u32]>) {
     if tris.len() <= CHUNK_TRIANGLES {
         tris.sort_unstable();
         leaves.push(tris);
@@ -214,7 +216,7 @@ fn split<'a>(mesh: &ref_scene::Mesh, tris: &'a mut [u32], leaves: &mut Vec<&'a m
     }
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     for &t in tris.iter() {
-        let c = centroid(mesh, t);
+        let c = centroids[t as usize];
         lo = lo.min(c);
         hi = hi.max(c);
     }
@@ -228,11 +230,11 @@ fn split<'a>(mesh: &ref_scene::Mesh, tris: &'a mut [u32], leaves: &mut Vec<&'a m
     };
     let mid = tris.len() / 2;
     tris.select_nth_unstable_by(mid, |&a, &b| {
-        centroid(mesh, a)[axis].total_cmp(&centroid(mesh, b)[axis]).then(a.cmp(&b))
+        centroids[a as usize][axis].total_cmp(&centroids[b as usize][axis]).then(a.cmp(&b))
     });
     let (left, right) = tris.split_at_mut(mid);
-    split(mesh, left, leaves);
-    split(mesh, right, leaves);
+    split(centroids, left, leaves);
+    split(centroids, right, leaves);
 }
 
 fn make_chunk(mesh_index: u32, mesh: &ref_scene::Mesh, tris: &mut [u32]) -> Chunk {

@@ -36,6 +36,13 @@ pub(crate) struct Tri {
 }
 
 impl Tri {
+    /// Whether the centre of pixel `(px, py)` is inside the triangle (the coverage rule).
+    #[inline]
+    pub fn covers_centre(&self, px: i32, py: i32) -> bool {
+        let (fx, fy) = (i64::from(px) * SUBPIXEL + SUBPIXEL / 2, i64::from(py) * SUBPIXEL + SUBPIXEL / 2);
+        self.edges.iter().fold(0i64, |acc, e| acc | (e[0] * fx + e[1] * fy + e[2])) >= 0
+    }
+
     /// Evaluates plane `k` at pixel position `(x, y)`.
     #[inline]
     pub fn plane(&self, k: usize, x: f32, y: f32) -> f32 {

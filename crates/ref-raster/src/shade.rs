@@ -10,6 +10,26 @@ use crate::scene::RasterScene;
 use crate::setup::Tri;
 use crate::texture::{MipTexture, SampleParams};
 
+/// The triangle's planes evaluated at a point: 1/W, W, the perspective-correct vertex
+/// colour, and u/W, v/W (kept divided, for the analytic derivatives).
+struct Interpolated {
+    iw: f32,
+    w: f32,
+    rgba: [f32; 4],
+    pu: f32,
+    pv: f32,
+}
+
+impl Interpolated {
+    #[inline]
+    fn at(tri: &Tri, x: f32, y: f32) -> Interpolated {
+        let iw = tri.plane(0, x, y);
+        let w = 1.0 / iw;
+        let rgba = [tri.plane(3, x, y) * w, tri.plane(4, x, y) * w, tri.plane(5, x, y) * w, tri.plane(6, x, y) * w];
+        Interpolated { iw, w, rgba, pu: tri.plane(1, x, y), pv: tri.plane(2, x, y) }
+    }
+}
+
 /// Shading state of one triangle, resolved once before its pixels.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct TriShader<'a> {
@@ -41,12 +61,8 @@ impl<'a> TriShader<'a> {
     /// derivatives at `(x, y)` are used.
     #[inline]
     pub fn rgba(&self, tri: &Tri, x: f32, y: f32, derivs: Option<(Vec2, Vec2)>) -> [f32; 4] {
-        let iw = tri.plane(0, x, y);
-        let w = 1.0 / iw;
-        let mut rgba = [tri.plane(3, x, y) * w, tri.plane(4, x, y) * w, tri.plane(5, x, y) * w, tri.plane(6, x, y) * w];
+        let Interpolated { iw, w, mut rgba, pu, pv } = Interpolated::at(tri, x, y);
         if let Some(texture) = self.texture {
-            let pu = tri.plane(1, x, y);
-            let pv = tri.plane(2, x, y);
             let uv = Vec2::new(pu * w, pv * w);
             let (ddx, ddy) = derivs.unwrap_or_else(|| {
                 // d(p / iw) = (dp * iw - p * diw) / iw^2
@@ -75,9 +91,9 @@ impl<'a> TriShader<'a> {
         let mut rgba = [[0f32; 4]; 4];
         let mut uvs = [Vec2::ZERO; 4];
         for (k, &(x, y)) in points.iter().enumerate() {
-            let w = 1.0 / tri.plane(0, x, y);
-            rgba[k] = [tri.plane(3, x, y) * w, tri.plane(4, x, y) * w, tri.plane(5, x, y) * w, tri.plane(6, x, y) * w];
-            uvs[k] = Vec2::new(tri.plane(1, x, y) * w, tri.plane(2, x, y) * w);
+            let i = Interpolated::at(tri, x, y);
+            rgba[k] = i.rgba;
+            uvs[k] = Vec2::new(i.pu * i.w, i.pv * i.w);
         }
         if let Some(texture) = self.texture {
             let t = texture.sample_quad(uvs, derivs.0, derivs.1, self.params);

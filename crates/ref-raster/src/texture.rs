@@ -43,21 +43,15 @@ impl Level {
         Level { width, height, texels, blocks_x: (width as usize).div_ceil(4) }
     }
 
-    /// Blocks per row of the blocked layout.
-    #[inline]
-    fn blocks_x(&self) -> usize {
-        self.blocks_x
-    }
-
     /// Index of texel `(x, y)` in the blocked layout.
     #[inline]
     fn at(&self, x: usize, y: usize) -> usize {
-        (((y >> 2) * self.blocks_x() + (x >> 2)) << 4) | ((y & 3) << 2) | (x & 3)
+        (((y >> 2) * self.blocks_x + (x >> 2)) << 4) | ((y & 3) << 2) | (x & 3)
     }
 
     /// The same level in the blocked layout (from row-major).
     fn blocked(&self) -> Level {
-        let bx = self.blocks_x();
+        let bx = self.blocks_x;
         let by = (self.height as usize).div_ceil(4);
         let mut out = Level::new(self.width, self.height, vec![[0; 4]; bx * by * 16]);
         let w = self.width as usize;
