@@ -199,7 +199,7 @@ fn parcel_ground(sb: &mut SceneBuilder, l: &Layout, rect: &Rect, use_: Use, tsee
     } else {
         UvXf::angle(mat.tile_m(), r.f(0.0, std::f32::consts::TAU), Vec2::new(r.f(0.0, 1.0), r.f(0.0, 1.0)))
     };
-    surface(sb, l, tseed, Category::Ground, mat, &rect.poly(), KERB, &uvx, tint.with_w(1.0));
+    surface(sb, l, tseed, Category::Ground, mat, &rect.poly(), KERB, &uvx, tint.with_w(1.0), false);
     mat
 }
 

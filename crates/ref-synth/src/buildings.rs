@@ -84,7 +84,7 @@ pub(crate) fn facade_style(r: &mut Rand, office: bool) -> (Mat, Vec4) {
             rgb(0.7, 0.75, 0.85),
             rgb(0.95, 0.95, 0.95),
         ];
-        let t = tints[r.index(tints.len())];
+        let t = r.pick(&tints);
         return (Mat::FacadeB, t * r.f(0.85, 1.0));
     }
     let tints = [
@@ -98,14 +98,18 @@ pub(crate) fn facade_style(r: &mut Rand, office: bool) -> (Mat, Vec4) {
         rgb(0.72, 0.8, 0.64),
         rgb(0.95, 0.92, 0.9),
     ];
-    let t = tints[r.index(tints.len())];
-    (Mat::FacadeA, (t * Vec4::new(r.f(0.9, 1.05), r.f(0.9, 1.05), r.f(0.9, 1.05), 1.0)).min(Vec4::ONE))
+    let t = r.pick(&tints);
+    (Mat::FacadeA, jitter(r, t, 0.9, 1.05))
+}
+
+/// A tint with each colour channel scaled by a random factor in `[lo, hi)`, at most 1.
+fn jitter(r: &mut Rand, c: Vec4, lo: f32, hi: f32) -> Vec4 {
+    (c * Vec4::new(r.f(lo, hi), r.f(lo, hi), r.f(lo, hi), 1.0)).min(Vec4::ONE)
 }
 
 /// Roof material and tint.
 pub(crate) fn roof_style(r: &mut Rand, pitched: bool) -> (Mat, Vec4) {
-    let j =
-        |r: &mut Rand, c: Vec4| (c * Vec4::new(r.f(0.88, 1.08), r.f(0.88, 1.08), r.f(0.88, 1.08), 1.0)).min(Vec4::ONE);
+    let j = |r: &mut Rand, c: Vec4| jitter(r, c, 0.88, 1.08);
     if pitched {
         if r.chance(0.75) {
             let tints = [
@@ -116,11 +120,11 @@ pub(crate) fn roof_style(r: &mut Rand, pitched: bool) -> (Mat, Vec4) {
                 rgb(0.38, 0.4, 0.46),
                 rgb(0.65, 0.45, 0.3),
             ];
-            let t = tints[r.index(tints.len())];
+            let t = r.pick(&tints);
             (Mat::RoofTiles, j(r, t))
         } else {
             let tints = [rgb(0.6, 0.62, 0.65), rgb(0.2, 0.32, 0.24), rgb(0.45, 0.18, 0.12), rgb(0.22, 0.23, 0.25)];
-            let t = tints[r.index(tints.len())];
+            let t = r.pick(&tints);
             (Mat::Metal, j(r, t))
         }
     } else {

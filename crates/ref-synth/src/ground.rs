@@ -90,7 +90,9 @@ fn random_uv(r: &mut Rand, mat: Mat) -> UvXf {
     UvXf::angle(mat.tile_m(), r.f(0.0, std::f32::consts::TAU), Vec2::new(r.f(0.0, 1.0), r.f(0.0, 1.0)))
 }
 
-/// Ground surface over `poly` at height `y`, with quay walls where it meets the river.
+/// Ground surface over `poly` at height `y`, with quay walls where it meets the river (except
+/// on a bridge, whose deck continues over the water).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn surface(
     sb: &mut SceneBuilder,
     l: &Layout,
@@ -101,10 +103,13 @@ pub(crate) fn surface(
     y: f32,
     uvx: &UvXf,
     tint: Vec4,
+    bridge: bool,
 ) {
-    for piece in pieces(l, poly, false) {
+    for piece in pieces(l, poly, bridge) {
         flat(sb, cat, mat, &piece, y, |p| uvx.apply(p), |p| (tint * ground_tint(seed, p)).with_w(1.0));
-        quay_faces(sb, l, &piece, y);
+        if !bridge {
+            quay_faces(sb, l, &piece, y);
+        }
     }
 }
 
@@ -162,20 +167,7 @@ pub(crate) fn streets(sb: &mut SceneBuilder, l: &Layout, seed: u64, car_density:
     for (k, (rect, bridge)) in l.junctions.iter().enumerate() {
         let mut r = Rand::new(seed, stream::STREET, 100_000 + k as u64);
         let uvx = random_uv(&mut r, Mat::Asphalt);
-        for piece in pieces(l, &rect.poly(), *bridge) {
-            flat(
-                sb,
-                Category::Road,
-                Mat::Asphalt,
-                &piece,
-                0.0,
-                |p| uvx.apply(p),
-                |p| Vec4::splat(ground_tint(tseed, p)).with_w(1.0),
-            );
-            if !*bridge {
-                quay_faces(sb, l, &piece, 0.0);
-            }
-        }
+        surface(sb, l, tseed, Category::Road, Mat::Asphalt, &rect.poly(), 0.0, &uvx, Vec4::ONE, *bridge);
         if r.chance(0.4) {
             let p = Vec2::new(r.f(rect.x0 + 1.0, rect.x1 - 1.0), r.f(rect.z0 + 1.0, rect.z1 - 1.0));
             manhole(sb, l, p, COVER, 0.33, r.f(0.0, std::f32::consts::TAU));
@@ -192,20 +184,8 @@ fn segment(sb: &mut SceneBuilder, l: &Layout, seg: &Segment, seed: u64, tseed: u
     let bridge = st.bridge;
     let uvx = random_uv(&mut r, Mat::Asphalt);
     let wear = r.f(0.85, 1.0);
-    for piece in pieces(l, &seg.carriageway().poly(), bridge) {
-        flat(
-            sb,
-            Category::Road,
-            Mat::Asphalt,
-            &piece,
-            0.0,
-            |p| uvx.apply(p),
-            |p| Vec4::splat(ground_tint(tseed, p) * wear).with_w(1.0),
-        );
-        if !bridge {
-            quay_faces(sb, l, &piece, 0.0);
-        }
-    }
+    let carriageway = seg.carriageway().poly();
+    surface(sb, l, tseed, Category::Road, Mat::Asphalt, &carriageway, 0.0, &uvx, Vec4::splat(wear), bridge);
     let (a0, a1) = (seg.a0, seg.a1);
     let len = a1 - a0;
     let (t0, t1) = (st.lo(), st.hi());

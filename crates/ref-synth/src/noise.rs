@@ -74,6 +74,11 @@ impl Rand {
     }
 
     /// Index chosen with probability proportional to `weights` (non-negative); 0 if all zero.
+    /// A uniformly chosen element of a non-empty slice.
+    pub(crate) fn pick<T: Copy>(&mut self, items: &[T]) -> T {
+        items[self.index(items.len())]
+    }
+
     pub(crate) fn weighted(&mut self, weights: &[f32]) -> usize {
         let total: f32 = weights.iter().map(|w| w.max(0.0)).sum();
         if total <= 0.0 {

@@ -105,7 +105,7 @@ fn asphalt(n: usize, m: f32, r: &mut Rand) -> Canvas {
         let big = fbm(u, v, 6, 3, 0.5, s);
         let mid = fbm(u, v, 40, 3, 0.6, s ^ 0x11);
         let cell = worley(u * 150.0, v * 150.0, 150, 1.0, s ^ 0x22);
-        let stone = if cell.f2 - cell.f1 < 0.1 { -0.035 } else { ((cell.id >> 8) as f32 / 16_777_216.0 - 0.5) * 0.13 };
+        let stone = if cell.f2 - cell.f1 < 0.1 { -0.035 } else { (unit(cell.id) - 0.5) * 0.13 };
         let g = 0.33 + 0.05 * big + 0.075 * mid + stone;
         *p = [g * 1.02, g, g * 0.96];
     });
@@ -179,13 +179,8 @@ fn pavement(n: usize, m: f32, r: &mut Rand) -> Canvas {
     let joint = (0.012 * m).max(0.7) / n as f32;
     let mut c = Canvas::new(n, [0.0; 3]);
     c.shade(|u, v, p| {
-        let row = (v * rows).floor();
-        let off = if row as i32 % 2 == 1 { 0.5 } else { 0.0 };
-        let col = (u * cols + off).floor();
-        let fx = u * cols + off - col;
-        let fy = v * rows - row;
-        let id = hash2(col.rem_euclid(cols) as i32, row as i32, s);
-        let hv = (id >> 8) as f32 / 16_777_216.0;
+        let (fx, fy, id) = running_bond(u, v, cols, rows, s);
+        let hv = unit(id);
         let mut base = 0.6 + (hv - 0.5) * 0.13;
         let mut tint = [1.0, 0.99, 0.96];
         if id.is_multiple_of(29) {
@@ -243,8 +238,8 @@ fn grass(n: usize, m: f32, r: &mut Rand) -> Canvas {
         let dry = smooth(0.2, 0.55, fbm(u, v, 6, 4, 0.55, s ^ 3));
         let clump = worley(u * 36.0, v * 36.0, 36, 1.0, s ^ 5);
         let tuft = worley(u * 110.0, v * 110.0, 110, 1.0, s ^ 6);
-        let ch = (clump.id >> 8) as f32 / 16_777_216.0;
-        let th = (tuft.id >> 8) as f32 / 16_777_216.0;
+        let ch = unit(clump.id);
+        let th = unit(tuft.id);
         let dome = 1.0 - (clump.f1 * 1.3).min(1.0) * 0.4;
         let blades = 0.12 * fbm2(u, v, 160, 40, 2, 0.6, s ^ 9);
         let green: Rgb = [0.34, 0.52, 0.19];
@@ -286,13 +281,8 @@ fn roof_tiles(n: usize, r: &mut Rand) -> Canvas {
     let (cols, rows) = (32.0_f32, 26.0_f32);
     let mut c = Canvas::new(n, [0.0; 3]);
     c.shade(|u, v, p| {
-        let row = (v * rows).floor();
-        let off = if row as i32 % 2 == 1 { 0.5 } else { 0.0 };
-        let col = (u * cols + off).floor();
-        let fx = u * cols + off - col;
-        let fy = v * rows - row;
-        let id = hash2(col.rem_euclid(cols) as i32, row as i32, s);
-        let hv = (id >> 8) as f32 / 16_777_216.0;
+        let (fx, fy, id) = running_bond(u, v, cols, rows, s);
+        let hv = unit(id);
         let mut base = 0.72 + (hv - 0.5) * 0.16;
         if id.is_multiple_of(23) {
             base *= 0.7;
@@ -329,8 +319,8 @@ fn gravel(n: usize, m: f32, r: &mut Rand) -> Canvas {
     c.shade(|u, v, p| {
         let a = worley(u * 110.0, v * 110.0, 110, 1.0, s);
         let b = worley(u * 230.0, v * 230.0, 230, 1.0, s ^ 1);
-        let ha = (a.id >> 8) as f32 / 16_777_216.0;
-        let hb = (b.id >> 8) as f32 / 16_777_216.0;
+        let ha = unit(a.id);
+        let hb = unit(b.id);
         let stone = 0.45 + 0.35 * ha;
         let small = 0.8 + 0.35 * hb;
         let gap = 0.55 + 0.45 * smooth(0.0, 0.15, a.f2 - a.f1);
@@ -366,11 +356,9 @@ fn membrane(n: usize, m: f32, r: &mut Rand) -> Canvas {
     let strip_seed = s32(r);
     let mut c = Canvas::new(n, [0.0; 3]);
     c.shade(|u, v, p| {
-        let k = (u * strips).floor();
-        let fx = u * strips - k;
-        let h = hash2(k as i32, 0, strip_seed);
-        let base = 0.55 + ((h >> 8) as f32 / 16_777_216.0 - 0.5) * 0.1;
-        let lap_v = (h & 0xFFFF) as f32 / 65_536.0;
+        let (fx, h) = strip(u, strips, strip_seed);
+        let base = 0.55 + (unit(h) - 0.5) * 0.1;
+        let lap_v = unit16(h);
         let dv = (v - lap_v).rem_euclid(1.0);
         let lap = if dv < 0.004 {
             1.12
@@ -432,11 +420,9 @@ fn metal(n: usize, m: f32, r: &mut Rand) -> Canvas {
     let ps = s32(r);
     let mut c = Canvas::new(n, [0.0; 3]);
     c.shade(|u, v, p| {
-        let k = (u * panels).floor();
-        let fx = u * panels - k;
-        let h = hash2(k as i32, 0, ps);
-        let base = 0.7 + ((h >> 8) as f32 / 16_777_216.0 - 0.5) * 0.18;
-        let joint_v = (h & 0xFFFF) as f32 / 65_536.0;
+        let (fx, h) = strip(u, panels, ps);
+        let base = 0.7 + (unit(h) - 0.5) * 0.18;
+        let joint_v = unit16(h);
         let dv = (v - joint_v).rem_euclid(0.5);
         let joint = if dv < 0.004 { 0.7 } else { 1.0 };
         let seam = if fx < 0.03 {
@@ -643,8 +629,8 @@ fn foliage(n: usize, r: &mut Rand) -> Canvas {
     c.shade(|u, v, p| {
         let clump = worley(u * 14.0, v * 14.0, 14, 1.0, s);
         let leaf = worley(u * 95.0, v * 95.0, 95, 1.0, s ^ 1);
-        let hl = (leaf.id >> 8) as f32 / 16_777_216.0;
-        let hc = (clump.id >> 8) as f32 / 16_777_216.0;
+        let hl = unit(leaf.id);
+        let hc = unit(clump.id);
         // Sun from the upper left: lit side of each clump and of each leaf.
         let lc = (0.55 - 0.6 * (clump.dx + clump.dy) * 0.7).clamp(0.0, 1.0);
         let ll = (0.6 - 0.8 * (leaf.dx + leaf.dy) * 0.7).clamp(0.0, 1.0);
@@ -666,7 +652,7 @@ fn cobble(n: usize, r: &mut Rand) -> Canvas {
     let mut c = Canvas::new(n, [0.0; 3]);
     c.shade(|u, v, p| {
         let cell = worley(u * 28.0, v * 28.0, 28, 0.65, s);
-        let h = (cell.id >> 8) as f32 / 16_777_216.0;
+        let h = unit(cell.id);
         let kind = cell.id & 0xFF;
         let stone: Rgb = if kind < 150 {
             [0.55, 0.54, 0.52]
@@ -1023,6 +1009,31 @@ fn atlas_cell(cell: Cell, cs: usize, r: &mut Rand) -> Canvas {
             c
         }
     }
+}
+
+/// The top 24 bits of a hash as a value in [0, 1).
+fn unit(h: u32) -> f32 {
+    (h >> 8) as f32 / 16_777_216.0
+}
+
+/// The low 16 bits of a hash as a value in [0, 1).
+fn unit16(h: u32) -> f32 {
+    (h & 0xFFFF) as f32 / 65_536.0
+}
+
+/// Cell of a running-bond grid of `cols x rows` over the unit square (every other row shifted
+/// by half a cell, wrapping in u): position within the cell and the cell's hash.
+fn running_bond(u: f32, v: f32, cols: f32, rows: f32, seed: u32) -> (f32, f32, u32) {
+    let row = (v * rows).floor();
+    let off = if row as i32 % 2 == 1 { 0.5 } else { 0.0 };
+    let col = (u * cols + off).floor();
+    (u * cols + off - col, v * rows - row, hash2(col.rem_euclid(cols) as i32, row as i32, seed))
+}
+
+/// Strip of `count` equal strips across u: position within the strip and the strip's hash.
+fn strip(u: f32, count: f32, seed: u32) -> (f32, u32) {
+    let k = (u * count).floor();
+    (u * count - k, hash2(k as i32, 0, seed))
 }
 
 #[cfg(test)]
