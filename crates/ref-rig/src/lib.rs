@@ -55,18 +55,25 @@ pub enum RigError {
     },
 }
 
-/// Reads a JSON file into `T` (unknown fields rejected by `T`'s serde attributes).
-pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RigError> {
+/// Reads a JSON file, or TOML when the name ends in `.toml`, into `T` (unknown fields
+/// rejected by `T`'s serde attributes).
+pub(crate) fn read_file<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RigError> {
     let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_owned(), source })?;
-    serde_json::from_str(&text).map_err(|e| RigError::Parse { path: path.to_owned(), problem: e.to_string() })
+    let is_toml = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    let parsed = if is_toml {
+        toml::from_str(&text).map_err(|e| e.to_string())
+    } else {
+        serde_json::from_str(&text).map_err(|e| e.to_string())
+    };
+    parsed.map_err(|problem| RigError::Parse { path: path.to_owned(), problem })
 }
 
-/// Reads a JSON file and validates it; validation errors are prefixed with the path.
+/// Reads a JSON or TOML file and validates it; validation errors are prefixed with the path.
 pub(crate) fn load_validated<T: serde::de::DeserializeOwned>(
     path: &std::path::Path,
     validate: impl Fn(&T) -> Result<(), RigError>,
 ) -> Result<T, RigError> {
-    let value: T = read_json(path)?;
+    let value: T = read_file(path)?;
     validate(&value).map_err(|e| match e {
         RigError::Invalid { what, problem } => {
             RigError::Invalid { what: format!("{}: {what}", path.display()), problem }

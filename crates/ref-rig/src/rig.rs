@@ -118,7 +118,7 @@ impl Rig {
         }
     }
 
-    /// Reads and validates a rig file (JSON).
+    /// Reads and validates a rig file (JSON, or TOML when the name ends in `.toml`).
     pub fn load(path: &Path) -> Result<Rig, RigError> {
         load_validated(path, Rig::validate)
     }

@@ -70,6 +70,11 @@ pub struct Trajectory {
     pub spacing: Spacing,
     /// Heading rule.
     pub heading: HeadingRule,
+    /// For a query trajectory: the name of its reference trajectory. The `image_index` of each
+    /// pose is then the index of the nearest pose (camera centre) of the reference, so a
+    /// query and its ideal reference share an index. Absent: poses are numbered 0, 1, 2, ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub index_from: Option<String>,
 }
 
 /// One drone pose along a trajectory.
@@ -146,6 +151,11 @@ impl Trajectory {
         if !h.is_finite() {
             return bad("heading", format!("{h} is not finite"));
         }
+        if let Some(r) = &self.index_from
+            && (r.is_empty() || r == &self.name)
+        {
+            return bad("index_from", format!("'{r}' must name another trajectory"));
+        }
         Ok(())
     }
 
@@ -207,6 +217,7 @@ mod tests {
             altitude: Altitude::AboveGround { altitude_m: 120.0 },
             spacing,
             heading: HeadingRule::AlongPath { offset_deg: 0.0 },
+            index_from: None,
         }
     }
 

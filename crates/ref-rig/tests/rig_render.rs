@@ -81,3 +81,20 @@ fn rig_and_trajectory_files_load_and_bad_ones_name_the_file() {
     assert!(e.contains("missing.json"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_rig_example_in_the_readme_parses_as_toml() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../trajectories/README.md");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let toml_text = text.split("```toml").nth(1).and_then(|s| s.split("```").next()).unwrap_or_default();
+    let dir = std::env::temp_dir().join(format!("ref-rig-readme-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let file = dir.join("rig.toml");
+    std::fs::write(&file, toml_text).unwrap_or_else(|e| panic!("{e}"));
+    let rig = Rig::load(&file).unwrap_or_else(|e| panic!("README rig example: {e}\n{toml_text}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(rig.cameras.len(), 2);
+    assert_eq!(rig.camera_name(0), "cam0_yaw0");
+    assert_eq!(rig.camera_name(1), "diag");
+    assert!((rig.model.focal_px() - 400.0).abs() < 1e-3);
+}
