@@ -272,3 +272,126 @@ fn bench_render_rejects_bad_arguments_with_exit_2() {
         assert!(stderr(&o).contains(needle), "{argv:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn traj_plan_for_the_default_scene_reproduces_the_committed_files() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().display().to_string();
+    let text = ok(&["traj", "plan", "--out-dir", &out]);
+    assert!(text.contains("brown: 200 poses") && text.contains("yellow: 20 queries"), "{text}");
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../trajectories");
+    for name in ["brown.json", "yellow.json"] {
+        let planned = std::fs::read_to_string(dir.path().join(name)).unwrap_or_default();
+        let committed = std::fs::read_to_string(repo.join(name)).unwrap_or_default();
+        assert!(
+            planned == committed,
+            "trajectories/{name} is not what `ref-dataset traj plan` writes; run it to update the file"
+        );
+    }
+}
+
+#[test]
+fn render_writes_an_indexed_set_resumes_and_refuses_another_config() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("ds").display().to_string();
+    let small = ["--size", "64x48", "--samples", "1", "--out", out.as_str()];
+    let args = |extra: &[&'static str]| -> Vec<String> {
+        ["render"].iter().chain(extra).chain(small.iter()).map(|s| s.to_string()).collect()
+    };
+    let run_args = |a: Vec<String>| run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = run_args(args(&["--traj", "brown", "--cams", "8", "--limit", "2"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("16 images rendered"), "{}", stdout(&o));
+    let root = dir.path().join("ds");
+    for rel in [
+        "manifest.json",
+        "brown/poses.csv",
+        "brown/intrinsics.json",
+        "brown/trajectory.json",
+        "brown/rig.json",
+        "brown/cam0_yaw0/00000.png",
+        "brown/cam7_yaw180/00001.png",
+        "brown/depth/cam6_yaw90/00001.depth.png",
+    ] {
+        assert!(root.join(rel).is_file(), "{rel} missing");
+    }
+    let intrinsics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(root.join("brown/intrinsics.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"));
+    let fx = intrinsics["cameras"]["cam3_yaw45"]["fx_px"].as_f64().unwrap_or(0.0);
+    assert!((fx - 40.0).abs() < 1e-3, "fx {fx} for 64 px at the rig's 77.32 degree FOV");
+    let o = run_args(args(&["--traj", "brown", "--limit", "2"]));
+    assert!(stdout(&o).contains("0 images rendered, 16 verified"), "{}", stdout(&o));
+    // Another image size into the same folder: refused with exit 2, nothing touched.
+    let before = std::fs::read(root.join("manifest.json")).unwrap_or_default();
+    let o = run(&["render", "--traj", "brown", "--limit", "2", "--size", "32x24", "--samples", "1", "--out", &out]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(root.join("manifest.json")).unwrap_or_default(), before);
+}
+
+#[test]
+fn render_rejects_bad_input_with_exit_2() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("ds").display().to_string();
+    let rig = dir.path().join("rig.json");
+    std::fs::write(&rig, r#"{"cameras": [{"yaw": "45deg"}]}"#).unwrap_or_else(|e| panic!("{e}"));
+    let rig = rig.display().to_string();
+    let outside = dir.path().join("far.json");
+    std::fs::write(
+        &outside,
+        r#"{"name": "far", "waypoints_m": [[0, 0], [5000, 0]], "altitude": {"above_ground": {"altitude_m": 120}},
+            "spacing": {"count": {"count": 10}}, "heading": {"along_path": {}}}"#,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let outside = outside.display().to_string();
+    let blocker = dir.path().join("file");
+    std::fs::write(&blocker, b"x").unwrap_or_else(|e| panic!("{e}"));
+    let blocked = blocker.join("ds").display().to_string();
+    let cases: [(&[&str], &str); 6] = [
+        (&["render", "--traj", "green", "--out", &out], "unknown trajectory"),
+        (&["render", "--traj", "brown", "--cams", "9", "--out", &out], "--cams 9"),
+        (&["render", "--traj", "brown", "--shard", "3/2", "--out", &out], "--shard '3/2'"),
+        (&["render", "--traj", "brown", "--rig", &rig, "--out", &out], "unknown field `yaw`"),
+        (&["render", "--traj", &outside, "--out", &out], "outside the scene bounds"),
+        (&["render", "--traj", "brown", "--limit", "1", "--size", "32x24", "--out", &blocked], "file/ds"),
+    ];
+    for (args, want) in cases {
+        let o = run(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(want), "{args:?}: expected '{want}' in: {}", stderr(&o));
+    }
+    assert!(!dir.path().join("ds").exists(), "nothing written for bad input");
+}
+
+#[test]
+fn traj_show_draws_the_map() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("map.png");
+    ok(&["traj", "show", "--size", "300", "--out", &out.display().to_string()]);
+    let bytes = std::fs::read(&out).unwrap_or_default();
+    assert!(bytes.starts_with(b"\x89PNG"), "not a PNG");
+}
+
+#[test]
+fn traj_plan_and_render_work_on_a_real_photogrammetry_tile() {
+    let Some(tile) = common::asset("helsinki/glb/Tile_+1993_+2682.glb") else { return };
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let tile = tile.display().to_string();
+    let plans = dir.path().join("plans").display().to_string();
+    let text = ok(&["traj", "plan", "--scene", &tile, "--out-dir", &plans]);
+    assert!(text.contains("brown: 200 poses"), "{text}");
+    let brown = format!("{plans}/brown.json");
+    let yellow = format!("{plans}/yellow.json");
+    let out = dir.path().join("ds").display().to_string();
+    let common_args = ["--scene", tile.as_str(), "--size", "64x48", "--samples", "1", "--out", out.as_str()];
+    let mut a = vec!["render", "--traj", brown.as_str(), "--limit", "3"];
+    a.extend(common_args);
+    let text = ok(&a);
+    assert!(text.contains("24 images rendered"), "{text}");
+    // The query file finds its reference (brown.json) next to it.
+    let mut a = vec!["render", "--traj", yellow.as_str(), "--limit", "1"];
+    a.extend(common_args);
+    let text = ok(&a);
+    assert!(text.contains("1 images rendered"), "{text}");
+}

@@ -6,6 +6,8 @@
 mod commands;
 mod default_scene;
 mod output;
+mod prepared;
+mod trajectories;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -23,6 +25,11 @@ enum Command {
     /// Inspect, import and generate scenes.
     #[command(subcommand)]
     Scene(commands::scene::SceneCommand),
+    /// Plan and draw drone trajectories.
+    #[command(subcommand)]
+    Traj(commands::traj::TrajCommand),
+    /// Render a trajectory with a camera rig into an indexed image set.
+    Render(commands::render::RenderArgs),
     /// Benchmarks (rasteriser throughput).
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
@@ -32,6 +39,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Scene(c) => commands::scene::run(c),
+        Command::Traj(c) => commands::traj::run(c),
+        Command::Render(a) => commands::render::run(&a),
         Command::Bench(c) => commands::bench::run(c),
     };
     match result {

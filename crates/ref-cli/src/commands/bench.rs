@@ -138,19 +138,25 @@ pub fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
     }
 }
 
-/// The rig's cameras above the centre of `bounds`.
+/// The paper's reference rig above the centre of `bounds`, flying towards world -Z (so the
+/// yaw-0 image has world +X to the right and -Z up).
 fn rig_cameras(bounds: &ref_scene::Bounds, width: u32, height: u32, fov_x_deg: f64, altitude_m: f64) -> Vec<Camera> {
     let c = bounds.center().as_dvec3();
-    let eye = DVec3::new(c.x, f64::from(bounds.max.y) + altitude_m, c.z);
-    ref_rig::PAPER_YAWS_DEG
-        .iter()
-        .map(|yaw| {
-            let mut camera = Camera::from_fov(width, height, fov_x_deg, Camera::nadir_pose(eye, yaw.to_radians()));
-            camera.near_m = 1.0;
-            camera.far_m = altitude_m + f64::from(bounds.size().y) + 10_000.0;
-            camera
-        })
-        .collect()
+    let pose = ref_rig::DronePose {
+        index: 0,
+        distance_m: 0.0,
+        position: DVec3::new(c.x, f64::from(bounds.max.y) + altitude_m, c.z),
+        heading_rad: std::f64::consts::FRAC_PI_2,
+    };
+    let mut rig = ref_rig::Rig::reference();
+    rig.model = ref_rig::CameraModel {
+        width,
+        height,
+        fov_x_deg,
+        near_m: 1.0,
+        far_m: altitude_m + f64::from(bounds.size().y) + 10_000.0,
+    };
+    rig.cameras(pose.world_from_body())
 }
 
 fn render(args: &RenderArgs) -> anyhow::Result<()> {

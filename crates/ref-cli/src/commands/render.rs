@@ -1,0 +1,213 @@
+//! `ref-dataset render`: renders a trajectory with a rig into a dataset folder.
+//!
+//! `--traj brown --cams 8` flies the reference trajectory with the paper's 8-yaw rig;
+//! `--traj yellow --cams 1` the queries with one nadir camera. When both trajectories of a
+//! query/reference pair are complete, the query's ground truth is (re)computed.
+
+use anyhow::{Context as _, bail};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use ref_capture::dataset::{Progress, RenderJob, Shard, load_manifests, render_trajectory};
+use ref_capture::depth::DepthFormat;
+use ref_capture::truth::{OverlapConfig, write_ground_truth};
+use ref_raster::RasterConfig;
+use ref_rig::Rig;
+use std::path::PathBuf;
+
+use super::bench::{AaArg, parse_size};
+use super::scene::ImportArgs;
+use crate::default_scene::DEFAULT_SCENE;
+use crate::prepared::prepare;
+use crate::trajectories::{resolve, resolve_reference};
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum DepthArg {
+    /// 16-bit PNG in fixed units (recorded in intrinsics.json).
+    Png16,
+    /// NumPy float32 metres.
+    Npy,
+    /// No depth (no overlap ground truth).
+    None,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Scene file (.gltf, .glb, .obj), or `city` / `city:SEED`.
+    #[arg(long, default_value = DEFAULT_SCENE)]
+    pub scene: String,
+    /// Trajectory: `brown`, `yellow` or the path of a trajectory file.
+    #[arg(long)]
+    pub traj: String,
+    /// Cameras: 1 = the nadir query camera, 2..8 = the first N of the paper's reference rig
+    /// (yaws 0, 15, 30, 45, 60, 75, 90, 180); with --rig, the first N of its cameras.
+    /// Default: 8 for a reference trajectory, 1 for a query trajectory.
+    #[arg(long)]
+    pub cams: Option<usize>,
+    /// Rig file (JSON or TOML): camera model and yaw/pitch/roll per camera.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Dataset folder.
+    #[arg(long, default_value = "datasets/default")]
+    pub out: PathBuf,
+    /// Image size WIDTHxHEIGHT (keeps the rig's horizontal field of view).
+    #[arg(long)]
+    pub size: Option<String>,
+    /// Render only the first N poses.
+    #[arg(long)]
+    pub limit: Option<u32>,
+    /// Render only shard I of N (poses with index % N == I), e.g. 0/4.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Depth storage.
+    #[arg(long, value_enum, default_value = "png16")]
+    pub depth: DepthArg,
+    /// Samples per pixel (1, 2, 4, 8, 16).
+    #[arg(long, default_value_t = RasterConfig::default().samples)]
+    pub samples: u32,
+    /// Anti-aliasing mode.
+    #[arg(long, value_enum, default_value = "msaa")]
+    pub aa: AaArg,
+    /// Replace a dataset in --out made with another configuration.
+    #[arg(long)]
+    pub force: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub import: ImportArgs,
+}
+
+struct Bar(ProgressBar);
+
+impl Progress for Bar {
+    fn start(&self, total: u64, skipped: u64, message: &str) {
+        self.0.set_length(total);
+        self.0.set_position(skipped);
+        self.0.reset_eta();
+        self.0.set_message(message.to_owned());
+    }
+    fn advance(&self, n: u64) {
+        self.0.inc(n);
+    }
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
+fn rig_for(args: &RenderArgs, is_query: bool) -> anyhow::Result<Rig> {
+    let mut rig = match &args.rig {
+        Some(path) => Rig::load(path)?,
+        None if args.cams.unwrap_or(if is_query { 1 } else { 8 }) == 1 => Rig::query(),
+        None => Rig::reference(),
+    };
+    let cams = args.cams.unwrap_or(if args.rig.is_some() || !is_query { rig.cameras.len() } else { 1 });
+    if cams == 0 || cams > rig.cameras.len() {
+        bail!(
+            "--cams {cams}: the {} has {} cameras",
+            args.rig.as_ref().map_or("paper's reference rig".to_owned(), |p| format!("rig {}", p.display())),
+            rig.cameras.len()
+        );
+    }
+    rig.cameras.truncate(cams);
+    if let Some(size) = &args.size {
+        let (w, h) = parse_size(size)?;
+        rig.model.width = w;
+        rig.model.height = h;
+    }
+    rig.validate()?;
+    Ok(rig)
+}
+
+pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
+    let shard = match &args.shard {
+        Some(s) => Some(Shard::parse(s).with_context(|| format!("--shard '{s}': expected I/N with 0 <= I < N"))?),
+        None => None,
+    };
+    if args.limit == Some(0) {
+        bail!("--limit must be at least 1");
+    }
+    let raster = RasterConfig {
+        samples: args.samples,
+        antialiasing: match args.aa {
+            AaArg::Msaa => ref_raster::AntiAliasing::Msaa,
+            AaArg::Ssaa => ref_raster::AntiAliasing::Ssaa,
+        },
+        ..RasterConfig::default()
+    };
+    raster.validate().context("render")?;
+    let scene = prepare(&args.scene, &args.import.options())?;
+    let (trajectory, source) = resolve(&args.traj, &scene)?;
+    let reference = resolve_reference(&trajectory, &source, &scene)?;
+    let rig = rig_for(args, trajectory.index_from.is_some())?;
+    let job = RenderJob {
+        out_dir: args.out.clone(),
+        scene: &scene.raster,
+        scene_record: scene.record.clone(),
+        surface: &scene.surface,
+        trajectory,
+        reference,
+        rig,
+        raster,
+        depth: match args.depth {
+            DepthArg::Png16 => DepthFormat::Png16,
+            DepthArg::Npy => DepthFormat::Npy,
+            DepthArg::None => DepthFormat::None,
+        },
+        limit: args.limit,
+        shard,
+        force: args.force,
+        batch_poses: 2,
+    };
+    let bar = ProgressBar::new(0).with_style(
+        ProgressStyle::with_template(
+            "{msg:>8} [{bar:30}] {pos}/{len} images  {per_sec}  elapsed {elapsed_precise}  ETA {eta_precise}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let report =
+        render_trajectory(&job, &Bar(bar)).with_context(|| format!("rendering into {}", args.out.display()))?;
+
+    // Ground truth for every query whose reference is complete (not in sharded runs: the
+    // unsharded merge run does it).
+    let mut truths = Vec::new();
+    if shard.is_none()
+        && let Some(manifest) = load_manifests(&args.out)?
+    {
+        for (name, rec) in &manifest.trajectories {
+            let Some(reference) = &rec.trajectory.index_from else { continue };
+            let involved = name == &report.trajectory || reference == &report.trajectory;
+            let complete = rec.complete && manifest.trajectories.get(reference).is_some_and(|r| r.complete);
+            if involved && complete {
+                truths.push(
+                    write_ground_truth(&args.out, name, &scene.surface, &OverlapConfig::default())
+                        .with_context(|| format!("ground truth of '{name}'"))?,
+                );
+            }
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let per_s = if report.render_s > 0.0 { report.images_rendered as f64 / report.render_s } else { 0.0 };
+        println!(
+            "{}: {} images rendered, {} verified and kept, of {} wanted ({} poses); {:.1} s, {:.2} images/s{}",
+            report.trajectory,
+            report.images_rendered,
+            report.images_verified,
+            report.images_wanted,
+            report.poses,
+            report.render_s,
+            per_s,
+            if report.complete { "; complete" } else { "; incomplete (run again to continue)" }
+        );
+        println!("manifest {}", report.manifest.display());
+        for t in &truths {
+            println!("ground truth {}", t.display());
+        }
+    }
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(())
+}
