@@ -395,3 +395,43 @@ fn traj_plan_and_render_work_on_a_real_photogrammetry_tile() {
     let text = ok(&a);
     assert!(text.contains("1 images rendered"), "{text}");
 }
+
+#[test]
+fn publish_verify_and_export_through_the_binary() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = dir.path().join("tiny");
+    let out = ds.display().to_string();
+    // A complete dataset: every brown pose at a small size, then the queries (ground truth).
+    let small = ["--size", "32x24", "--samples", "1", "--out", out.as_str()];
+    let mut a = vec!["render", "--traj", "brown"];
+    a.extend(small);
+    ok(&a);
+    let mut a = vec!["render", "--traj", "yellow"];
+    a.extend(small);
+    assert!(ok(&a).contains("ground truth"));
+    let tar = dir.path().join("tiny.tar.zst").display().to_string();
+    let mcap = dir.path().join("tiny.mcap").display().to_string();
+    let text = ok(&["publish", "--dataset", &out, "--out", &tar, "--out", &mcap]);
+    assert!(text.contains("tiny.tar.zst") && text.contains("tiny.mcap"), "{text}");
+    assert!(ok(&["verify", &tar]).contains("OK"));
+    assert!(ok(&["verify", &mcap]).contains("OK"));
+    assert!(ok(&["verify", &out]).contains("OK"));
+    let colmap = dir.path().join("colmap").display().to_string();
+    ok(&["export", "colmap", "--dataset", &out, "--out", &colmap]);
+    let pairs = dir.path().join("pairs").display().to_string();
+    ok(&["export", "pairs", "--dataset", &out, "--positives-only", "--out", &pairs]);
+    assert!(dir.path().join("pairs/pairs-yellow-cam7_yaw180.txt").is_file());
+
+    // Damage: a truncated archive and an edited dataset both exit 2 and name the problem.
+    let bytes = std::fs::read(&tar).unwrap_or_default();
+    std::fs::write(&tar, &bytes[..bytes.len() / 2]).unwrap_or_else(|e| panic!("{e}"));
+    let o = run(&["verify", &tar]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("truncated") || stderr(&o).contains("missing"), "{}", stderr(&o));
+    std::fs::write(ds.join("brown/cam5_yaw75/00010.png"), b"edited").unwrap_or_else(|e| panic!("{e}"));
+    let o = run(&["publish", "--dataset", &out, "--out", &tar]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("brown/cam5_yaw75/00010.png"), "{}", stderr(&o));
+    let o = run(&["verify", &out]);
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -30,6 +30,13 @@ enum Command {
     Traj(commands::traj::TrajCommand),
     /// Render a trajectory with a camera rig into an indexed image set.
     Render(commands::render::RenderArgs),
+    /// Write the benchmark archive (.tar.zst) and/or an MCAP file for Foxglove.
+    Publish(commands::publish::PublishArgs),
+    /// Check an archive, an MCAP file or a dataset folder against its checksums.
+    Verify(commands::publish::VerifyArgs),
+    /// Export poses and pairs for other tools (COLMAP, hloc).
+    #[command(subcommand)]
+    Export(commands::publish::ExportCommand),
     /// Benchmarks (rasteriser throughput).
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
@@ -41,6 +48,9 @@ fn main() -> ExitCode {
         Command::Scene(c) => commands::scene::run(c),
         Command::Traj(c) => commands::traj::run(c),
         Command::Render(a) => commands::render::run(&a),
+        Command::Publish(a) => commands::publish::publish(&a),
+        Command::Verify(a) => commands::publish::verify(&a),
+        Command::Export(c) => commands::publish::export(&c),
         Command::Bench(c) => commands::bench::run(c),
     };
     match result {

@@ -1,0 +1,164 @@
+//! `ref-dataset publish`, `ref-dataset verify` and `ref-dataset export`.
+
+use anyhow::{Context as _, bail};
+use clap::{Args, Subcommand};
+use ref_publish::archive::{verify_archive, write_archive};
+use ref_publish::card::{SourceInfo, dataset_card};
+use ref_publish::dataset::Dataset;
+use ref_publish::export::{export_colmap, export_pairs};
+use ref_publish::mcap::{McapOptions, verify_mcap, write_mcap};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Args)]
+pub struct PublishArgs {
+    /// The dataset folder (written by `ref-dataset render`).
+    #[arg(long, default_value = "datasets/default")]
+    pub dataset: PathBuf,
+    /// Outputs: `NAME.tar.zst` (archive) and/or `NAME.mcap` (Foxglove). Default: both, next
+    /// to the dataset folder, named after it.
+    #[arg(long)]
+    pub out: Vec<PathBuf>,
+    /// Licence of the source mesh, for the dataset card.
+    #[arg(long)]
+    pub licence: Option<String>,
+    /// Attribution of the source mesh, for the dataset card.
+    #[arg(long)]
+    pub attribution: Option<String>,
+    /// zstd level of the archive and the MCAP chunks.
+    #[arg(long, default_value_t = 3)]
+    pub zstd_level: i32,
+    /// Leave depth images out of the MCAP.
+    #[arg(long)]
+    pub no_depth_in_mcap: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct VerifyArgs {
+    /// A `.tar.zst` archive, an `.mcap` file or a dataset folder.
+    pub path: PathBuf,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ExportCommand {
+    /// A COLMAP text model (cameras.txt, images.txt, empty points3D.txt) of the poses.
+    Colmap(ColmapArgs),
+    /// hloc-style pair lists (query, reference) for the evaluation protocol.
+    Pairs(PairsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ColmapArgs {
+    /// The dataset folder.
+    #[arg(long, default_value = "datasets/default")]
+    pub dataset: PathBuf,
+    /// Trajectories to include (default all).
+    #[arg(long = "traj")]
+    pub trajs: Vec<String>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct PairsArgs {
+    /// The dataset folder.
+    #[arg(long, default_value = "datasets/default")]
+    pub dataset: PathBuf,
+    /// Only each query's ground-truth positives (+-2 indices), not every reference.
+    #[arg(long)]
+    pub positives_only: bool,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn open_verified(dir: &Path) -> anyhow::Result<Dataset> {
+    let ds = Dataset::open(dir).with_context(|| format!("opening the dataset {}", dir.display()))?;
+    ds.verify().context("the dataset cannot be published as it is")?;
+    Ok(ds)
+}
+
+fn results_sections(dir: &Path) -> Vec<(String, String)> {
+    // Result tables written by `ref-dataset eval` (results/<method>/recall.md), when present.
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir.join("results")) else { return out };
+    let mut dirs: Vec<PathBuf> = entries.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
+    dirs.sort();
+    for d in dirs {
+        if let Ok(table) = std::fs::read_to_string(d.join("recall.md")) {
+            let method = d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            out.push((format!("Results: {method}"), table));
+        }
+    }
+    out
+}
+
+pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
+    let ds = open_verified(&args.dataset)?;
+    let source = SourceInfo { licence: args.licence.clone(), attribution: args.attribution.clone() };
+    let card = dataset_card(&ds, &source, &results_sections(&args.dataset));
+    let outs = if args.out.is_empty() {
+        let parent = args.dataset.parent().unwrap_or(Path::new("."));
+        vec![parent.join(format!("{}.tar.zst", ds.name)), parent.join(format!("{}.mcap", ds.name))]
+    } else {
+        args.out.clone()
+    };
+    for out in &outs {
+        let name = out.display().to_string();
+        if name.ends_with(".tar.zst") {
+            let r = write_archive(&ds, &card, out, args.zstd_level).with_context(|| format!("writing {name}"))?;
+            println!(
+                "wrote {name}: {} files, {:.1} MB of content, {:.1} MB compressed",
+                r.files,
+                r.content_bytes as f64 / 1e6,
+                r.bytes as f64 / 1e6
+            );
+        } else if name.ends_with(".mcap") {
+            let options = McapOptions {
+                zstd_level: args.zstd_level,
+                include_depth: !args.no_depth_in_mcap,
+                ..McapOptions::default()
+            };
+            let r = write_mcap(&ds, &card, out, &options).with_context(|| format!("writing {name}"))?;
+            println!(
+                "wrote {name}: {} messages on {} channels, {} attachments, {:.1} MB",
+                r.messages,
+                r.channels,
+                r.attachments,
+                r.bytes as f64 / 1e6
+            );
+        } else {
+            bail!("--out {name}: give a name ending in .tar.zst (archive) or .mcap (Foxglove)");
+        }
+    }
+    Ok(())
+}
+
+pub fn verify(args: &VerifyArgs) -> anyhow::Result<()> {
+    let name = args.path.display().to_string();
+    if name.ends_with(".tar.zst") {
+        let s = verify_archive(&args.path)?;
+        println!("{name}: OK, {} files ({:.1} MB) match SHA256SUMS and manifest.json", s.files, s.bytes as f64 / 1e6);
+    } else if name.ends_with(".mcap") {
+        let s = verify_mcap(&args.path)?;
+        println!("{name}: OK, {} messages on {} channels, {} attachments", s.messages, s.channels, s.attachments);
+    } else if args.path.is_dir() {
+        let ds = Dataset::open(&args.path)?;
+        ds.verify()?;
+        println!("{name}: OK, {} files match manifest.json", ds.manifest.files.len());
+    } else {
+        bail!("{name}: give a .tar.zst archive, an .mcap file or a dataset folder");
+    }
+    Ok(())
+}
+
+pub fn export(command: &ExportCommand) -> anyhow::Result<()> {
+    let files = match command {
+        ExportCommand::Colmap(a) => export_colmap(&open_verified(&a.dataset)?, &a.trajs, &a.out)?,
+        ExportCommand::Pairs(a) => export_pairs(&open_verified(&a.dataset)?, a.positives_only, &a.out)?,
+    };
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}

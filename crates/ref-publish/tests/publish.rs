@@ -1,0 +1,168 @@
+//! Publishing a tiny rendered dataset: archive, exports, verification, damage.
+
+mod common;
+
+use ref_publish::archive::{verify_archive, write_archive};
+use ref_publish::card::{SourceInfo, dataset_card};
+use ref_publish::dataset::Dataset;
+use std::path::Path;
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn dataset(dir: &Path) -> Dataset {
+    common::tiny_dataset(dir);
+    let ds = Dataset::open(dir).unwrap_or_else(|e| panic!("{e}"));
+    ds.verify().unwrap_or_else(|e| panic!("{e}"));
+    ds
+}
+
+fn err<T>(r: Result<T, ref_publish::PublishError>) -> String {
+    r.err().map(|e| e.to_string()).unwrap_or_else(|| panic!("expected an error"))
+}
+
+#[test]
+fn the_dataset_opens_with_its_views_and_a_card() {
+    let dir = tmp();
+    let ds = dataset(dir.path());
+    let brown = ds.trajectory("brown").unwrap_or_else(|| panic!("no brown"));
+    assert_eq!(brown.views.len(), 240);
+    assert_eq!(brown.views[9].camera, "cam1_yaw15");
+    assert_eq!(ds.query_pairs().len(), 1);
+    let card = dataset_card(&ds, &SourceInfo::default(), &[("Results: test".into(), "| a |\n| - |\n".into())]);
+    for want in [
+        "## Source scene",
+        "NOT STATED (pass --licence",
+        "| brown | reference | 30 |",
+        "0, 15, 30, 45, 60, 75, 90, 180",
+        "4 queries of `yellow`",
+        "within +-2",
+        "## Results: test",
+    ] {
+        assert!(card.contains(want), "card lacks '{want}':\n{card}");
+    }
+}
+
+#[test]
+fn archive_is_deterministic_verifies_and_names_damage() {
+    let dir = tmp();
+    let ds = dataset(&dir.path().join("tiny"));
+    let card = dataset_card(&ds, &SourceInfo::default(), &[]);
+    let (a, b) = (dir.path().join("a.tar.zst"), dir.path().join("b.tar.zst"));
+    let r = write_archive(&ds, &card, &a, 3).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.files, ds.manifest.files.len() + 3, "card, sums, manifest and every file");
+    write_archive(&ds, &card, &b, 3).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(std::fs::read(&a).unwrap_or_default(), std::fs::read(&b).unwrap_or_default(), "byte-identical");
+    let s = verify_archive(&a).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((s.name.as_str(), s.files), ("tiny", r.files));
+
+    // Truncated: named as such.
+    let bytes = std::fs::read(&a).unwrap_or_default();
+    let cut = dir.path().join("cut.tar.zst");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap_or_else(|e| panic!("{e}"));
+    let e = err(verify_archive(&cut));
+    assert!(e.contains("truncated or corrupt") || e.contains("missing"), "{e}");
+
+    // An altered image inside the archive: rebuild the tar with one file changed.
+    let dec = zstd::stream::decode_all(bytes.as_slice()).unwrap_or_else(|e| panic!("{e}"));
+    let mut out = tar::Builder::new(Vec::new());
+    let mut archive = tar::Archive::new(dec.as_slice());
+    for entry in archive.entries().unwrap_or_else(|e| panic!("{e}")) {
+        let mut entry = entry.unwrap_or_else(|e| panic!("{e}"));
+        let path = entry.path().unwrap_or_else(|e| panic!("{e}")).into_owned();
+        let mut data = Vec::new();
+        std::io::Read::read_to_end(&mut entry, &mut data).unwrap_or_else(|e| panic!("{e}"));
+        if path.ends_with("brown/cam2_yaw30/00003.png") {
+            data[100] ^= 0xff;
+        }
+        if path.ends_with("brown/cam4_yaw60/00005.png") {
+            continue; // missing
+        }
+        let mut h = entry.header().clone();
+        out.append_data(&mut h, &path, data.as_slice()).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let tarred = out.into_inner().unwrap_or_else(|e| panic!("{e}"));
+    let edited = dir.path().join("edited.tar.zst");
+    std::fs::write(&edited, zstd::stream::encode_all(tarred.as_slice(), 3).unwrap_or_else(|e| panic!("{e}")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let e = err(verify_archive(&edited));
+    assert!(e.contains("1 missing: brown/cam4_yaw60/00005.png"), "{e}");
+    assert!(e.contains("1 altered") && e.contains("brown/cam2_yaw30/00003.png"), "{e}");
+}
+
+#[test]
+fn a_damaged_dataset_refuses_to_publish_and_names_the_files() {
+    let dir = tmp();
+    let ds = dataset(dir.path());
+    std::fs::write(dir.path().join("brown/cam0_yaw0/00002.png"), b"edited").unwrap_or_else(|e| panic!("{e}"));
+    std::fs::remove_file(dir.path().join("brown/depth/cam7_yaw180/00004.depth.png")).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(dir.path().join("brown/cam0_yaw0/stray.png"), b"x").unwrap_or_else(|e| panic!("{e}"));
+    let e = err(ds.verify());
+    assert!(e.contains("1 missing: brown/depth/cam7_yaw180/00004.depth.png"), "{e}");
+    assert!(e.contains("1 altered") && e.contains("brown/cam0_yaw0/00002.png"), "{e}");
+    assert!(e.contains("1 not in the manifest: brown/cam0_yaw0/stray.png"), "{e}");
+}
+
+#[test]
+fn colmap_and_pairs_exports() {
+    let dir = tmp();
+    let ds = dataset(&dir.path().join("ds"));
+    let out = dir.path().join("colmap");
+    ref_publish::export::export_colmap(&ds, &[], &out).unwrap_or_else(|e| panic!("{e}"));
+    let cameras = std::fs::read_to_string(out.join("cameras.txt")).unwrap_or_default();
+    assert_eq!(cameras.lines().filter(|l| !l.starts_with('#')).count(), 9, "8 brown + 1 yellow camera");
+    assert!(cameras.contains("1 PINHOLE 64 48 40.000"), "{cameras}");
+    let images = std::fs::read_to_string(out.join("images.txt")).unwrap_or_default();
+    let data: Vec<&str> = images.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(data.len(), 2 * 244, "two lines per image");
+    // Check one pose: the camera centre -R^T t equals the drone position (60 m up or more).
+    let f: Vec<f64> = data[0].split_whitespace().skip(1).take(7).map(|v| v.parse().unwrap_or(f64::NAN)).collect();
+    let q = glam::DQuat::from_xyzw(f[1], f[2], f[3], f[0]);
+    let centre = -(q.inverse() * glam::DVec3::new(f[4], f[5], f[6]));
+    let v = &ds.trajectory("brown").unwrap_or_else(|| panic!("brown")).views[0];
+    assert!((centre - v.drone_position).length() < 1e-6, "{centre:?} vs {:?}", v.drone_position);
+    assert!(data[0].ends_with("brown/cam0_yaw0/00000.png"), "{}", data[0]);
+    // The reference client reads it and finds the same camera centres.
+    if let Some(python) = common::python_with(&["pycolmap", "numpy"]) {
+        let report = common::run_helper(&python, "check_colmap.py", &[&out, &dir.path().join("ds")]);
+        assert!(report.contains("\"images\": 244"), "{report}");
+    }
+
+    let pairs = dir.path().join("pairs");
+    let files = ref_publish::export::export_pairs(&ds, false, &pairs).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(files.len(), 8);
+    let all = std::fs::read_to_string(pairs.join("pairs-yellow-cam3_yaw45.txt")).unwrap_or_default();
+    assert_eq!(all.lines().count(), 4 * 30);
+    ref_publish::export::export_pairs(&ds, true, &pairs).unwrap_or_else(|e| panic!("{e}"));
+    let pos = std::fs::read_to_string(pairs.join("pairs-yellow-cam0_yaw0.txt")).unwrap_or_default();
+    assert!(pos.lines().count() <= 4 * 5 && pos.lines().count() >= 4 * 3, "{pos}");
+    assert!(pos.lines().all(|l| l.starts_with("yellow/cam0_yaw0/") && l.contains(" brown/cam0_yaw0/")), "{pos}");
+}
+
+#[test]
+fn mcap_is_deterministic_verifies_and_reads_in_the_reference_client() {
+    let dir = tmp();
+    let root = dir.path().join("ds");
+    let ds = dataset(&root);
+    let card = dataset_card(&ds, &SourceInfo::default(), &[]);
+    let options = ref_publish::mcap::McapOptions::default();
+    let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+    let r = ref_publish::mcap::write_mcap(&ds, &card, &a, &options).unwrap_or_else(|e| panic!("{e}"));
+    ref_publish::mcap::write_mcap(&ds, &card, &b, &options).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(std::fs::read(&a).unwrap_or_default(), std::fs::read(&b).unwrap_or_default(), "byte-identical");
+    let s = ref_publish::mcap::verify_mcap(&a).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.images_checked, 8 * 30 + 4);
+    assert_eq!((s.messages, s.channels), (r.messages, r.channels));
+    if let Some(python) = common::python_with(&["mcap"]) {
+        let report = common::run_helper(&python, "check_mcap.py", &[&a, &root]);
+        assert!(report.contains("\"ok\": true"), "{report}");
+    }
+    // A flipped byte in the middle is found and named.
+    let mut bytes = std::fs::read(&a).unwrap_or_default();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x5a;
+    std::fs::write(&b, &bytes).unwrap_or_else(|e| panic!("{e}"));
+    let e = err(ref_publish::mcap::verify_mcap(&b));
+    assert!(e.contains("b.mcap"), "{e}");
+}

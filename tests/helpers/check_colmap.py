@@ -1,0 +1,53 @@
+#!/usr/bin/env python3
+"""Reads a COLMAP text model written by `ref-dataset export colmap` with pycolmap and checks it
+against the dataset's poses.csv.
+
+Usage: python3 tests/helpers/check_colmap.py MODEL_DIR DATASET_DIR
+
+Checks: pycolmap loads the model; every image has a camera of the right size; every camera
+centre (-R^T t) equals the poses.csv translation of that image within 1e-6 m. Prints one JSON
+line; exits 1 with the problem otherwise.
+"""
+import csv
+import glob
+import json
+import os
+import sys
+
+
+def main():
+    model, dataset = sys.argv[1], sys.argv[2]
+    import pycolmap
+    import numpy as np
+
+    rec = pycolmap.Reconstruction(model)
+    poses = {}
+    for path in glob.glob(os.path.join(dataset, "*", "poses.csv")):
+        for row in csv.DictReader(open(path)):
+            poses[row["image"]] = np.array([float(row["tx"]), float(row["ty"]), float(row["tz"])])
+    if len(rec.images) != len(poses):
+        print(f"model has {len(rec.images)} images, the dataset {len(poses)}")
+        return 1
+    worst = 0.0
+    for image in rec.images.values():
+        cam = rec.cameras[image.camera_id]
+        if cam.model.name != "PINHOLE":
+            print(f"{image.name}: camera model {cam.model.name}")
+            return 1
+        pose = image.cam_from_world() if callable(image.cam_from_world) else image.cam_from_world
+        centre = pose.inverse().translation
+        want = poses.get(image.name)
+        if want is None:
+            print(f"{image.name}: not in the dataset's poses.csv")
+            return 1
+        worst = max(worst, float(np.linalg.norm(centre - want)))
+    if worst > 1e-6:
+        print(f"camera centres differ from poses.csv by up to {worst} m")
+        return 1
+    print(json.dumps({"pycolmap": pycolmap.__version__, "images": len(rec.images), "cameras": len(rec.cameras),
+                      "max_centre_error_m": worst}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
