@@ -20,8 +20,9 @@
 //! parent frame, so `world -> T/body` is `world_from_body`.
 //!
 //! Which file an image came from: every `CompressedImage` carries the image's path relative
-//! to the dataset root (its key in `manifest.json`) in the schema's optional `message_id`
-//! field, and every depth `RawImage` the depth file's. [`verify_mcap`] hashes each image's
+//! to the dataset root (its key in `manifest.json`) in an optional `message_id` field, and
+//! every depth `RawImage` the depth file's. The field is our addition to Foxglove's schemas
+//! (declared in the embedded schema, optional; Foxglove and other readers ignore it). [`verify_mcap`] hashes each image's
 //! bytes and compares them with that manifest entry, so an MCAP can be checked against the
 //! manifest it carries without the dataset folder.
 //!
