@@ -213,7 +213,7 @@ fn image_path(traj: &str, camera: &str, image_index: u32) -> String {
     format!("{traj}/{camera}/{image_index:05}.png")
 }
 
-fn depth_path(traj: &str, camera: &str, image_index: u32, format: DepthFormat) -> Option<String> {
+pub(crate) fn depth_path(traj: &str, camera: &str, image_index: u32, format: DepthFormat) -> Option<String> {
     format.suffix().map(|s| format!("{traj}/depth/{camera}/{image_index:05}{s}"))
 }
 
@@ -222,10 +222,10 @@ fn depth_unit(format: DepthFormat, poses: &[DronePose], rig: &Rig, surface: &Sur
     if format != DepthFormat::Png16 {
         return None;
     }
-    let lowest = surface.top_y.iter().copied().filter(|v| v.is_finite()).fold(f32::INFINITY, f32::min);
+    let lowest = surface.lowest_y();
     let highest_drone = poses.iter().map(|p| p.position.y).fold(f64::NEG_INFINITY, f64::max);
     let max_pitch = rig.cameras.iter().map(|c| c.pitch_deg.abs()).fold(0.0f64, f64::max);
-    let drop = (highest_drone - f64::from(lowest)).max(1.0);
+    let drop = (highest_drone - lowest).max(1.0);
     // Camera z of a ground point seen by a camera pitched by `a` is at most drop / cos(a)
     // plus the image corner's lean; 10% headroom.
     Some(depth::png16_unit_for(1.1 * drop / max_pitch.to_radians().cos().max(0.05)))

@@ -161,21 +161,27 @@ pub fn shard_manifests(dir: &Path) -> Result<Vec<PathBuf>, CaptureError> {
     Ok(out)
 }
 
-/// Writes `bytes` to `path` through a temporary sibling renamed into place, so `path` is
-/// either absent, the old file or the complete new one. The folder is created if needed.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CaptureError> {
+/// A fresh temporary name beside `path` (`.<name>.<pid>.<nanos>.<n>.tmp`, ignored by
+/// dataset listings), its folder created. Unique per process, call and moment, so shards on
+/// machines sharing a folder (where process ids can repeat) never write the same temporary
+/// file. Write there, then rename onto `path`.
+pub fn temporary_sibling(path: &Path) -> Result<PathBuf, CaptureError> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
     std::fs::create_dir_all(dir).map_err(|e| CaptureError::io(dir, format!("cannot create folder: {e}")))?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".to_owned());
-    // Unique per process, call and moment, so shards on machines sharing a folder (where
-    // process ids can repeat) never write the same temporary file.
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
-    let tmp = dir.join(format!(".{name}.{}.{nanos}.{n}.tmp", std::process::id()));
+    Ok(dir.join(format!(".{name}.{}.{nanos}.{n}.tmp", std::process::id())))
+}
+
+/// Writes `bytes` to `path` through a temporary sibling renamed into place, so `path` is
+/// either absent, the old file or the complete new one. The folder is created if needed.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CaptureError> {
+    let tmp = temporary_sibling(path)?;
     let result =
         std::fs::write(&tmp, bytes).map_err(|e| CaptureError::io(&tmp, format!("cannot write: {e}"))).and_then(|()| {
             std::fs::rename(&tmp, path).map_err(|e| CaptureError::io(path, format!("cannot rename into place: {e}")))

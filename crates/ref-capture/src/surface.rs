@@ -118,6 +118,11 @@ impl SurfaceMap {
         best
     }
 
+    /// The lowest surface of the whole map (world y, metres); infinite for an empty map.
+    pub fn lowest_y(&self) -> f64 {
+        f64::from(self.top_y.iter().copied().filter(|v| v.is_finite()).fold(f32::INFINITY, f32::min))
+    }
+
     /// Whether the cell under `(x, z)` shows any surface.
     pub fn covered(&self, x: f64, z: f64) -> bool {
         self.cell(x, z).is_some_and(|c| self.top_y[c].is_finite())

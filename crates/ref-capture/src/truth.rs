@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::CaptureError;
-use crate::dataset::{ground_distance, load_manifests, nearest_pose, sample_checked};
+use crate::dataset::{depth_path, ground_distance, load_manifests, nearest_pose, sample_checked};
 use crate::depth::read_depth;
 use crate::manifest::{FileRecord, MANIFEST, write_atomic};
 use crate::surface::SurfaceMap;
@@ -181,16 +181,14 @@ pub fn write_ground_truth(
     }
     let q_poses = sample_checked(&q.trajectory, surface)?;
     let r_poses = sample_checked(&r.trajectory, surface)?;
-    let depth_path = |traj: &str, cam: &str, idx: u32, fmt: crate::depth::DepthFormat| {
-        fmt.suffix().map(|s| dir.join(format!("{traj}/depth/{cam}/{idx:05}{s}")))
-    };
     let load = |rec: &crate::manifest::TrajectoryRecord,
                 pose: &DronePose,
                 idx: u32,
                 k: usize|
      -> Result<Option<DepthView>, CaptureError> {
         let cam_name = rec.rig.camera_name(k);
-        let Some(path) = depth_path(&rec.trajectory.name, &cam_name, idx, rec.depth_format) else { return Ok(None) };
+        let Some(rel) = depth_path(&rec.trajectory.name, &cam_name, idx, rec.depth_format) else { return Ok(None) };
+        let path = dir.join(rel);
         let (w, h, depth_m) = read_depth(&path, rec.depth_format, rec.depth_unit_m.unwrap_or(0.001))?;
         let camera = rec.rig.cameras(pose.world_from_body())[k];
         if (w, h) != (camera.width, camera.height) {
@@ -215,7 +213,7 @@ pub fn write_ground_truth(
         vec![Vec::new(); q_poses.len()]
     };
     // Reach of a view on the ground: the image half-diagonal at the view's depth.
-    let lowest = f64::from(surface.top_y.iter().copied().filter(|v| v.is_finite()).fold(f32::INFINITY, f32::min));
+    let lowest = surface.lowest_y();
     let reach = |rec: &crate::manifest::TrajectoryRecord, pose: &DronePose| {
         let m = &rec.rig.model;
         let half_diag = f64::from(m.width).hypot(f64::from(m.height)) / 2.0 / m.focal_px();

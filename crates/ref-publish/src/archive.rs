@@ -83,27 +83,27 @@ fn header(size: u64) -> tar::Header {
     h
 }
 
-/// Writes the archive of a verified dataset (call [`Dataset::verify`] first) with the card.
+/// Writes the archive of a verified dataset with the card. Call [`Dataset::verify`] first:
+/// the sums of the listed files are taken from the manifest (an unverified, altered file would
+/// then disagree with `SHA256SUMS`, which [`verify_archive`] reports).
 pub fn write_archive(ds: &Dataset, card: &str, out: &Path, zstd_level: i32) -> Result<ArchiveReport, PublishError> {
     let files = content_files(ds)?;
     let mut sums = String::new();
     let mut card_and_files: Vec<(String, Vec<u8>)> = vec![(CARD.to_owned(), card.as_bytes().to_vec())];
-    // The sums cover the card and every file; files are read twice (hash, then archive) to
-    // keep memory flat on datasets of many gigabytes.
+    // The sums cover the card and every file. Files the manifest lists take its sha256, which
+    // `Dataset::verify` has just checked; only the others (the manifest itself, results) are
+    // hashed here. Every file is then streamed into the archive once, keeping memory flat.
     sums.push_str(&format!("{}  {CARD}\n", sha_hex(card.as_bytes())));
     for rel in &files {
-        let (sha, _) = ref_capture::hash::sha256_file(&ds.root.join(rel))?;
+        let sha = match ds.manifest.files.get(rel) {
+            Some(record) => record.sha256.clone(),
+            None => ref_capture::hash::sha256_file(&ds.root.join(rel))?.0,
+        };
         sums.push_str(&format!("{sha}  {rel}\n"));
     }
     card_and_files.push((SHA256SUMS.to_owned(), sums.into_bytes()));
 
-    let dir = out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| PublishError::io(dir, format!("cannot create folder: {e}")))?;
-    let tmp = dir.join(format!(
-        ".{}.{}.tmp",
-        out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        std::process::id()
-    ));
+    let tmp = ref_capture::manifest::temporary_sibling(out)?;
     let result = (|| -> Result<u64, PublishError> {
         let file = std::fs::File::create(&tmp).map_err(|e| PublishError::io(&tmp, e))?;
         let enc = zstd::stream::Encoder::new(std::io::BufWriter::new(file), zstd_level)

@@ -547,13 +547,7 @@ pub fn write_mcap(
     if options.chunk_size == 0 {
         return Err(PublishError::Invalid { what: "MCAP chunk size".into(), problem: "must be positive".into() });
     }
-    let dir = match out.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    std::fs::create_dir_all(dir).map_err(|e| PublishError::io(dir, format!("cannot create folder: {e}")))?;
-    let name = out.file_name().map_or_else(|| "dataset.mcap".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let tmp = ref_capture::manifest::temporary_sibling(out)?;
     let result = write_file(dataset, card_markdown, &tmp, options).and_then(|(messages, channels, attachments)| {
         std::fs::rename(&tmp, out).map_err(|e| PublishError::io(out, format!("cannot rename into place: {e}")))?;
         let bytes = std::fs::metadata(out).map_err(|e| PublishError::io(out, e))?.len();
