@@ -36,6 +36,14 @@ pub fn decode_gray16(bytes: &[u8]) -> Result<(u32, u32, Vec<u16>), String> {
     }
 }
 
+/// Decodes a PNG or JPEG into 8-bit RGB `(width, height, bytes)`: grey is replicated, alpha is
+/// dropped and 16-bit samples are rounded to 8 bits. This is how feature extractors read images.
+pub fn decode_rgb8(bytes: &[u8]) -> Result<(u32, u32, Vec<u8>), String> {
+    let img = image::load_from_memory(bytes).map_err(|e| format!("not a readable PNG or JPEG image: {e}"))?;
+    let rgb = img.into_rgb8();
+    Ok((rgb.width(), rgb.height(), rgb.into_raw()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

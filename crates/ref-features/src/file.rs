@@ -1,0 +1,173 @@
+//! The feature file: one safetensors file per image and method.
+//!
+//! Tensors (little-endian float32):
+//! - `keypoints`: `N x 3`, rows `[x, y, scale]` in the crate's pixel convention;
+//! - `scores`: `N`;
+//! - `descriptors`: `N x D`, unit rows.
+//!
+//! The safetensors metadata holds one key, `ref_features`, whose value is the JSON of
+//! [`FeatureFile`] without the tensors: format version, method, fingerprint, image name and
+//! size. One key keeps the header byte-identical from run to run. In Python:
+//! `safetensors.numpy.load_file(p)` gives the arrays and
+//! `json.loads(safetensors.safe_open(p, "np").metadata()["ref_features"])` the rest.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use safetensors::tensor::{Dtype, TensorView};
+
+use crate::{Error, Features, Keypoint};
+
+/// Format identifier written into every file.
+pub const FORMAT: &str = "ref-features/1";
+const META_KEY: &str = "ref_features";
+
+/// Header of a feature file.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureHeader {
+    pub format: String,
+    /// Method name (`r2d2`, `ref`, ...).
+    pub method: String,
+    /// The extractor's fingerprint (weights and settings).
+    pub fingerprint: String,
+    /// The image the features came from, as given.
+    pub image: String,
+    pub width: u32,
+    pub height: u32,
+    pub count: usize,
+    pub dim: usize,
+}
+
+/// A feature file: header plus features.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureFile {
+    pub header: FeatureHeader,
+    pub features: Features,
+}
+
+fn f32_bytes(v: impl IntoIterator<Item = f32>) -> Vec<u8> {
+    v.into_iter().flat_map(f32::to_le_bytes).collect()
+}
+
+/// Serialises features to safetensors bytes.
+pub fn to_bytes(method: &str, fingerprint: &str, image: &str, f: &Features) -> Result<Vec<u8>, Error> {
+    f.validate()?;
+    let n = f.len();
+    let header = FeatureHeader {
+        format: FORMAT.into(),
+        method: method.into(),
+        fingerprint: fingerprint.into(),
+        image: image.into(),
+        width: f.image_size[0],
+        height: f.image_size[1],
+        count: n,
+        dim: f.dim,
+    };
+    let kp = f32_bytes(f.keypoints.iter().flat_map(|k| [k.x, k.y, k.scale]));
+    let sc = f32_bytes(f.scores.iter().copied());
+    let de = f32_bytes(f.descriptors.iter().copied());
+    let shape_err = |e: safetensors::SafeTensorError| Error::Shape(e.to_string());
+    let tensors = vec![
+        ("descriptors", TensorView::new(Dtype::F32, vec![n, f.dim], &de).map_err(shape_err)?),
+        ("keypoints", TensorView::new(Dtype::F32, vec![n, 3], &kp).map_err(shape_err)?),
+        ("scores", TensorView::new(Dtype::F32, vec![n], &sc).map_err(shape_err)?),
+    ];
+    let json = serde_json::to_string(&header).map_err(|e| Error::Shape(e.to_string()))?;
+    let meta = HashMap::from([(META_KEY.to_string(), json)]);
+    safetensors::serialize(tensors, Some(meta)).map_err(shape_err)
+}
+
+/// Writes a feature file atomically (temporary sibling, then rename).
+pub fn write_features(path: &Path, method: &str, fingerprint: &str, image: &str, f: &Features) -> Result<(), Error> {
+    let bytes = to_bytes(method, fingerprint, image, f)?;
+    let io = |source| Error::Io { path: path.to_path_buf(), source };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
+    std::fs::write(&tmp, &bytes).map_err(|source| Error::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+fn f32_tensor(path: &Path, st: &safetensors::SafeTensors, name: &str, shape: &[usize]) -> Result<Vec<f32>, Error> {
+    let bad = |reason: String| Error::Format { path: path.to_path_buf(), reason };
+    let t = st.tensor(name).map_err(|e| bad(format!("tensor `{name}`: {e}")))?;
+    if t.dtype() != Dtype::F32 {
+        return Err(bad(format!("tensor `{name}` is {:?}, expected F32", t.dtype())));
+    }
+    if t.shape() != shape {
+        return Err(bad(format!("tensor `{name}` has shape {:?}, expected {shape:?}", t.shape())));
+    }
+    Ok(t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
+}
+
+/// Parses feature-file bytes; `path` names the file in errors.
+pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<FeatureFile, Error> {
+    let bad = |reason: String| Error::Format { path: path.to_path_buf(), reason };
+    let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| bad(e.to_string()))?;
+    let json = meta
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get(META_KEY))
+        .ok_or_else(|| bad(format!("no `{META_KEY}` metadata (not written by ref-dataset?)")))?;
+    let header: FeatureHeader = serde_json::from_str(json).map_err(|e| bad(format!("metadata: {e}")))?;
+    if header.format != FORMAT {
+        return Err(bad(format!("format `{}`, this build reads `{FORMAT}`", header.format)));
+    }
+    let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
+    let (n, d) = (header.count, header.dim);
+    let kp = f32_tensor(path, &st, "keypoints", &[n, 3])?;
+    let scores = f32_tensor(path, &st, "scores", &[n])?;
+    let descriptors = f32_tensor(path, &st, "descriptors", &[n, d])?;
+    let features = Features {
+        image_size: [header.width, header.height],
+        keypoints: kp.chunks_exact(3).map(|k| Keypoint { x: k[0], y: k[1], scale: k[2] }).collect(),
+        scores,
+        descriptors,
+        dim: d,
+    };
+    features.validate().map_err(|e| bad(e.to_string()))?;
+    Ok(FeatureFile { header, features })
+}
+
+/// Reads a feature file.
+pub fn read_features(path: &Path) -> Result<FeatureFile, Error> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+    from_bytes(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_is_exact_and_deterministic() {
+        let f = Features {
+            image_size: [64, 48],
+            keypoints: vec![Keypoint { x: 1.5, y: 2.0, scale: 32.0 }, Keypoint { x: 3.0, y: 4.25, scale: 38.05 }],
+            scores: vec![0.9, 0.8],
+            descriptors: vec![0.6, 0.8, 0.0, 0.0, 1.0, 0.0],
+            dim: 3,
+        };
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let p = dir.path().join("a/b.safetensors");
+        write_features(&p, "r2d2", "fp", "img.png", &f).unwrap_or_else(|e| panic!("{e}"));
+        let back = read_features(&p).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back.features, f);
+        assert_eq!(back.header.method, "r2d2");
+        let b1 = to_bytes("r2d2", "fp", "img.png", &f).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(std::fs::read(&p).unwrap_or_default(), b1);
+    }
+
+    #[test]
+    fn garbage_is_refused_with_the_path() {
+        let err = from_bytes(Path::new("x.safetensors"), b"not a file").err().map(|e| e.to_string());
+        assert!(err.is_some_and(|e| e.starts_with("x.safetensors")));
+        let empty = Features::empty([4, 4], 8);
+        let bytes = to_bytes("sift", "", "i", &empty).unwrap_or_default();
+        let back = from_bytes(Path::new("e"), &bytes).map(|f| f.features.len()).unwrap_or(99);
+        assert_eq!(back, 0);
+    }
+}
