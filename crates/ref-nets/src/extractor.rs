@@ -1,0 +1,152 @@
+//! The networks as [`FeatureExtractor`]s, and loading one by method name and weights file.
+
+use std::path::Path;
+
+use ref_features::{Error as FeatureError, FeatureExtractor, Features, RgbImage, sha256_hex};
+
+use crate::Error;
+use crate::backend::device;
+use crate::d2net::{D2Net, D2NetConfig};
+use crate::detect::{PyramidConfig, extract_multiscale};
+use crate::r2d2::R2d2Net;
+use crate::refnet::{RefArch, RefDescriptors, RefNet};
+
+/// The learned methods this crate provides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    R2d2,
+    Ref,
+    Rord,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::R2d2 => "r2d2",
+            Method::Ref => "ref",
+            Method::Rord => "rord",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Method> {
+        match s {
+            "r2d2" => Some(Method::R2d2),
+            "ref" => Some(Method::Ref),
+            "rord" | "d2net" => Some(Method::Rord),
+            _ => None,
+        }
+    }
+}
+
+/// Settings of a network extractor (one per method; the others are ignored).
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetConfig {
+    /// R2D2 and ReF keypoint detection.
+    pub pyramid: PyramidConfig,
+    /// ReF architecture settings a checkpoint does not record.
+    pub ref_arch: RefArch,
+    /// Pooled (invariant) or unpooled ReF descriptors.
+    pub ref_descriptors: RefDescriptors,
+    /// RoRD / D2-Net extraction.
+    pub d2net: D2NetConfig,
+}
+
+enum Net {
+    R2d2(R2d2Net),
+    Ref(RefNet),
+    Rord(D2Net),
+}
+
+/// A network with its extraction settings.
+pub struct NetExtractor {
+    method: Method,
+    net: Net,
+    config: NetConfig,
+    fingerprint: String,
+}
+
+impl std::fmt::Debug for NetExtractor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "NetExtractor({}, {})", self.method.name(), &self.fingerprint[..12.min(self.fingerprint.len())])
+    }
+}
+
+impl NetExtractor {
+    /// Loads `weights` as a `method` network.
+    pub fn load(method: Method, weights: &Path, config: NetConfig) -> Result<Self, Error> {
+        let ck = ref_weights::load(weights)?;
+        let dev = device();
+        let net = match method {
+            Method::R2d2 => Net::R2d2(R2d2Net::from_checkpoint(&ck, &dev)?),
+            Method::Ref => {
+                let mut n = RefNet::from_checkpoint(&ck, config.ref_arch.clone(), &dev)?;
+                n.descriptors = config.ref_descriptors;
+                Net::Ref(n)
+            }
+            Method::Rord => Net::Rord(D2Net::from_checkpoint(&ck, &dev)?),
+        };
+        let weights_hash = hash_path(weights)?;
+        let cfg = serde_json::to_string(&config).map_err(|e| Error::Backend(e.to_string()))?;
+        let fingerprint = sha256_hex(&[
+            method.name().as_bytes(),
+            weights_hash.as_bytes(),
+            cfg.as_bytes(),
+            crate::ALGORITHM_VERSION.as_bytes(),
+        ]);
+        Ok(NetExtractor { method, net, config, fingerprint })
+    }
+
+    pub fn config(&self) -> &NetConfig {
+        &self.config
+    }
+}
+
+/// sha256 of a weights file, or of a directory's files in name order.
+fn hash_path(path: &Path) -> Result<String, Error> {
+    let io = |source| Error::Io { path: path.to_path_buf(), source };
+    if path.is_dir() {
+        let mut names: Vec<_> = std::fs::read_dir(path).map_err(io)?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        names.sort();
+        let mut parts = Vec::new();
+        for n in names.iter().filter(|p| p.is_file()) {
+            parts.push(n.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
+            parts.push(hash_path(n)?);
+        }
+        let refs: Vec<&[u8]> = parts.iter().map(|s| s.as_bytes()).collect();
+        return Ok(sha256_hex(&refs));
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
+    Ok(sha256_hex(&[&bytes]))
+}
+
+impl FeatureExtractor for NetExtractor {
+    fn method(&self) -> &str {
+        self.method.name()
+    }
+
+    fn fingerprint(&self) -> String {
+        self.fingerprint.clone()
+    }
+
+    fn descriptor_dim(&self) -> usize {
+        match &self.net {
+            Net::R2d2(n) => n.arch.dim,
+            Net::Ref(n) => match n.descriptors {
+                RefDescriptors::Pooled => n.arch.fields.last().copied().unwrap_or(0),
+                RefDescriptors::Unpooled => 8 * n.arch.fields.last().copied().unwrap_or(0),
+            },
+            Net::Rord(_) => 512,
+        }
+    }
+
+    fn extract(&self, image: &RgbImage) -> Result<Features, FeatureError> {
+        let f = match &self.net {
+            Net::R2d2(n) => extract_multiscale(n, image, &self.config.pyramid)?,
+            Net::Ref(n) => extract_multiscale(n, image, &self.config.pyramid)?,
+            Net::Rord(n) => n.extract(image, &self.config.d2net)?,
+        };
+        Ok(f)
+    }
+}

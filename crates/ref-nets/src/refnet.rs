@@ -1,0 +1,242 @@
+//! ReF (Peri et al.): a C8-steerable CNN. Five steerable 3x3 convolutions with 4, 8, 16, 32 and
+//! 64 regular fields of C8 (32 ... 512 channels), each followed by BatchNorm and ReLU; group max
+//! pooling over each field's 8 orientation channels to 64 rotation-invariant channels, L2
+//! normalisation, and R2D2-style reliability and repeatability heads on the squared normalised
+//! descriptors.
+//!
+//! Inference runs on the expanded convolution filters. They come from an e2cnn checkpoint, in
+//! either form: the "train form" (basis coefficients `weights` and the `sampled_basis` buffers,
+//! expanded here exactly as e2cnn's `BlocksBasisExpansion` does) or the "eval form" with the
+//! cached `filter` and `expanded_bias`; or from a directory of exported `.npy` files; or from
+//! this project's safetensors (the same keys as e2cnn). Field `f` owns channels `8f .. 8f + 7`,
+//! channel `8f + r` being orientation `r` (rotation by `r * 45` degrees).
+
+use burn::tensor::Device;
+use ref_features::RgbImage;
+use ref_weights::Checkpoint;
+
+use crate::Error;
+use crate::backend::{BatchNorm, ConvBlock, T1, T4, confidence, conv1x1, l2_normalize_channels, to_dense, to_tensor};
+use crate::dense::Dense;
+use crate::detect::{ConfidenceNet, DenseOutput};
+use crate::load::Loader;
+use crate::r2d2::imagenet_input;
+
+/// Order of the rotation group (C8).
+pub const GROUP: usize = 8;
+
+/// Architecture settings that a checkpoint does not record.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RefArch {
+    /// Regular fields per layer.
+    pub fields: Vec<usize>,
+    /// Dilation (and padding) per layer.
+    pub dilations: Vec<usize>,
+}
+
+impl Default for RefArch {
+    fn default() -> Self {
+        RefArch { fields: vec![4, 8, 16, 32, 64], dilations: vec![1, 1, 2, 2, 4] }
+    }
+}
+
+/// Which descriptors ReF returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RefDescriptors {
+    /// Group-pooled, rotation invariant (64-D).
+    #[default]
+    Pooled,
+    /// The unpooled map (512-D, 8 orientation channels per field), L2-normalised, for the
+    /// paper's rotation-prior mode.
+    Unpooled,
+}
+
+/// The ReF network.
+#[derive(Debug)]
+pub struct RefNet {
+    pub arch: RefArch,
+    pub descriptors: RefDescriptors,
+    blocks: Vec<ConvBlock>,
+    clf: (T4, T1),
+    sal: (T4, T1),
+    device: Device,
+}
+
+/// Expands e2cnn basis coefficients into a plain OIHW filter (one block type per layer):
+/// `W[fo*o + a, fi*i + b, p] = sum_d coef[fo*n_in + fi, d] * basis[d, a, b, p]`.
+pub fn expand_filter(coef: &[f32], basis: &[f32], dims: [usize; 4], n_out: usize, n_in: usize) -> Vec<f32> {
+    let [d_count, o, i, taps] = dims;
+    let mut w = vec![0.0f32; n_out * o * n_in * i * taps];
+    let cin = n_in * i;
+    for fo in 0..n_out {
+        for fi in 0..n_in {
+            let c = &coef[(fo * n_in + fi) * d_count..(fo * n_in + fi + 1) * d_count];
+            for a in 0..o {
+                for b in 0..i {
+                    let dst = ((fo * o + a) * cin + fi * i + b) * taps;
+                    for p in 0..taps {
+                        let mut acc = 0.0f32;
+                        for (d, cd) in c.iter().enumerate() {
+                            acc += cd * basis[((d * o + a) * i + b) * taps + p];
+                        }
+                        w[dst + p] = acc;
+                    }
+                }
+            }
+        }
+    }
+    w
+}
+
+fn repeat_fields(v: &[f32], group: usize) -> Vec<f32> {
+    v.iter().flat_map(|&x| std::iter::repeat_n(x, group)).collect()
+}
+
+impl RefNet {
+    /// Builds ReF from a checkpoint in any of the accepted forms.
+    pub fn from_checkpoint(ck: &Checkpoint, arch: RefArch, device: &Device) -> Result<Self, Error> {
+        let l = Loader::new(ck, "ref", device);
+        if arch.fields.len() != arch.dilations.len() || arch.fields.is_empty() {
+            return Err(l.wrong("fields and dilations must list the same number of layers"));
+        }
+        let exported = l.has("conv1_weight");
+        let e2cnn = l.has("body.0.bias") || l.has("body.0.filter");
+        if !exported && !e2cnn {
+            return Err(l.wrong("no `body.0.*` (e2cnn) or `conv1_weight` (exported) tensors"));
+        }
+        let mut blocks = Vec::new();
+        let mut n_in = 0usize; // fields of the previous layer; 0 = the RGB input
+        for (layer, (&n_out, &d)) in arch.fields.iter().zip(&arch.dilations).enumerate() {
+            let (cin, cout) = (if n_in == 0 { 3 } else { n_in * GROUP }, n_out * GROUP);
+            let (weight, bias, bn) = if exported {
+                let k = layer + 1;
+                let w = l.tensor4(&format!("conv{k}_weight"), Some([cout, cin, 3, 3]))?;
+                let b = l.vector(&format!("conv{k}_bias"), cout)?;
+                let bn = BatchNorm {
+                    gamma: l.vector(&format!("bn{k}_weight"), cout)?,
+                    beta: l.vector(&format!("bn{k}_bias"), cout)?,
+                    mean: l.vector(&format!("bn{k}_running_mean"), cout)?,
+                    var: l.vector(&format!("bn{k}_running_var"), cout)?,
+                    eps: 1e-5,
+                };
+                (w, b, bn)
+            } else {
+                let (conv, norm) = (3 * layer, 3 * layer + 1);
+                let (w, b) = self_conv(&l, conv, n_in, n_out, cin, cout)?;
+                let p = format!("body.{norm}.batch_norm_[{GROUP}]");
+                let field = |name: &str| -> Result<T1, Error> {
+                    Ok(l.vector_of(repeat_fields(&l.values(&format!("{p}.{name}"), n_out)?, GROUP)))
+                };
+                let bn = BatchNorm {
+                    gamma: field("weight")?,
+                    beta: field("bias")?,
+                    mean: field("running_mean")?,
+                    var: field("running_var")?,
+                    eps: 1e-5,
+                };
+                (w, b, bn)
+            };
+            blocks.push(ConvBlock {
+                weight,
+                bias: Some(bias),
+                padding: d,
+                dilation: d,
+                bn: Some(bn),
+                relu: true,
+                pool: None,
+            });
+            n_in = n_out;
+        }
+        let dim = n_in;
+        let head = |w: &str, b: &str, o: usize| -> Result<(T4, T1), Error> {
+            Ok((l.tensor4(w, Some([o, dim, 1, 1]))?, l.vector(b, o)?))
+        };
+        let (clf, sal) = if exported {
+            (head("clf_weight", "clf_bias", 2)?, head("sal_weight", "sal_bias", 1)?)
+        } else {
+            (head("clf.weight", "clf.bias", 2)?, head("sal.weight", "sal.bias", 1)?)
+        };
+        Ok(RefNet { arch, descriptors: RefDescriptors::Pooled, blocks, clf, sal, device: device.clone() })
+    }
+
+    /// The unpooled map after the last block (`8 * fields` channels, post-ReLU).
+    pub fn unpooled(&self, input: &Dense) -> Result<Dense, Error> {
+        to_dense(self.trunk(to_tensor(input, &self.device)))
+    }
+
+    fn trunk(&self, x: T4) -> T4 {
+        self.blocks.iter().fold(x, |x, b| b.forward(x))
+    }
+
+    fn group_pool(x: T4) -> T4 {
+        let [n, c, h, w] = x.dims();
+        x.reshape([n, c / GROUP, GROUP, h * w]).max_dim(2).reshape([n, c / GROUP, h, w])
+    }
+
+    /// The group-pooled map before normalisation.
+    pub fn pooled(&self, input: &Dense) -> Result<Dense, Error> {
+        to_dense(Self::group_pool(self.trunk(to_tensor(input, &self.device))))
+    }
+}
+
+/// The expanded filter and bias of e2cnn layer `body.{conv}`, from the eval-form buffers when
+/// present, else from the basis coefficients.
+fn self_conv(
+    l: &Loader<'_>,
+    conv: usize,
+    n_in: usize,
+    n_out: usize,
+    cin: usize,
+    cout: usize,
+) -> Result<(T4, T1), Error> {
+    let p = format!("body.{conv}");
+    if l.has(&format!("{p}.filter")) && !l.has(&format!("{p}.weights")) {
+        return Ok((
+            l.tensor4(&format!("{p}.filter"), Some([cout, cin, 3, 3]))?,
+            l.vector(&format!("{p}.expanded_bias"), cout)?,
+        ));
+    }
+    let in_repr = if n_in == 0 { "irrep_0" } else { "regular" };
+    let basis_key = format!("{p}._basisexpansion.block_expansion_('{in_repr}', 'regular').sampled_basis");
+    let (basis, bshape) = l.raw(&basis_key, None)?;
+    let i = if n_in == 0 { 1 } else { GROUP };
+    let fields_in = if n_in == 0 { 3 } else { n_in };
+    if bshape.len() != 4 || bshape[1] != GROUP || bshape[2] != i || bshape[3] != 9 {
+        return Err(Error::Shape {
+            path: l.path().into(),
+            method: "ref".into(),
+            key: basis_key,
+            expected: vec![0, GROUP, i, 9],
+            found: bshape,
+        });
+    }
+    let dims = [bshape[0], bshape[1], bshape[2], bshape[3]];
+    let (coef, _) = l.raw(&format!("{p}.weights"), Some(&[n_out * fields_in * dims[0]]))?;
+    let w = expand_filter(&coef, &basis, dims, n_out, fields_in);
+    let bias = l.values(&format!("{p}.bias"), n_out)?;
+    let (be, _) = l.raw(&format!("{p}.bias_expansion"), Some(&[cout, n_out]))?;
+    let expanded: Vec<f32> = (0..cout).map(|c| (0..n_out).map(|f| be[c * n_out + f] * bias[f]).sum()).collect();
+    let weight = burn::tensor::Tensor::from_data(burn::tensor::TensorData::new(w, [cout, cin, 3, 3]), &l.device);
+    Ok((weight, l.vector_of(expanded)))
+}
+
+impl ConfidenceNet for RefNet {
+    fn preprocess(&self, image: &RgbImage) -> Dense {
+        imagenet_input(image)
+    }
+
+    fn forward(&self, input: &Dense) -> Result<DenseOutput, Error> {
+        let x = self.trunk(to_tensor(input, &self.device));
+        let desc = l2_normalize_channels(Self::group_pool(x.clone()));
+        let d2 = desc.clone().square();
+        let reliability = confidence(conv1x1(d2.clone(), &self.clf.0, &self.clf.1));
+        let repeatability = confidence(conv1x1(d2, &self.sal.0, &self.sal.1));
+        let descriptors = match self.descriptors {
+            RefDescriptors::Pooled => to_dense(desc)?,
+            RefDescriptors::Unpooled => to_dense(l2_normalize_channels(x))?,
+        };
+        Ok(DenseOutput { descriptors, reliability: to_dense(reliability)?, repeatability: to_dense(repeatability)? })
+    }
+}
