@@ -15,6 +15,7 @@
 
 pub mod dataset;
 pub mod depth;
+pub mod font;
 pub mod hash;
 pub mod manifest;
 pub mod map;

@@ -1,0 +1,72 @@
+//! The benchmark: every query against every reference candidate, per yaw angle.
+//!
+//! Data flow: [`protocol::Benchmark::open`] reads a dataset written by `ref-dataset render`
+//! (manifest, `poses.csv`, the query trajectory's `ground_truth.json`) and resolves the query
+//! images and, per yaw angle, the reference images. [`cache::FeatureCache`] extracts features
+//! once per image and extractor (keyed by the image's sha256 and the extractor's fingerprint).
+//! [`score`] matches a pair (mutual nearest neighbours, or the ensemble of several extractors'
+//! matches) and counts RANSAC inliers; [`run::evaluate`] scores every pair and ranks the
+//! references; [`metrics`] turns rankings into recall; [`report`], [`plot`] and [`viz`] write
+//! the tables, the recall-versus-angle plot and the match pictures; [`mma`] is the
+//! rotated-pair matching-accuracy study.
+//!
+//! This crate reads features through `ref_features::FeatureExtractor` and never depends on
+//! network code.
+
+pub mod cache;
+pub mod config;
+pub mod metrics;
+pub mod mma;
+pub mod plot;
+pub mod protocol;
+pub mod report;
+pub mod run;
+pub mod score;
+pub mod viz;
+
+pub use config::{EvalConfig, Protocol};
+pub use run::{EvalResult, MethodSpec, evaluate};
+
+use std::path::PathBuf;
+
+/// Errors of the evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The dataset lacks something the benchmark needs.
+    #[error("{path}: {problem}")]
+    Dataset { path: PathBuf, problem: String },
+    #[error(transparent)]
+    Publish(#[from] ref_publish::PublishError),
+    #[error(transparent)]
+    Features(#[from] ref_features::Error),
+    #[error(transparent)]
+    Match(#[from] ref_match::Error),
+    #[error("{path}: {problem}")]
+    Io { path: PathBuf, problem: String },
+    /// Settings that cannot be used.
+    #[error("invalid setting: {0}")]
+    Config(String),
+}
+
+impl EvalError {
+    pub(crate) fn io(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        EvalError::Io { path: path.to_path_buf(), problem: e.to_string() }
+    }
+}
+
+/// Progress reporting for long stages.
+pub trait Progress: Sync {
+    fn start(&self, stage: &str, total: u64);
+    fn inc(&self, n: u64);
+    fn finish(&self);
+}
+
+/// A [`Progress`] that reports nothing.
+#[derive(Debug, Default)]
+pub struct Quiet;
+
+impl Progress for Quiet {
+    fn start(&self, _: &str, _: u64) {}
+    fn inc(&self, _: u64) {}
+    fn finish(&self) {}
+}

@@ -1,0 +1,213 @@
+//! Scoring every query against every candidate and ranking the candidates.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use ref_features::{FeatureExtractor, Features};
+
+use crate::cache::{CacheStats, FeatureCache};
+use crate::metrics::{RecallRow, Retrieval, rank, recall_row, retrieval};
+use crate::protocol::{Benchmark, Image, Query};
+use crate::score::score_pair;
+use crate::{EvalConfig, EvalError, Progress, Protocol};
+
+/// A method: one extractor, or several whose matches are pooled (the ensemble).
+pub struct MethodSpec<'a> {
+    /// Name used for the results folder and tables.
+    pub name: String,
+    pub extractors: Vec<&'a dyn FeatureExtractor>,
+}
+
+impl std::fmt::Debug for MethodSpec<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let m: Vec<&str> = self.extractors.iter().map(|e| e.method()).collect();
+        write!(f, "MethodSpec({}: {m:?})", self.name)
+    }
+}
+
+/// An extractor as recorded in the results.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ExtractorRecord {
+    pub method: String,
+    pub fingerprint: String,
+}
+
+/// The results of one method on one dataset (`recall.json`). Deterministic: the same
+/// dataset, features and settings give the same bytes; timings are kept apart in [`RunInfo`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EvalResult {
+    pub format: String,
+    pub method: String,
+    pub dataset: String,
+    pub query_trajectory: String,
+    pub reference_trajectory: String,
+    pub extractors: Vec<ExtractorRecord>,
+    pub config: EvalConfig,
+    /// One row per angle, then `mean` (per-angle protocol), or one `pooled` row.
+    pub rows: Vec<RecallRow>,
+    pub retrievals: Vec<Retrieval>,
+    pub pairs_scored: usize,
+}
+
+/// How the run went (`run.json`; not deterministic).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RunInfo {
+    pub tool: String,
+    pub threads: usize,
+    pub cache: Vec<CacheStats>,
+    pub extract_s: f64,
+    pub score_s: f64,
+    pub pairs_per_s: f64,
+}
+
+/// Features of a list of images for every extractor: `[extractor][image]`.
+fn load_all(
+    cache: &FeatureCache,
+    spec: &MethodSpec<'_>,
+    bench: &Benchmark,
+    images: &[&Image],
+) -> Result<Vec<Vec<Features>>, EvalError> {
+    spec.extractors
+        .iter()
+        .map(|e| {
+            images
+                .par_iter()
+                .map(|img| cache.load_or_extract(*e, &bench.root, img).map(|f| f.0))
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .collect()
+}
+
+fn overlap(q: &Query, camera: &str, index: u32) -> f32 {
+    q.truth.overlap.get(camera).and_then(|l| l.iter().find(|(i, _)| *i == index)).map_or(0.0, |(_, f)| *f)
+}
+
+/// Candidates of one query, ranked: `(camera, image_index, inliers)`.
+type Ranked = Vec<(String, u32, u32)>;
+
+/// Scores `queries x references` and returns each query's ranked candidates.
+fn rank_all(
+    spec: &MethodSpec<'_>,
+    qf: &[Vec<Features>],
+    refs: &[&Image],
+    rf: &[Vec<Features>],
+    cfg: &EvalConfig,
+    progress: &dyn Progress,
+) -> Result<Vec<Ranked>, EvalError> {
+    let nq = qf[0].len();
+    let pairs: Vec<(usize, usize)> = (0..nq).flat_map(|q| (0..refs.len()).map(move |r| (q, r))).collect();
+    let scores: Vec<u32> = pairs
+        .par_iter()
+        .map(|&(q, r)| {
+            let parts: Vec<(&Features, &Features)> =
+                (0..spec.extractors.len()).map(|e| (&qf[e][q], &rf[e][r])).collect();
+            let s = score_pair(&parts, cfg, false).map(|p| p.inliers);
+            progress.inc(1);
+            s
+        })
+        .collect::<Result<_, _>>()?;
+    Ok((0..nq)
+        .map(|q| {
+            let mut c: Vec<(String, u32, u32)> = refs
+                .iter()
+                .enumerate()
+                .map(|(r, img)| (img.camera.clone(), img.image_index, scores[q * refs.len() + r]))
+                .collect();
+            rank(&mut c);
+            c
+        })
+        .collect())
+}
+
+/// Runs the benchmark for one method. `jobs` bounds the threads used for extraction and
+/// matching.
+pub fn evaluate(
+    bench: &Benchmark,
+    spec: &MethodSpec<'_>,
+    cache: &FeatureCache,
+    cfg: &EvalConfig,
+    jobs: usize,
+    progress: &dyn Progress,
+) -> Result<(EvalResult, RunInfo), EvalError> {
+    cfg.validate()?;
+    if spec.extractors.is_empty() {
+        return Err(EvalError::Config(format!("method {} has no extractor", spec.name)));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| EvalError::Config(e.to_string()))?;
+    let mut info = RunInfo { tool: ref_capture::manifest::tool(), threads: jobs.max(1), ..RunInfo::default() };
+    let t0 = Instant::now();
+    let images = bench.all_images();
+    for e in &spec.extractors {
+        info.cache.push(cache.ensure(*e, &bench.root, &images, jobs, progress)?);
+    }
+    info.extract_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let queries: Vec<&Image> = bench.queries.iter().map(|q| &q.image).collect();
+    let (retrievals, pairs) = pool.install(|| -> Result<(Vec<Retrieval>, usize), EvalError> {
+        let qf = load_all(cache, spec, bench, &queries)?;
+        let mut out = Vec::new();
+        let mut pairs = 0;
+        match cfg.protocol {
+            Protocol::PerAngle => {
+                let total: usize = bench.angles.iter().map(|a| a.references.len() * queries.len()).sum();
+                progress.start(&format!("match {}", spec.name), total as u64);
+                for a in &bench.angles {
+                    let refs: Vec<&Image> = a.references.iter().collect();
+                    let rf = load_all(cache, spec, bench, &refs)?;
+                    let ranked = rank_all(spec, &qf, &refs, &rf, cfg, progress)?;
+                    pairs += refs.len() * queries.len();
+                    for (q, c) in bench.queries.iter().zip(&ranked) {
+                        out.push(retrieval(q.image.image_index, Some(a.yaw_deg), c, cfg.index_tolerance, |cam, i| {
+                            overlap(q, cam, i)
+                        }));
+                    }
+                }
+            }
+            Protocol::Pooled => {
+                let refs: Vec<&Image> = bench.angles.iter().flat_map(|a| a.references.iter()).collect();
+                progress.start(&format!("match {}", spec.name), (refs.len() * queries.len()) as u64);
+                let rf = load_all(cache, spec, bench, &refs)?;
+                let ranked = rank_all(spec, &qf, &refs, &rf, cfg, progress)?;
+                pairs += refs.len() * queries.len();
+                for (q, c) in bench.queries.iter().zip(&ranked) {
+                    out.push(retrieval(q.image.image_index, None, c, cfg.index_tolerance, |cam, i| overlap(q, cam, i)));
+                }
+            }
+        }
+        progress.finish();
+        Ok((out, pairs))
+    })?;
+    info.score_s = t1.elapsed().as_secs_f64();
+    info.pairs_per_s = pairs as f64 / info.score_s.max(1e-9);
+    let mut rows = Vec::new();
+    match cfg.protocol {
+        Protocol::PerAngle => {
+            for a in &bench.angles {
+                let g: Vec<&Retrieval> = retrievals.iter().filter(|r| r.yaw_deg == Some(a.yaw_deg)).collect();
+                rows.push(recall_row(&format!("{}", a.yaw_deg), &g, cfg));
+            }
+            rows.push(recall_row("mean", &retrievals.iter().collect::<Vec<_>>(), cfg));
+        }
+        Protocol::Pooled => rows.push(recall_row("pooled", &retrievals.iter().collect::<Vec<_>>(), cfg)),
+    }
+    let result = EvalResult {
+        format: "ref-eval/1".into(),
+        method: spec.name.clone(),
+        dataset: bench.name.clone(),
+        query_trajectory: bench.query_trajectory.clone(),
+        reference_trajectory: bench.reference_trajectory.clone(),
+        extractors: spec
+            .extractors
+            .iter()
+            .map(|e| ExtractorRecord { method: e.method().into(), fingerprint: e.fingerprint() })
+            .collect(),
+        config: cfg.clone(),
+        rows,
+        retrievals,
+        pairs_scored: pairs,
+    };
+    Ok((result, info))
+}

@@ -1,0 +1,164 @@
+//! Pictures: matches between a pair of images (inliers green, rejected matches red) and a
+//! retrieval strip per query (the query, then its top-k candidates framed green when correct).
+
+use ref_capture::font::{draw_text, text_width_px};
+use ref_features::RgbImage;
+use ref_match::Correspondence;
+use tiny_skia::{Color, IntSize, Paint, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke, Transform};
+
+use crate::EvalError;
+
+const TEXT: f32 = 2.0;
+const BAND: u32 = 34;
+
+fn to_pixmap(img: &RgbImage) -> Result<Pixmap, EvalError> {
+    let rgba: Vec<u8> = img.data.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
+    let size = IntSize::from_wh(img.width, img.height).ok_or_else(|| EvalError::Config("empty image".into()))?;
+    Pixmap::from_vec(rgba, size).ok_or_else(|| EvalError::Config("image size".into()))
+}
+
+fn encode(pm: &Pixmap) -> Result<Vec<u8>, EvalError> {
+    let rgb: Vec<u8> = pm.data().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    ref_import::png::encode_rgb8(&rgb, pm.width(), pm.height()).map_err(EvalError::Config)
+}
+
+/// Box-downscales by an integer factor.
+pub fn downscale(img: &RgbImage, factor: u32) -> RgbImage {
+    let f = factor.max(1);
+    let (w, h) = ((img.width / f).max(1), (img.height / f).max(1));
+    let mut data = Vec::with_capacity((w * h * 3) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = [0u32; 3];
+            let mut n = 0;
+            for yy in y * f..((y + 1) * f).min(img.height) {
+                for xx in x * f..((x + 1) * f).min(img.width) {
+                    let p = img.pixel(xx, yy);
+                    for c in 0..3 {
+                        acc[c] += p[c] as u32;
+                    }
+                    n += 1;
+                }
+            }
+            data.extend(acc.map(|a| ((a + n / 2) / n.max(1)) as u8));
+        }
+    }
+    RgbImage { width: w, height: h, data }
+}
+
+fn stroke_line(pm: &mut Pixmap, a: (f32, f32), b: (f32, f32), rgb: [u8; 3], alpha: u8, width: f32) {
+    let mut pb = PathBuilder::new();
+    pb.move_to(a.0, a.1);
+    pb.line_to(b.0, b.1);
+    if let Some(path) = pb.finish() {
+        let mut p = Paint::default();
+        p.set_color_rgba8(rgb[0], rgb[1], rgb[2], alpha);
+        p.anti_alias = true;
+        pm.stroke_path(&path, &p, &Stroke { width, ..Stroke::default() }, Transform::identity(), None);
+    }
+}
+
+fn frame(pm: &mut Pixmap, x: f32, y: f32, w: f32, h: f32, rgb: [u8; 3], width: f32) {
+    if let Some(r) = Rect::from_xywh(x, y, w, h) {
+        let mut p = Paint::default();
+        p.set_color_rgba8(rgb[0], rgb[1], rgb[2], 255);
+        pm.stroke_path(
+            &PathBuilder::from_rect(r),
+            &p,
+            &Stroke { width, ..Stroke::default() },
+            Transform::identity(),
+            None,
+        );
+    }
+}
+
+/// The two images side by side under a title band, with a line per correspondence: green for
+/// RANSAC inliers, red for the others (at most `max_outliers` of them, drawn faint).
+pub fn match_picture(
+    a: &RgbImage,
+    b: &RgbImage,
+    corr: &[Correspondence],
+    inliers: &[u32],
+    title: &str,
+    max_outliers: usize,
+) -> Result<Vec<u8>, EvalError> {
+    let (w, h) = (a.width + b.width + 10, a.height.max(b.height) + BAND);
+    let mut pm = Pixmap::new(w, h).ok_or_else(|| EvalError::Config("picture size".into()))?;
+    pm.fill(Color::WHITE);
+    let pa = to_pixmap(a)?;
+    let pbm = to_pixmap(b)?;
+    pm.draw_pixmap(0, BAND as i32, pa.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
+    let bx = (a.width + 10) as f32;
+    pm.draw_pixmap(bx as i32, BAND as i32, pbm.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
+    draw_text(&mut pm, 8.0, 10.0, title, TEXT, [20, 20, 20]);
+    let mut is_in = vec![false; corr.len()];
+    for &i in inliers {
+        if let Some(v) = is_in.get_mut(i as usize) {
+            *v = true;
+        }
+    }
+    // Pixel-index keypoints: the centre of pixel (0, 0) is drawn at (0.5, 0.5).
+    let at = |p: [f64; 2], dx: f32| (p[0] as f32 + 0.5 + dx, p[1] as f32 + 0.5 + BAND as f32);
+    for (c, _) in corr.iter().zip(&is_in).filter(|(_, i)| !**i).take(max_outliers) {
+        stroke_line(&mut pm, at(c.a, 0.0), at(c.b, bx), [220, 30, 30], 90, 1.0);
+    }
+    for (c, _) in corr.iter().zip(&is_in).filter(|(_, i)| **i) {
+        stroke_line(&mut pm, at(c.a, 0.0), at(c.b, bx), [20, 200, 40], 220, 1.5);
+    }
+    encode(&pm)
+}
+
+/// One candidate of a retrieval strip.
+#[derive(Debug, Clone)]
+pub struct StripItem {
+    pub image: RgbImage,
+    pub label: String,
+    pub correct: bool,
+}
+
+/// The query and its candidates as thumbnails (downscaled by `factor`), candidates framed
+/// green when correct and red otherwise, each labelled.
+pub fn retrieval_strip(
+    query: &RgbImage,
+    query_label: &str,
+    items: &[StripItem],
+    factor: u32,
+) -> Result<Vec<u8>, EvalError> {
+    let q = downscale(query, factor);
+    let thumbs: Vec<RgbImage> = items.iter().map(|i| downscale(&i.image, factor)).collect();
+    let tw = thumbs.iter().map(|t| t.width).chain([q.width]).max().unwrap_or(1);
+    let th = thumbs.iter().map(|t| t.height).chain([q.height]).max().unwrap_or(1);
+    let gap = 14;
+    let label_h = 2 * 7 * TEXT as u32 + 12;
+    let w = (tw + gap) * (items.len() as u32 + 1) + gap;
+    let h = th + label_h + 2 * gap;
+    let mut pm = Pixmap::new(w, h).ok_or_else(|| EvalError::Config("strip size".into()))?;
+    pm.fill(Color::WHITE);
+    let put = |pm: &mut Pixmap, k: u32, img: &RgbImage| -> Result<(f32, f32), EvalError> {
+        let x = gap + k * (tw + gap) + (if k == 0 { 0 } else { gap / 2 });
+        let p = to_pixmap(img)?;
+        pm.draw_pixmap(x as i32, gap as i32, p.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
+        Ok((x as f32, gap as f32))
+    };
+    let (x, y) = put(&mut pm, 0, &q)?;
+    frame(&mut pm, x - 2.0, y - 2.0, q.width as f32 + 4.0, q.height as f32 + 4.0, [40, 40, 40], 3.0);
+    draw_label(&mut pm, x, y + th as f32 + 8.0, query_label, tw as f32);
+    for (k, (item, t)) in items.iter().zip(&thumbs).enumerate() {
+        let (x, y) = put(&mut pm, k as u32 + 1, t)?;
+        let rgb = if item.correct { [20, 170, 40] } else { [210, 30, 30] };
+        frame(&mut pm, x - 3.0, y - 3.0, t.width as f32 + 6.0, t.height as f32 + 6.0, rgb, 5.0);
+        draw_label(&mut pm, x, y + th as f32 + 8.0, &item.label, tw as f32);
+    }
+    encode(&pm)
+}
+
+/// Up to two lines of label text, broken at a space, within `width`.
+fn draw_label(pm: &mut Pixmap, x: f32, y: f32, text: &str, width: f32) {
+    let fits = |s: &str| text_width_px(s, TEXT) <= width;
+    let (l1, l2) = match text.rsplit_once(' ') {
+        Some((a, b)) if !fits(text) => (a.to_string(), b.to_string()),
+        _ => (text.to_string(), String::new()),
+    };
+    draw_text(pm, x, y, &l1, TEXT, [20, 20, 20]);
+    draw_text(pm, x, y + 7.0 * TEXT + 4.0, &l2, TEXT, [20, 20, 20]);
+}

@@ -1,0 +1,190 @@
+//! The benchmark end to end on the tiny rendered dataset of the capture tests (brown: 8
+//! cameras x 30 poses, yellow: 4 queries, 64 x 48), with a simple patch extractor standing in
+//! for a real method: outputs, determinism, the cache, and the errors a user can cause.
+
+#[path = "../../ref-capture/tests/fixture/mod.rs"]
+mod fixture;
+
+use std::path::Path;
+
+use ref_capture::dataset::{Quiet, render_trajectory};
+use ref_capture::truth::{OverlapConfig, write_ground_truth};
+use ref_eval::cache::FeatureCache;
+use ref_eval::protocol::Benchmark;
+use ref_eval::{EvalConfig, MethodSpec, Protocol, Quiet as QuietEval, evaluate};
+use ref_features::{Error, FeatureExtractor, Features, Keypoint, RgbImage};
+
+/// Keypoints on a 4 px grid where the 5x5 patch has contrast, described by the patch itself
+/// (grey values minus their mean, unit length): not rotation invariant, but it matches
+/// unrotated views of the same ground.
+struct Patches(&'static str);
+
+impl FeatureExtractor for Patches {
+    fn method(&self) -> &str {
+        self.0
+    }
+    fn fingerprint(&self) -> String {
+        format!("patches-5x5-{}", self.0)
+    }
+    fn descriptor_dim(&self) -> usize {
+        25
+    }
+    fn extract(&self, img: &RgbImage) -> Result<Features, Error> {
+        let g = img.to_gray_f32();
+        let w = img.width as usize;
+        let mut f = Features::empty([img.width, img.height], 25);
+        for y in (2..img.height as usize - 2).step_by(2) {
+            for x in (2..w - 2).step_by(2) {
+                let mut d: Vec<f32> = (0..25).map(|k| g[(y + k / 5 - 2) * w + x + k % 5 - 2]).collect();
+                let mean = d.iter().sum::<f32>() / 25.0;
+                d.iter_mut().for_each(|v| *v -= mean);
+                let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
+                if n < 20.0 {
+                    continue;
+                }
+                d.iter_mut().for_each(|v| *v /= n);
+                f.keypoints.push(Keypoint { x: x as f32, y: y as f32, scale: 5.0 });
+                f.scores.push(n);
+                f.descriptors.extend(d);
+            }
+        }
+        Ok(f)
+    }
+}
+
+fn dataset(dir: &Path) {
+    let f = fixture::fixture();
+    render_trajectory(&fixture::job(&f, dir, false), &Quiet).unwrap_or_else(|e| panic!("{e}"));
+    render_trajectory(&fixture::job(&f, dir, true), &Quiet).unwrap_or_else(|e| panic!("{e}"));
+    write_ground_truth(dir, "yellow", &f.surface, &OverlapConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("tiny");
+    dataset(&ds);
+    let cfg = EvalConfig {
+        ransac: ref_match::RansacConfig { threshold_px: 3.0, ..Default::default() },
+        ..EvalConfig::default()
+    };
+    let bench = Benchmark::open(&ds, &cfg).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(bench.queries.len(), 4);
+    assert_eq!(bench.angles.len(), 8);
+    assert!(bench.angles.iter().all(|a| a.references.len() == 30));
+    let cache = FeatureCache::new(tmp.path().join("cache"));
+    let a = Patches("patch-a");
+    let b = Patches("patch-b");
+    let single = MethodSpec { name: "patch-a".into(), extractors: vec![&a] };
+    let (r1, info1) = evaluate(&bench, &single, &cache, &cfg, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(info1.cache[0].extracted, 4 + 8 * 30);
+    assert_eq!(r1.pairs_scored, 4 * 8 * 30);
+    assert_eq!(r1.rows.len(), 9);
+    assert_eq!(r1.rows[8].label, "mean");
+    // Unrotated views of a textured ground: the patch matcher finds the right place at yaw 0.
+    let yaw0 = r1.rows[0].recall_at[&1];
+    assert!(yaw0 >= 75.0, "recall@1 at yaw 0 is {yaw0}");
+    for row in &r1.rows {
+        let v: Vec<f64> = row.recall_at.values().copied().collect();
+        assert!(v.windows(2).all(|w| w[0] <= w[1]), "recall@N must grow with N: {v:?}");
+    }
+    // Second run: everything from the cache, the same bytes, with 1 thread.
+    let (r2, info2) = evaluate(&bench, &single, &cache, &cfg, 1, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(info2.cache[0].extracted, 0);
+    assert_eq!(info2.cache[0].reused, 4 + 8 * 30);
+    let out1 = tmp.path().join("r1");
+    let out2 = tmp.path().join("r2");
+    ref_eval::report::write_results(&out1, &r1, &info1).unwrap_or_else(|e| panic!("{e}"));
+    ref_eval::report::write_results(&out2, &r2, &info2).unwrap_or_else(|e| panic!("{e}"));
+    for f in ["recall.json", "recall.csv", "recall.md"] {
+        assert_eq!(std::fs::read(out1.join(f)).ok(), std::fs::read(out2.join(f)).ok(), "{f} differs between runs");
+    }
+    let md = std::fs::read_to_string(out1.join("recall.md")).unwrap_or_default();
+    assert!(md.contains("| Method | 0° | 15° | 30° | 45° | 60° | 75° | 90° | 180° | mean |"), "{md}");
+    // The ensemble of two extractors and the pooled protocol run too.
+    let ens = MethodSpec { name: "patch-a+patch-b".into(), extractors: vec![&a, &b] };
+    let (re, _) = evaluate(&bench, &ens, &cache, &cfg, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(re.extractors.len(), 2);
+    let pooled = EvalConfig { protocol: Protocol::Pooled, ..cfg.clone() };
+    let (rp, _) = evaluate(&bench, &single, &cache, &pooled, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(rp.rows.len(), 1);
+    assert_eq!(rp.pairs_scored, 4 * 240);
+    // A plot of several results decodes.
+    let png = ref_eval::plot::recall_plot(&[r1.clone(), re], "RECALL").unwrap_or_else(|e| panic!("{e}"));
+    assert!(png.starts_with(b"\x89PNG"));
+}
+
+#[test]
+fn missing_parts_and_foreign_cache_files_are_clear_errors() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("tiny");
+    let f = fixture::fixture();
+    render_trajectory(&fixture::job(&f, &ds, false), &Quiet).unwrap_or_else(|e| panic!("{e}"));
+    let cfg = EvalConfig::default();
+    // Only brown rendered: no query trajectory.
+    let e = Benchmark::open(&ds, &cfg).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("no query trajectory"), "{e}");
+    render_trajectory(&fixture::job(&f, &ds, true), &Quiet).unwrap_or_else(|e| panic!("{e}"));
+    // Yellow without its ground truth.
+    let e = Benchmark::open(&ds, &cfg).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("ground_truth.json"), "{e}");
+    write_ground_truth(&ds, "yellow", &f.surface, &OverlapConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    // An angle the rig does not have.
+    let e = Benchmark::open(&ds, &EvalConfig { angles_deg: vec![0.0, 20.0], ..cfg.clone() })
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(e.contains("no camera yawed 20"), "{e}");
+    // A cache entry holding another method's features is refused, naming the file.
+    let bench = Benchmark::open(&ds, &cfg).unwrap_or_else(|e| panic!("{e}"));
+    let cache = FeatureCache::new(tmp.path().join("cache"));
+    let a = Patches("patch-a");
+    let img = &bench.queries[0].image;
+    let entry = cache.entry(&a, &img.sha256);
+    let other = Patches("patch-b");
+    let feats = other
+        .extract(&ref_eval::cache::read_image(&ds.join(&img.path)).unwrap_or_else(|e| panic!("{e}")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    ref_features::write_features(&entry, "patch-b", &other.fingerprint(), &img.path, &feats)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let spec = MethodSpec { name: "patch-a".into(), extractors: vec![&a] };
+    let e = evaluate(&bench, &spec, &cache, &cfg, 1, &QuietEval).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("holds patch-b features") && e.contains(&entry.display().to_string()), "{e}");
+    // Bad settings.
+    let e = evaluate(&bench, &spec, &cache, &EvalConfig { recall_at: vec![0], ..cfg }, 1, &QuietEval)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(e.contains("recall_at"), "{e}");
+}
+
+#[test]
+fn rotated_mma_on_rendered_and_homography_pairs() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("tiny");
+    dataset(&ds);
+    let pairs = ref_eval::mma::rendered_pairs(&ds, 2, 0.0).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(pairs.len(), 2);
+    // An HPatches-style folder: the same image twice with the identity homography.
+    let hp = tmp.path().join("v_same");
+    std::fs::create_dir_all(&hp).unwrap_or_else(|e| panic!("{e}"));
+    let img = &pairs[0].query;
+    let bytes = ref_import::png::encode_rgb8(&img.data, img.width, img.height).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(hp.join("1.png"), &bytes).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(hp.join("2.png"), &bytes).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(hp.join("H_1_2"), "1 0 0\n0 1 0\n0 0 1\n").unwrap_or_else(|e| panic!("{e}"));
+    let mut all = ref_eval::mma::hpatches_pairs(&hp).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(all.len(), 1);
+    all.extend(pairs);
+    let cfg = ref_eval::mma::MmaConfig { angles_deg: vec![0.0, 90.0], ..Default::default() };
+    let r = ref_eval::mma::rotated_mma(&Patches("patch-a"), &all, &cfg, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.rows.len(), 2);
+    let at = |row: usize, t: usize| r.rows[row].mma[t];
+    // Unrotated: most matches are right within 3 px; the patch descriptor is not rotation
+    // invariant, so at 90 degrees it fails.
+    assert!(at(0, 2) > 0.5, "MMA@3px at 0 degrees: {}", at(0, 2));
+    assert!(at(1, 2) < at(0, 2), "rotation should hurt a non-invariant descriptor");
+    // MMA grows with the threshold.
+    assert!(r.rows[0].mma.windows(2).all(|w| w[0] <= w[1] + 1e-12));
+    assert!(ref_eval::mma::hpatches_pairs(&tmp.path().join("nothing")).is_err());
+}
