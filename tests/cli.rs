@@ -435,3 +435,48 @@ fn publish_verify_and_export_through_the_binary() {
     let o = run(&["verify", &out]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn extract_writes_feature_files_and_refuses_bad_input_with_exit_2() {
+    let Some(shared) = common::shared() else { return };
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = tmp.path().join("feats");
+    let img = shared.join("golden/r2d2/input.png");
+    let (img_s, out_s) = (img.to_string_lossy().into_owned(), out.to_string_lossy().into_owned());
+    // SIFT needs no weights; the feature file reads back with the right header.
+    ok(&["extract", "--method", "sift", &img_s, "--out", &out_s]);
+    let f = ref_features::read_features(&out.join("input.png.sift.safetensors")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(f.header.method, "sift");
+    assert_eq!((f.header.width, f.header.height), (256, 192));
+    assert!(f.features.len() > 100 && f.features.dim == 128);
+    // R2D2 with the official weights: the golden default extraction (384 keypoints).
+    let w = shared.join("weights/r2d2/r2d2_WASF_N16.pt").to_string_lossy().into_owned();
+    let s = ok(&["extract", "--method", "r2d2", "--weights", &w, &img_s, "--out", &out_s]);
+    assert!(s.contains("384 keypoints"), "{s}");
+    // A checkpoint of another network, an unreadable image, missing weights: exit 2, named.
+    let rord = shared.join("golden/d2net_rord/d2net_rord_random.pth").to_string_lossy().into_owned();
+    let o = run(&["extract", "--method", "r2d2", "--weights", &rord, &img_s, "--out", &out_s]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("d2net_rord_random.pth") && stderr(&o).contains("not a r2d2 checkpoint"),
+        "{}",
+        stderr(&o)
+    );
+    let bad = tmp.path().join("bad.png");
+    std::fs::write(&bad, b"not an image").unwrap_or_else(|e| panic!("{e}"));
+    let o = run(&["extract", "--method", "sift", &bad.to_string_lossy(), "--out", &out_s]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("bad.png"), "{}", stderr(&o));
+    assert!(!out.join("bad.png.sift.safetensors").exists());
+    let o = run(&["extract", "--method", "rord", &img_s, "--out", &out_s]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--weights is required"), "{}", stderr(&o));
+}
+
+#[test]
+fn eval_without_a_dataset_exits_2_naming_it() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let o = run(&["eval", "--method", "sift", "--dataset", &tmp.path().join("none").to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("none"), "{}", stderr(&o));
+}

@@ -37,7 +37,15 @@ enum Command {
     /// Export poses and pairs for other tools (COLMAP, hloc).
     #[command(subcommand)]
     Export(commands::publish::ExportCommand),
-    /// Benchmarks (rasteriser throughput).
+    /// The benchmark: recall per yaw angle for one or more methods.
+    Eval(commands::eval::EvalArgs),
+    /// Match one pair of images and draw the matches.
+    Match(commands::eval::MatchArgs),
+    /// Rotated-pair mean matching accuracy (HPatches folders or rendered pairs).
+    Mma(commands::eval::MmaArgs),
+    /// Local features for images: one feature file (safetensors) per image.
+    Extract(commands::extract::ExtractArgs),
+    /// Benchmarks (rasteriser throughput, feature extraction).
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
 }
@@ -51,6 +59,10 @@ fn main() -> ExitCode {
         Command::Publish(a) => commands::publish::publish(&a),
         Command::Verify(a) => commands::publish::verify(&a),
         Command::Export(c) => commands::publish::export(&c),
+        Command::Eval(a) => commands::eval::run(&a),
+        Command::Match(a) => commands::eval::match_pair(&a),
+        Command::Mma(a) => commands::eval::mma(&a),
+        Command::Extract(a) => commands::extract::run(&a),
         Command::Bench(c) => commands::bench::run(c),
     };
     match result {

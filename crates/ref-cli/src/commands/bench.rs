@@ -22,6 +22,8 @@ use super::scene::ImportArgs;
 pub enum BenchCommand {
     /// Rasteriser throughput for the 8-camera rig over a scene.
     Render(RenderArgs),
+    /// Feature-extraction time per image for one method.
+    Extract(super::bench_extract::ExtractBenchArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -124,6 +126,7 @@ struct ViewEntry {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Render(args) => render(&args),
+        BenchCommand::Extract(args) => super::bench_extract::run(&args),
     }
 }
 
