@@ -65,7 +65,8 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
     let ds = tmp.path().join("tiny");
     dataset(&ds);
     let cfg = EvalConfig {
-        ransac: ref_match::RansacConfig { threshold_px: 3.0, ..Default::default() },
+        // 1000 iterations (not 10000) keep the wrong pairs cheap in a debug-profile test.
+        ransac: ref_match::RansacConfig { threshold_px: 3.0, max_iterations: 1000, ..Default::default() },
         ..EvalConfig::default()
     };
     let bench = Benchmark::open(&ds, &cfg).unwrap_or_else(|e| panic!("{e}"));
