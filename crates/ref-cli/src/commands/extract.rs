@@ -130,11 +130,10 @@ pub fn build_extractor(a: &ExtractorArgs) -> anyhow::Result<Box<dyn FeatureExtra
     Ok(Box::new(e))
 }
 
-/// Reads an image for feature extraction.
+/// Reads an image for feature extraction (the evaluation's reader: PNG or JPEG to RGB, errors
+/// naming the file).
 pub fn read_image(path: &Path) -> anyhow::Result<RgbImage> {
-    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let (w, h, data) = ref_import::png::decode_rgb8(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    RgbImage::new(w, h, data).with_context(|| format!("{}: inconsistent image size", path.display()))
+    Ok(ref_eval::cache::read_image(path)?)
 }
 
 pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
