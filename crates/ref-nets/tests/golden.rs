@@ -20,16 +20,11 @@ use ref_nets::detect::{ConfidenceNet, PyramidConfig, extract_multiscale};
 use ref_nets::r2d2::R2d2Net;
 use ref_nets::refnet::{RefArch, RefNet};
 
+#[path = "../../../tests/common/shared.rs"]
+mod common;
+
 fn shared() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
-    if p.join("golden").is_dir() {
-        return Some(p);
-    }
-    if std::env::var("REF_REQUIRE_SHARED").is_ok_and(|v| v == "1") {
-        panic!("../shared not found at {} (REF_REQUIRE_SHARED=1)", p.display());
-    }
-    eprintln!("skipped: ../shared not found");
-    None
+    common::shared()
 }
 
 fn image(path: &Path) -> RgbImage {
