@@ -166,7 +166,10 @@ def load_ref(folder):
         s = F.softplus(F.conv2d(d ** 2, ld("sal_weight"), ld("sal_bias")))
         rep = s / (1 + s)
         y, xx = ((rep == F.max_pool2d(rep, 3, 1, 1)) & (rep >= 0.7) & (rel >= 0.7))[0, 0].nonzero().t()
-        return torch.stack([xx.float(), y.float()], -1), d[0, :, y, xx].t(), (rel * rep)[0, 0, y, xx]
+        scores = (rel * rep)[0, 0, y, xx]
+        keep = scores.argsort(descending=True)[:k]
+        y, xx = y[keep], xx[keep]
+        return torch.stack([xx.float(), y.float()], -1), d[0, :, y, xx].t(), scores[keep]
     return run
 
 

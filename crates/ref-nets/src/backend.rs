@@ -1,13 +1,15 @@
 //! The one place that talks to burn: the CPU device, conversions between [`Dense`] maps and
-//! burn tensors, and the layer types the networks are built from (convolution, inference-mode
-//! BatchNorm, ReLU, pooling).
+//! burn tensors (the loaders hand over burn tensors, which the training code of issue 8 shares),
+//! and the layer types the networks are built from: convolution blocks with inference-mode
+//! BatchNorm, ReLU and pooling (run by [`crate::conv`]) and 1x1 heads (run by
+//! [`crate::heads`]).
 
-use burn::tensor::module::{avg_pool2d, batch_norm, conv2d, max_pool2d};
-use burn::tensor::ops::{AvgPoolOptions, ConvOptions, MaxPoolOptions};
-use burn::tensor::{Device, Tensor, TensorData, activation};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::Error;
+use crate::conv::{BnParams, Conv2d, Padded, avg_pool, max_pool};
 use crate::dense::Dense;
+use crate::heads::Head;
 
 pub type T4 = Tensor<4>;
 pub type T1 = Tensor<1>;
@@ -48,15 +50,11 @@ pub struct BatchNorm {
     pub eps: f64,
 }
 
-/// A 2-D convolution with optional bias, BatchNorm, ReLU and a following pooling step.
+/// A 2-D convolution with optional bias, BatchNorm, ReLU and a following pooling step, run by
+/// [`crate::conv`] on [`Dense`] maps (burn's own `conv2d` is slower on the CPU; see that module).
 #[derive(Debug, Clone)]
 pub struct ConvBlock {
-    pub weight: T4,
-    pub bias: Option<T1>,
-    pub padding: usize,
-    pub dilation: usize,
-    pub bn: Option<BatchNorm>,
-    pub relu: bool,
+    pub conv: Conv2d,
     pub pool: Option<Pool>,
 }
 
@@ -69,45 +67,77 @@ pub enum Pool {
     Avg { kernel: usize, stride: usize },
 }
 
+/// The values of a loaded tensor.
+fn values<const D: usize>(t: &Tensor<D>) -> Result<Vec<f32>, Error> {
+    t.clone().into_data().try_into_vec::<f32>().map_err(|e| Error::Backend(format!("{e:?}")))
+}
+
 impl ConvBlock {
-    pub fn forward(&self, x: T4) -> T4 {
-        let opts = ConvOptions::new([1, 1], [self.padding; 2], [self.dilation; 2], 1);
-        let mut y = conv2d(x, self.weight.clone(), self.bias.clone(), opts);
-        if let Some(bn) = &self.bn {
-            y = batch_norm(y, bn.gamma.clone(), bn.beta.clone(), bn.mean.clone(), bn.var.clone(), bn.eps);
-        }
-        if self.relu {
-            y = activation::relu(y);
-        }
-        match self.pool {
-            None => y,
-            Some(Pool::Max(k)) => max_pool2d(y, MaxPoolOptions::new([k, k]).with_stride([k, k])),
-            Some(Pool::Avg { kernel, stride }) => {
-                avg_pool2d(y, AvgPoolOptions::new([kernel, kernel]).with_stride([stride, stride]))
+    /// A block from loaded tensors: `weight` is `cout x cin x k x k`.
+    ///
+    /// # Errors
+    /// When the tensors do not fit together.
+    pub fn new(
+        weight: &T4,
+        bias: Option<&T1>,
+        padding: usize,
+        dilation: usize,
+        bn: Option<&BatchNorm>,
+        relu: bool,
+        pool: Option<Pool>,
+    ) -> Result<Self, Error> {
+        let bias = bias.map(values).transpose()?;
+        let bn = match bn {
+            None => None,
+            Some(b) => Some(BnParams {
+                gamma: values(&b.gamma)?,
+                beta: values(&b.beta)?,
+                mean: values(&b.mean)?,
+                var: values(&b.var)?,
+                eps: b.eps,
+            }),
+        };
+        let conv = Conv2d::new(values(weight)?, weight.dims(), bias, padding, dilation, bn, relu)?;
+        Ok(ConvBlock { conv, pool })
+    }
+}
+
+/// Runs `blocks` in order. Each convolution writes straight into the zero-bordered layout the
+/// next one reads, and the two largest buffers are reused from layer to layer.
+pub fn run_blocks(blocks: &[ConvBlock], input: &Dense) -> Result<Dense, Error> {
+    let Some(first) = blocks.first() else {
+        return Ok(input.clone());
+    };
+    let border = |i: usize| blocks.get(i).map_or((0, 0), |b| (b.conv.padding, b.conv.span()));
+    let mut x = Padded::from_dense(input, first.conv.padding, first.conv.span(), Vec::new());
+    let mut spare = Vec::new();
+    for (i, b) in blocks.iter().enumerate() {
+        let (pad, slack) = border(i + 1);
+        let y = match b.pool {
+            None => b.conv.run(&x, pad, slack, spare)?,
+            Some(pool) => {
+                let y = b.conv.run(&x, 0, 0, spare)?.into_dense();
+                let pooled = match pool {
+                    Pool::Max(k) => max_pool(&y, k),
+                    Pool::Avg { kernel, stride } => avg_pool(&y, kernel, stride),
+                };
+                Padded::from_dense(&pooled, pad, slack, y.data)
             }
-        }
+        };
+        spare = std::mem::replace(&mut x, y).data;
     }
+    Ok(x.into_dense())
 }
 
-/// 1x1 convolution (a per-pixel linear map), as the networks' heads use.
-pub fn conv1x1(x: T4, weight: &T4, bias: &T1) -> T4 {
-    conv2d(x, weight.clone(), Some(bias.clone()), ConvOptions::new([1, 1], [0, 0], [1, 1], 1))
-}
-
-/// `x / max(||x||_2 over channels, 1e-12)` (`F.normalize(x, p=2, dim=1)`).
-pub fn l2_normalize_channels(x: T4) -> T4 {
-    let norm = x.clone().square().sum_dim(1).sqrt().clamp_min(1e-12);
-    x.div(norm)
-}
-
-/// R2D2's confidence maps from head logits: two channels give `softmax(z)[1]`, one channel
-/// gives `softplus(z) / (1 + softplus(z))`.
-pub fn confidence(logits: T4) -> T4 {
-    let [_, c, _, _] = logits.dims();
-    if c == 2 {
-        activation::softmax(logits, 1).narrow(1, 1, 1)
-    } else {
-        let sp = activation::softplus(logits, 1.0);
-        sp.clone().div(sp.add_scalar(1.0))
+/// A 1x1 head from loaded tensors (`outputs x channels x 1 x 1` and `outputs`).
+///
+/// # Errors
+/// When the shapes do not fit together.
+pub fn head(weight: &T4, bias: &T1) -> Result<Head, Error> {
+    let [outputs, channels, kh, kw] = weight.dims();
+    let (weight, bias) = (values(weight)?, values(bias)?);
+    if (kh, kw) != (1, 1) || bias.len() != outputs {
+        return Err(Error::Backend(format!("a head needs a 1x1 kernel and {outputs} biases")));
     }
+    Ok(Head { outputs, channels, weight, bias })
 }

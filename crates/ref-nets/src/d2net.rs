@@ -9,7 +9,7 @@ use ref_features::{Features, Keypoint, RgbImage};
 use ref_weights::Checkpoint;
 
 use crate::Error;
-use crate::backend::{ConvBlock, Pool, to_dense, to_tensor};
+use crate::backend::{ConvBlock, Pool, run_blocks};
 use crate::dense::Dense;
 use crate::load::Loader;
 use crate::resize::bilinear;
@@ -43,7 +43,6 @@ impl Default for D2NetConfig {
 #[derive(Debug)]
 pub struct D2Net {
     blocks: Vec<ConvBlock>,
-    device: Device,
 }
 
 /// `(state-dict index, in, out, dilation, pool after)`.
@@ -88,14 +87,14 @@ impl D2Net {
         for (idx, cin, cout, d, pool) in VGG {
             let weight = l.tensor4(&format!("{prefix}.{idx}.weight"), Some([cout, cin, 3, 3]))?;
             let bias = Some(l.vector(&format!("{prefix}.{idx}.bias"), cout)?);
-            blocks.push(ConvBlock { weight, bias, padding: d, dilation: d, bn: None, relu: true, pool });
+            blocks.push(ConvBlock::new(&weight, bias.as_ref(), d, d, None, true, pool)?);
         }
-        Ok(D2Net { blocks, device: device.clone() })
+        Ok(D2Net { blocks })
     }
 
     /// Dense features (`512 x H' x W'`, after the final ReLU) of a preprocessed input.
     pub fn dense(&self, input: &Dense) -> Result<Dense, Error> {
-        to_dense(self.blocks.iter().fold(to_tensor(input, &self.device), |x, b| b.forward(x)))
+        run_blocks(&self.blocks, input)
     }
 }
 

@@ -3,8 +3,9 @@
 //!
 //! Data flow: a checkpoint is read by `ref-weights` (never executing a pickle), a network is
 //! built from its tensors ([`r2d2::R2d2Net`], [`refnet::RefNet`], [`d2net::D2Net`]), an image is
-//! preprocessed into a [`dense::Dense`] input, the convolutions run in burn ([`backend`], the
-//! only module that touches burn's API besides the layer loaders), and the keypoint stages
+//! preprocessed into a [`dense::Dense`] input, the convolutions run in [`conv`] (our own
+//! banded matrix products over `gemm`, faster than burn's CPU convolution), the heads run in
+//! burn ([`backend`], the only module that touches burn's API besides the layer loaders), and the keypoint stages
 //! ([`detect`] for R2D2 and ReF, [`d2net`]'s hard detection for RoRD) run on the CPU maps.
 //! [`extractor::NetExtractor`] wraps each as a `ref_features::FeatureExtractor`.
 //!
@@ -12,11 +13,13 @@
 //! reference implementations output them.
 
 pub mod backend;
+pub mod conv;
 pub mod d2net;
 pub mod dense;
 pub mod detect;
 mod error;
 pub mod extractor;
+pub mod heads;
 mod load;
 pub mod r2d2;
 pub mod refnet;
@@ -26,4 +29,4 @@ pub use error::Error;
 pub use extractor::{Method, NetConfig, NetExtractor};
 
 /// Bumped whenever a change alters extracted features (part of every fingerprint).
-pub const ALGORITHM_VERSION: &str = "ref-nets/1";
+pub const ALGORITHM_VERSION: &str = "ref-nets/2";

@@ -8,9 +8,10 @@ use ref_features::RgbImage;
 use ref_weights::{Checkpoint, Value};
 
 use crate::Error;
-use crate::backend::{ConvBlock, Pool, T1, T4, confidence, conv1x1, l2_normalize_channels, to_dense, to_tensor};
+use crate::backend::{ConvBlock, Pool, head, run_blocks, to_dense, to_tensor};
 use crate::dense::Dense;
 use crate::detect::{ConfidenceNet, DenseOutput};
+use crate::heads::{Head, confidences, l2_normalize};
 use crate::load::Loader;
 
 /// ImageNet normalisation (torchvision `Normalize`, RGB order).
@@ -154,8 +155,8 @@ pub struct LayerSpec {
 pub struct R2d2Net {
     pub arch: R2d2Arch,
     blocks: Vec<ConvBlock>,
-    clf: (T4, T1),
-    sal: (T4, T1),
+    clf: Head,
+    sal: Head,
     device: Device,
 }
 
@@ -180,29 +181,24 @@ impl R2d2Net {
             let bias = Some(l.vector(&format!("{p}.bias"), s.cout)?);
             let bn = if s.bn { Some(l.batch_norm(&format!("ops.{}", s.index + 1), s.cout)?) } else { None };
             let pool = (s.max_pool > 1).then_some(Pool::Max(s.max_pool));
-            blocks.push(ConvBlock { weight, bias, padding: s.padding, dilation: s.dilation, bn, relu: s.relu, pool });
+            blocks.push(ConvBlock::new(&weight, bias.as_ref(), s.padding, s.dilation, bn.as_ref(), s.relu, pool)?);
         }
-        let clf = (l.tensor4("clf.weight", Some([2, arch.dim, 1, 1]))?, l.vector("clf.bias", 2)?);
-        let sal = (l.tensor4("sal.weight", Some([1, arch.dim, 1, 1]))?, l.vector("sal.bias", 1)?);
+        let clf = head(&l.tensor4("clf.weight", Some([2, arch.dim, 1, 1]))?, &l.vector("clf.bias", 2)?)?;
+        let sal = head(&l.tensor4("sal.weight", Some([1, arch.dim, 1, 1]))?, &l.vector("sal.bias", 1)?)?;
         Ok(R2d2Net { arch, blocks, clf, sal, device: device.clone() })
     }
 
     /// The raw (un-normalised) descriptor map of the last convolution.
-    fn trunk(&self, x: T4) -> T4 {
-        let [_, _, h, w] = x.dims();
-        let mut x = x;
-        for b in &self.blocks {
-            x = b.forward(x);
+    fn trunk(&self, input: &Dense) -> Result<Dense, Error> {
+        let x = run_blocks(&self.blocks, input)?;
+        if !self.arch.fast {
+            return Ok(x);
         }
-        if self.arch.fast {
-            let [_, _, ph, pw] = x.dims();
-            let opts = InterpolateOptions::new(InterpolateMode::Bilinear)
-                .with_align_corners(false)
-                .with_output_size([ph * 2, pw * 2]);
-            let _ = (h, w);
-            x = interpolate(x, opts);
-        }
-        x
+        let (ph, pw) = (x.h, x.w);
+        let opts = InterpolateOptions::new(InterpolateMode::Bilinear)
+            .with_align_corners(false)
+            .with_output_size([ph * 2, pw * 2]);
+        to_dense(interpolate(to_tensor(&x, &self.device), opts))
     }
 }
 
@@ -212,15 +208,9 @@ impl ConfidenceNet for R2d2Net {
     }
 
     fn forward(&self, input: &Dense) -> Result<DenseOutput, Error> {
-        let x = self.trunk(to_tensor(input, &self.device));
-        let x2 = x.clone().square();
-        let reliability = confidence(conv1x1(x2.clone(), &self.clf.0, &self.clf.1));
-        let repeatability = confidence(conv1x1(x2, &self.sal.0, &self.sal.1));
-        Ok(DenseOutput {
-            descriptors: to_dense(l2_normalize_channels(x))?,
-            reliability: to_dense(reliability)?,
-            repeatability: to_dense(repeatability)?,
-        })
+        let x = self.trunk(input)?;
+        let [reliability, repeatability] = confidences(&x, [&self.clf, &self.sal]);
+        Ok(DenseOutput { descriptors: l2_normalize(&x), reliability, repeatability })
     }
 }
 

@@ -16,9 +16,10 @@ use ref_features::RgbImage;
 use ref_weights::Checkpoint;
 
 use crate::Error;
-use crate::backend::{BatchNorm, ConvBlock, T1, T4, confidence, conv1x1, l2_normalize_channels, to_dense, to_tensor};
+use crate::backend::{BatchNorm, ConvBlock, T1, T4, head, run_blocks};
 use crate::dense::Dense;
 use crate::detect::{ConfidenceNet, DenseOutput};
+use crate::heads::{Head, confidences, group_max, l2_normalize};
 use crate::load::Loader;
 use crate::r2d2::imagenet_input;
 
@@ -59,9 +60,8 @@ pub struct RefNet {
     pub arch: RefArch,
     pub descriptors: RefDescriptors,
     blocks: Vec<ConvBlock>,
-    clf: (T4, T1),
-    sal: (T4, T1),
-    device: Device,
+    clf: Head,
+    sal: Head,
 }
 
 /// Expands e2cnn basis coefficients into a plain OIHW filter (one block type per layer):
@@ -138,46 +138,29 @@ impl RefNet {
                 };
                 (w, b, bn)
             };
-            blocks.push(ConvBlock {
-                weight,
-                bias: Some(bias),
-                padding: d,
-                dilation: d,
-                bn: Some(bn),
-                relu: true,
-                pool: None,
-            });
+            blocks.push(ConvBlock::new(&weight, Some(&bias), d, d, Some(&bn), true, None)?);
             n_in = n_out;
         }
         let dim = n_in;
-        let head = |w: &str, b: &str, o: usize| -> Result<(T4, T1), Error> {
-            Ok((l.tensor4(w, Some([o, dim, 1, 1]))?, l.vector(b, o)?))
+        let head = |w: &str, b: &str, o: usize| -> Result<Head, Error> {
+            head(&l.tensor4(w, Some([o, dim, 1, 1]))?, &l.vector(b, o)?)
         };
         let (clf, sal) = if exported {
             (head("clf_weight", "clf_bias", 2)?, head("sal_weight", "sal_bias", 1)?)
         } else {
             (head("clf.weight", "clf.bias", 2)?, head("sal.weight", "sal.bias", 1)?)
         };
-        Ok(RefNet { arch, descriptors: RefDescriptors::Pooled, blocks, clf, sal, device: device.clone() })
+        Ok(RefNet { arch, descriptors: RefDescriptors::Pooled, blocks, clf, sal })
     }
 
     /// The unpooled map after the last block (`8 * fields` channels, post-ReLU).
     pub fn unpooled(&self, input: &Dense) -> Result<Dense, Error> {
-        to_dense(self.trunk(to_tensor(input, &self.device)))
-    }
-
-    fn trunk(&self, x: T4) -> T4 {
-        self.blocks.iter().fold(x, |x, b| b.forward(x))
-    }
-
-    fn group_pool(x: T4) -> T4 {
-        let [n, c, h, w] = x.dims();
-        x.reshape([n, c / GROUP, GROUP, h * w]).max_dim(2).reshape([n, c / GROUP, h, w])
+        run_blocks(&self.blocks, input)
     }
 
     /// The group-pooled map before normalisation.
     pub fn pooled(&self, input: &Dense) -> Result<Dense, Error> {
-        to_dense(Self::group_pool(self.trunk(to_tensor(input, &self.device))))
+        Ok(group_max(&run_blocks(&self.blocks, input)?, GROUP))
     }
 }
 
@@ -228,15 +211,13 @@ impl ConfidenceNet for RefNet {
     }
 
     fn forward(&self, input: &Dense) -> Result<DenseOutput, Error> {
-        let x = self.trunk(to_tensor(input, &self.device));
-        let desc = l2_normalize_channels(Self::group_pool(x.clone()));
-        let d2 = desc.clone().square();
-        let reliability = confidence(conv1x1(d2.clone(), &self.clf.0, &self.clf.1));
-        let repeatability = confidence(conv1x1(d2, &self.sal.0, &self.sal.1));
+        let x = run_blocks(&self.blocks, input)?;
+        let desc = l2_normalize(&group_max(&x, GROUP));
+        let [reliability, repeatability] = confidences(&desc, [&self.clf, &self.sal]);
         let descriptors = match self.descriptors {
-            RefDescriptors::Pooled => to_dense(desc)?,
-            RefDescriptors::Unpooled => to_dense(l2_normalize_channels(x))?,
+            RefDescriptors::Pooled => desc,
+            RefDescriptors::Unpooled => l2_normalize(&x),
         };
-        Ok(DenseOutput { descriptors, reliability: to_dense(reliability)?, repeatability: to_dense(repeatability)? })
+        Ok(DenseOutput { descriptors, reliability, repeatability })
     }
 }
