@@ -81,7 +81,8 @@ pub fn markdown(r: &EvalResult) -> String {
     let ex: Vec<String> = r
         .extractors
         .iter()
-        .map(|e| format!("{} ({})", e.method, &e.fingerprint[..12.min(e.fingerprint.len())]))
+        // The fingerprint's hash, as the feature cache names its folder (`<method>/<hash>/`).
+        .map(|e| format!("{} (fingerprint {})", e.method, &ref_features::sha256_hex(&[e.fingerprint.as_bytes()])[..16]))
         .collect();
     let rc = &r.config.ransac;
     let _ = writeln!(

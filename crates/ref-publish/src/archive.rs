@@ -47,28 +47,44 @@ fn sha_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Relative paths of the files to archive (besides the card and the sums): the manifest, its
-/// files, and `results/` if present.
-fn content_files(ds: &Dataset) -> Result<Vec<String>, PublishError> {
-    let mut files: Vec<String> = vec![ref_capture::manifest::MANIFEST.to_owned()];
-    files.extend(ds.manifest.files.keys().cloned());
-    let results = ds.root.join("results");
-    if results.is_dir() {
-        let mut stack = vec![results];
+/// Folders of a results directory that are not results (the feature cache of `ref-dataset eval`).
+const NOT_RESULTS: [&str; 1] = ["cache"];
+
+/// The files to archive besides the card and the sums, as (path inside the archive folder,
+/// file on disk): the manifest, its files, and the evaluation results under `results/`: those
+/// of `results` when given, else the dataset folder's own `results/` if present. The feature
+/// cache (`cache/`) is left out.
+fn content_files(ds: &Dataset, results: Option<&Path>) -> Result<Vec<(String, PathBuf)>, PublishError> {
+    let mut files: Vec<(String, PathBuf)> =
+        vec![(ref_capture::manifest::MANIFEST.to_owned(), ds.root.join(ref_capture::manifest::MANIFEST))];
+    files.extend(ds.manifest.files.keys().map(|k| (k.clone(), ds.root.join(k))));
+    let own = ds.root.join("results");
+    let results = match results {
+        Some(r) => Some(r.to_owned()),
+        None => own.is_dir().then_some(own),
+    };
+    if let Some(results) = results {
+        if !results.is_dir() {
+            return Err(PublishError::io(&results, "the results folder does not exist"));
+        }
+        let mut stack = vec![results.clone()];
         while let Some(dir) = stack.pop() {
             for e in std::fs::read_dir(&dir).map_err(|e| PublishError::io(&dir, e))? {
                 let p = e.map_err(|e| PublishError::io(&dir, e))?.path();
+                let rel = p.strip_prefix(&results).unwrap_or(&p);
+                let rel = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
                 if p.is_dir() {
-                    stack.push(p);
+                    if !(dir == results && NOT_RESULTS.contains(&rel.as_str())) {
+                        stack.push(p);
+                    }
                 } else {
-                    let rel = p.strip_prefix(&ds.root).unwrap_or(&p);
-                    files.push(rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/"));
+                    files.push((format!("results/{rel}"), p));
                 }
             }
         }
     }
     files.sort();
-    files.dedup();
+    files.dedup_by(|a, b| a.0 == b.0);
     Ok(files)
 }
 
@@ -86,18 +102,27 @@ fn header(size: u64) -> tar::Header {
 /// Writes the archive of a verified dataset with the card. Call [`Dataset::verify`] first:
 /// the sums of the listed files are taken from the manifest (an unverified, altered file would
 /// then disagree with `SHA256SUMS`, which [`verify_archive`] reports).
-pub fn write_archive(ds: &Dataset, card: &str, out: &Path, zstd_level: i32) -> Result<ArchiveReport, PublishError> {
-    let files = content_files(ds)?;
+///
+/// `results` is the folder whose evaluation results go under `results/` (`ref-dataset eval`
+/// writes `results/<dataset name>/`); `None` takes the dataset folder's own `results/` if any.
+pub fn write_archive(
+    ds: &Dataset,
+    card: &str,
+    results: Option<&Path>,
+    out: &Path,
+    zstd_level: i32,
+) -> Result<ArchiveReport, PublishError> {
+    let files = content_files(ds, results)?;
     let mut sums = String::new();
     let mut card_and_files: Vec<(String, Vec<u8>)> = vec![(CARD.to_owned(), card.as_bytes().to_vec())];
     // The sums cover the card and every file. Files the manifest lists take its sha256, which
     // `Dataset::verify` has just checked; only the others (the manifest itself, results) are
     // hashed here. Every file is then streamed into the archive once, keeping memory flat.
     sums.push_str(&format!("{}  {CARD}\n", sha_hex(card.as_bytes())));
-    for rel in &files {
+    for (rel, path) in &files {
         let sha = match ds.manifest.files.get(rel) {
             Some(record) => record.sha256.clone(),
-            None => ref_capture::hash::sha256_file(&ds.root.join(rel))?.0,
+            None => ref_capture::hash::sha256_file(path)?.0,
         };
         sums.push_str(&format!("{sha}  {rel}\n"));
     }
@@ -117,12 +142,11 @@ pub fn write_archive(ds: &Dataset, card: &str, out: &Path, zstd_level: i32) -> R
                 .map_err(|e| PublishError::io(&tmp, e))?;
             content += bytes.len() as u64;
         }
-        for rel in &files {
-            let path = ds.root.join(rel);
-            let f = std::fs::File::open(&path).map_err(|e| PublishError::io(&path, e))?;
-            let len = f.metadata().map_err(|e| PublishError::io(&path, e))?.len();
+        for (rel, path) in &files {
+            let f = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?;
+            let len = f.metadata().map_err(|e| PublishError::io(path, e))?.len();
             let mut h = header(len);
-            tar.append_data(&mut h, format!("{}/{rel}", ds.name), f).map_err(|e| PublishError::io(&path, e))?;
+            tar.append_data(&mut h, format!("{}/{rel}", ds.name), f).map_err(|e| PublishError::io(path, e))?;
             content += len;
         }
         let enc = tar.into_inner().map_err(|e| PublishError::io(&tmp, e))?;

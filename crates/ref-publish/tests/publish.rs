@@ -50,9 +50,9 @@ fn archive_is_deterministic_verifies_and_names_damage() {
     let ds = dataset(&dir.path().join("tiny"));
     let card = dataset_card(&ds, &SourceInfo::default(), &[]);
     let (a, b) = (dir.path().join("a.tar.zst"), dir.path().join("b.tar.zst"));
-    let r = write_archive(&ds, &card, &a, 3).unwrap_or_else(|e| panic!("{e}"));
+    let r = write_archive(&ds, &card, None, &a, 3).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(r.files, ds.manifest.files.len() + 3, "card, sums, manifest and every file");
-    write_archive(&ds, &card, &b, 3).unwrap_or_else(|e| panic!("{e}"));
+    write_archive(&ds, &card, None, &b, 3).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(std::fs::read(&a).unwrap_or_default(), std::fs::read(&b).unwrap_or_default(), "byte-identical");
     let s = verify_archive(&a).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((s.name.as_str(), s.files), ("tiny", r.files));
@@ -165,4 +165,37 @@ fn mcap_is_deterministic_verifies_and_reads_in_the_reference_client() {
     std::fs::write(&b, &bytes).unwrap_or_else(|e| panic!("{e}"));
     let e = err(ref_publish::mcap::verify_mcap(&b));
     assert!(e.contains("b.mcap"), "{e}");
+}
+
+#[test]
+fn archive_takes_an_outside_results_folder_without_its_cache() {
+    let dir = tmp();
+    let ds = dataset(&dir.path().join("tiny"));
+    let results = dir.path().join("results-tiny");
+    for (rel, text) in
+        [("sift/recall.md", "| table |"), ("recall_vs_angle.png", "png"), ("cache/sift/x.safetensors", "big")]
+    {
+        let p = results.join(rel);
+        std::fs::create_dir_all(p.parent().unwrap_or(&results)).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let card = dataset_card(&ds, &SourceInfo::default(), &[]);
+    let a = dir.path().join("a.tar.zst");
+    let r = write_archive(&ds, &card, Some(&results), &a, 3).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.files, ds.manifest.files.len() + 5, "card, sums, manifest, every file and two results");
+    let dec =
+        zstd::stream::decode_all(std::fs::read(&a).unwrap_or_default().as_slice()).unwrap_or_else(|e| panic!("{e}"));
+    let mut archive = tar::Archive::new(dec.as_slice());
+    let names: Vec<String> = archive
+        .entries()
+        .unwrap_or_else(|e| panic!("{e}"))
+        .map(|e| e.unwrap_or_else(|e| panic!("{e}")).path().unwrap_or_else(|e| panic!("{e}")).display().to_string())
+        .collect();
+    assert!(names.contains(&"tiny/results/sift/recall.md".to_owned()), "{names:?}");
+    assert!(names.contains(&"tiny/results/recall_vs_angle.png".to_owned()));
+    assert!(!names.iter().any(|n| n.contains("cache")), "the feature cache is not published: {names:?}");
+    verify_archive(&a).unwrap_or_else(|e| panic!("{e}"));
+    // A results folder that does not exist is an error naming it.
+    let e = err(write_archive(&ds, &card, Some(&dir.path().join("nope")), &a, 3));
+    assert!(e.contains("nope"), "{e}");
 }

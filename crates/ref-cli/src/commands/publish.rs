@@ -30,6 +30,11 @@ pub struct PublishArgs {
     /// Leave depth images out of the MCAP.
     #[arg(long)]
     pub no_depth_in_mcap: bool,
+    /// Evaluation results to include (the folder `ref-dataset eval` wrote; its `cache/` is left
+    /// out). Default: `results/<dataset name>` when it exists, else the dataset's own
+    /// `results/` folder, if any.
+    #[arg(long)]
+    pub results: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -78,10 +83,21 @@ fn open_verified(dir: &Path) -> anyhow::Result<Dataset> {
     Ok(ds)
 }
 
-fn results_sections(dir: &Path) -> Vec<(String, String)> {
-    // Result tables written by `ref-dataset eval` (results/<method>/recall.md), when present.
+/// The results folder to publish: `--results`, else `results/<dataset name>` if present, else
+/// the dataset's own `results/` if present.
+fn results_dir(args: &PublishArgs, ds: &Dataset) -> Option<PathBuf> {
+    if let Some(r) = &args.results {
+        return Some(r.clone());
+    }
+    let beside = Path::new("results").join(&ds.name);
+    let own = args.dataset.join("results");
+    [beside, own].into_iter().find(|p| p.is_dir())
+}
+
+/// Result tables written by `ref-dataset eval` (`<results>/<method>/recall.md`), when present.
+fn results_sections(results: Option<&Path>) -> Vec<(String, String)> {
     let mut out = Vec::new();
-    let Ok(entries) = std::fs::read_dir(dir.join("results")) else { return out };
+    let Some(Ok(entries)) = results.map(std::fs::read_dir) else { return out };
     let mut dirs: Vec<PathBuf> = entries.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
     dirs.sort();
     for d in dirs {
@@ -96,7 +112,13 @@ fn results_sections(dir: &Path) -> Vec<(String, String)> {
 pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     let ds = open_verified(&args.dataset)?;
     let source = SourceInfo { licence: args.licence.clone(), attribution: args.attribution.clone() };
-    let card = dataset_card(&ds, &source, &results_sections(&args.dataset));
+    let results = results_dir(args, &ds);
+    if let Some(r) = &results
+        && !r.is_dir()
+    {
+        anyhow::bail!("{}: the results folder does not exist", r.display());
+    }
+    let card = dataset_card(&ds, &source, &results_sections(results.as_deref()));
     let outs = if args.out.is_empty() {
         let parent = args.dataset.parent().unwrap_or(Path::new("."));
         vec![parent.join(format!("{}.tar.zst", ds.name)), parent.join(format!("{}.mcap", ds.name))]
@@ -106,7 +128,8 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     for out in &outs {
         let name = out.display().to_string();
         if name.ends_with(".tar.zst") {
-            let r = write_archive(&ds, &card, out, args.zstd_level).with_context(|| format!("writing {name}"))?;
+            let r = write_archive(&ds, &card, results.as_deref(), out, args.zstd_level)
+                .with_context(|| format!("writing {name}"))?;
             println!(
                 "wrote {name}: {} files, {:.1} MB of content, {:.1} MB compressed",
                 r.files,
