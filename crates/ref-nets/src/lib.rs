@@ -24,6 +24,7 @@ mod load;
 pub mod r2d2;
 pub mod refnet;
 pub mod resize;
+pub mod steerable;
 
 pub use error::Error;
 pub use extractor::{Method, NetConfig, NetExtractor};
