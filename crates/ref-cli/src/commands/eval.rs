@@ -189,12 +189,6 @@ impl Methods {
     }
 }
 
-fn read_json<T: serde::de::DeserializeOwned + Default>(p: Option<&Path>) -> anyhow::Result<T> {
-    let Some(p) = p else { return Ok(T::default()) };
-    let t = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
-    serde_json::from_str(&t).with_context(|| format!("{}: not a valid settings file", p.display()))
-}
-
 fn dataset_name(p: &Path) -> String {
     p.canonicalize()
         .ok()
@@ -203,7 +197,7 @@ fn dataset_name(p: &Path) -> String {
 }
 
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
-    let mut cfg: EvalConfig = read_json(a.config.as_deref())?;
+    let mut cfg: EvalConfig = super::extract::read_config(a.config.as_deref())?;
     if let Some(ang) = &a.angles {
         cfg.angles_deg = ang.clone();
     }
@@ -368,7 +362,7 @@ pub struct MatchArgs {
 }
 
 pub fn match_pair(a: &MatchArgs) -> anyhow::Result<()> {
-    let cfg: EvalConfig = read_json(a.config.as_deref())?;
+    let cfg: EvalConfig = super::extract::read_config(a.config.as_deref())?;
     cfg.validate()?;
     let methods = Methods::build(&a.methods)?;
     if methods.specs.len() != 1 {

@@ -75,7 +75,8 @@ pub struct ExtractArgs {
     pub out: PathBuf,
 }
 
-fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> anyhow::Result<T> {
+/// A JSON settings file, or the defaults without one.
+pub(crate) fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> anyhow::Result<T> {
     let Some(p) = path else { return Ok(T::default()) };
     let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{}: not a valid settings file", p.display()))

@@ -8,19 +8,9 @@ use ref_sift::{GrayImage, Sift, SiftConfig, SiftFeatures, SiftKeypoint};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-/// `../shared` beside the project (third-party test data), or `None` after printing
-/// "skipped: ../shared not found"; a failure instead with `REF_REQUIRE_SHARED=1` (CI).
-pub fn shared() -> Option<PathBuf> {
-    let dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared"));
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("REF_REQUIRE_SHARED").as_deref() == Ok("1") {
-        panic!("../shared not found at {} but REF_REQUIRE_SHARED=1", dir.display());
-    }
-    eprintln!("skipped: ../shared not found (looked at {})", dir.display());
-    None
-}
+#[path = "../../../../tests/common/shared.rs"]
+mod shared_dir;
+pub use shared_dir::shared;
 
 /// A Python with cv2 and numpy (`REF_PYTHON`, else `python3`), or `None` after printing
 /// "skipped: no Python with cv2 (set REF_PYTHON)"; a failure instead with `REF_REQUIRE_PEERS=1`.
