@@ -1,0 +1,40 @@
+//! Training data for ReF and the RoRD-style baseline (the losses and the training loop come
+//! later and live above this crate; it does not depend on the tensor library).
+//!
+//! # What this crate owns
+//! [`data`]: image pairs with dense ground-truth correspondences, each a pure function of a
+//! [`data::DataConfig`], a seed and an index:
+//! - **rendered pairs**: two views of a procedural city (`ref-synth`, never the evaluation
+//!   scene's seed, never an imported mesh) from the drone's downward camera with varied
+//!   altitude, heading, small tilts, a horizontal offset and a time-of-day tint; the flow
+//!   comes from the first view's depth and both poses, with occlusions checked against the
+//!   second view's depth;
+//! - **synthetic pairs** (R2D2's): one rendered view and a copy warped by a random homography
+//!   with photometric changes; the flow comes from the homography;
+//! - **rotation augmentation** (the RoRD-style recipe): the second image of any pair rotated by
+//!   a uniform angle in `[0, 360)` degrees plus a small shear and perspective, the flow
+//!   updated with it.
+//!
+//! [`data::PairSource`] yields pair `i` on demand; [`data::write_pairs`] writes pairs to a
+//! folder (PNG images, flow as `.npy`, a JSON manifest), atomically and resumably.
+//!
+//! # Data flow
+//! ```text
+//! seed, index ─> streams (rng) ─> kind, city ─> city (ref-synth -> ref-raster, height map)
+//!   rendered:  pose a, pose b (ref-rig body frame) ─> render ─> flow (depth a, poses, depth b)
+//!   synthetic: pose a ─> render ─> homography ─> warp ─> flow (homography)
+//!   ─> crops ─> tint / photometric ─> [rotation augmentation] ─> Pair ─> PNG + .npy + manifest
+//! ```
+//!
+//! # Conventions
+//! Images are 8-bit sRGB RGB rows, top row first. Flow is R2D2's `aflow`: for pixel `(x, y)`
+//! of image `a` (pixel-index coordinates: the centre of the top-left pixel is `(0, 0)`, as
+//! keypoints in `ref-features`), `flow[y * width + x]` is the position `[x', y']` of the same
+//! surface point in image `b`, in the same pixel-index coordinates, or `[NaN, NaN]` where it has
+//! no correspondence (sky, outside `b`, occluded in `b`). Everything else follows
+//! `docs/conventions.md`; `docs/training.md` describes the data and its parameters.
+
+pub mod data;
+mod error;
+
+pub use error::TrainError;
