@@ -2,7 +2,10 @@
 //! - `mnn/<N>`: mutual nearest neighbours between N and N random 128-D unit descriptors (a
 //!   quarter of them planted near-duplicates), in the global rayon pool;
 //! - `ransac_homography/<w>`: RANSAC homography (default configuration) on 1000
-//!   correspondences with inlier ratio w, 0.5 px noise.
+//!   correspondences with inlier ratio w, 0.5 px noise;
+//! - `ransac_wrong_pair/{homography,fundamental}`: RANSAC on 500 uncorrelated correspondences
+//!   (uniform in 640 x 480 on both sides), the case of a wrong retrieval candidate: almost no
+//!   inliers, so every one of the 10000 iterations runs.
 //!
 //! `cargo bench -p ref-match --bench match`; the OpenCV comparison is the `pair_bench` example.
 
@@ -10,7 +13,7 @@
 mod common;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use ref_match::{MatchConfig, RansacConfig, mutual_nearest_neighbours, verify};
+use ref_match::{GeometricModel, MatchConfig, RansacConfig, mutual_nearest_neighbours, verify};
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -38,5 +41,17 @@ fn ransac(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, mnn, ransac);
+fn ransac_wrong_pair(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ransac_wrong_pair");
+    group.throughput(Throughput::Elements(1)).sample_size(20).measurement_time(Duration::from_secs(6));
+    let data = common::uncorrelated_correspondences(17, 500);
+    for model in [GeometricModel::Homography, GeometricModel::Fundamental] {
+        let config = RansacConfig { model, ..Default::default() };
+        let name = format!("{model:?}").to_lowercase();
+        group.bench_function(name, |bench| bench.iter(|| verify(black_box(&data), &config)));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, mnn, ransac, ransac_wrong_pair);
 criterion_main!(benches);

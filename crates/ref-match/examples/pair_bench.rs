@@ -15,6 +15,12 @@
 //! which times as many with `cv2.BFMatcher(NORM_L2, crossCheck=True)` + `cv2.findHomography`
 //! (`cv2.setNumThreads(--threads)`); the side that goes first alternates. Prints the medians
 //! over all repeats and the ratio. `PY` defaults to `$REF_PYTHON`, else `python3`.
+//!
+//! `--planted 0` is a wrong pair (a wrong retrieval candidate, most of what an evaluation
+//! scores): random descriptors and keypoints, whose mutual nearest neighbours (about half the
+//! keypoints) have almost no geometric consensus, so both RANSACs run all their iterations;
+//! `--keypoints 1000` gives about 500 correspondences. `examples/ransac_bench.rs` times our
+//! RANSAC alone on such data.
 
 #[path = "../tests/common/mod.rs"]
 mod common;

@@ -1,6 +1,7 @@
 //! The RANSAC loop: hypotheses from minimal samples, scored by inlier count, with an adaptive
 //! iteration count, local optimisation of each new best model, and a final refit.
 
+use super::points::Points;
 use super::sampler::Sampler;
 use super::{Correspondence, Estimator, RansacConfig, Verification};
 
@@ -25,10 +26,12 @@ pub(crate) fn run<E: Estimator>(est: &E, data: &[Correspondence], config: &Ransa
         return None;
     }
     let thr_sq = config.threshold_px * config.threshold_px;
+    let points = Points::new(data);
     let mut sampler = Sampler::new(config.seed, n);
     let mut indices = [0usize; 8];
     let indices = &mut indices[..s];
-    let mut sample = Vec::with_capacity(s);
+    let mut sample = [Correspondence { a: [0.0; 2], b: [0.0; 2] }; 8];
+    let sample = &mut sample[..s];
     let mut scratch = Vec::new();
 
     let mut best: Option<Hypothesis> = None;
@@ -38,9 +41,10 @@ pub(crate) fn run<E: Estimator>(est: &E, data: &[Correspondence], config: &Ransa
         let mut found = false;
         for _ in 0..MAX_DRAWS {
             sampler.draw(indices);
-            sample.clear();
-            sample.extend(indices.iter().map(|&i| data[i]));
-            if !est.reject_sample(&sample) {
+            for (dst, &i) in sample.iter_mut().zip(indices.iter()) {
+                *dst = data[i];
+            }
+            if !est.reject_sample(sample) {
                 found = true;
                 break;
             }
@@ -49,14 +53,14 @@ pub(crate) fn run<E: Estimator>(est: &E, data: &[Correspondence], config: &Ransa
             break;
         }
         iterations += 1;
-        let Some(model) = est.fit(&sample) else { continue };
-        let inliers = count(est, &model, data, thr_sq);
+        let Some(model) = est.fit_minimal(sample) else { continue };
+        let inliers = est.count_inliers(&model, &points, thr_sq);
         if inliers < s || best.is_some_and(|b| inliers <= b.inliers) {
             continue;
         }
         let mut h = Hypothesis { model, inliers };
         if config.local_optimisation {
-            h = local_optimisation(est, data, h, thr_sq, &mut scratch);
+            h = local_optimisation(est, data, &points, h, thr_sq, &mut scratch);
         }
         best = Some(h);
         needed = needed.min(iterations_for(config.confidence, h.inliers as f64 / n as f64, s, config.max_iterations));
@@ -66,7 +70,7 @@ pub(crate) fn run<E: Estimator>(est: &E, data: &[Correspondence], config: &Ransa
     // Final refit on all inliers, kept when it explains at least as many correspondences.
     collect_inliers(est, &best.model, data, thr_sq, &mut scratch);
     if let Some(model) = est.fit(&scratch) {
-        let inliers = count(est, &model, data, thr_sq);
+        let inliers = est.count_inliers(&model, &points, thr_sq);
         if inliers >= best.inliers {
             best = Hypothesis { model, inliers };
         }
@@ -85,6 +89,7 @@ pub(crate) fn run<E: Estimator>(est: &E, data: &[Correspondence], config: &Ransa
 fn local_optimisation<E: Estimator>(
     est: &E,
     data: &[Correspondence],
+    points: &Points,
     mut h: Hypothesis,
     thr_sq: f64,
     scratch: &mut Vec<Correspondence>,
@@ -92,7 +97,7 @@ fn local_optimisation<E: Estimator>(
     for _ in 0..LO_STEPS {
         collect_inliers(est, &h.model, data, thr_sq, scratch);
         let Some(model) = est.fit(scratch) else { break };
-        let inliers = count(est, &model, data, thr_sq);
+        let inliers = est.count_inliers(&model, points, thr_sq);
         if inliers <= h.inliers {
             break;
         }
@@ -101,12 +106,8 @@ fn local_optimisation<E: Estimator>(
     h
 }
 
-/// Number of correspondences with `residual² <= threshold²` (OpenCV's `err <= t` with squared
-/// errors and threshold).
-fn count<E: Estimator>(est: &E, model: &[f64; 9], data: &[Correspondence], thr_sq: f64) -> usize {
-    data.iter().filter(|c| est.residual_sq(model, c) <= thr_sq).count()
-}
-
+/// The correspondences with `residual² <= threshold²` (OpenCV's `err <= t` with squared errors
+/// and threshold), the set [`Estimator::count_inliers`] counts.
 fn collect_inliers<E: Estimator>(
     est: &E,
     model: &[f64; 9],

@@ -4,7 +4,8 @@
 use super::linalg::{
     Normalisation, mul3, normal_matrix, null_vector_8x9, null_vector9, symmetric_eigen, transpose3, unit_frobenius,
 };
-use super::{Correspondence, Estimator};
+use super::points::Points;
+use super::{Correspondence, Estimator, simd};
 
 /// `bᵀ F a = 0`.
 #[derive(Debug, Clone, Copy)]
@@ -34,14 +35,32 @@ impl Estimator for Fundamental {
     /// the first-order approximation of the squared geometric distance to the epipolar geometry.
     #[inline]
     fn residual_sq(&self, f: &[f64; 9], c: &Correspondence) -> f64 {
-        let ([x, y], [u, v]) = (c.a, c.b);
-        let fa = [f[0] * x + f[1] * y + f[2], f[3] * x + f[4] * y + f[5], f[6] * x + f[7] * y + f[8]];
-        let ftb0 = f[0] * u + f[3] * v + f[6];
-        let ftb1 = f[1] * u + f[4] * v + f[7];
-        let e = u * fa[0] + v * fa[1] + fa[2];
-        let d = e * e / (fa[0] * fa[0] + fa[1] * fa[1] + ftb0 * ftb0 + ftb1 * ftb1);
+        let d = sampson_sq(f, c.a, c.b);
         if d.is_nan() { f64::INFINITY } else { d }
     }
+
+    /// The same test over the columns, in a loop the compiler vectorises (`d <= t²` is false
+    /// for NaN, as for the infinity `residual_sq` makes of it): the same decisions.
+    fn count_inliers(&self, f: &[f64; 9], points: &Points, thr_sq: f64) -> usize {
+        let [ax, ay, bx, by] = points.columns();
+        simd::widest(|| {
+            let mut count = 0usize;
+            for i in 0..ax.len() {
+                count += usize::from(sampson_sq(f, [ax[i], ay[i]], [bx[i], by[i]]) <= thr_sq);
+            }
+            count
+        })
+    }
+}
+
+/// The squared Sampson distance of [`Fundamental::residual_sq`], NaN where it is undefined.
+#[inline(always)]
+fn sampson_sq(f: &[f64; 9], [x, y]: [f64; 2], [u, v]: [f64; 2]) -> f64 {
+    let fa = [f[0] * x + f[1] * y + f[2], f[3] * x + f[4] * y + f[5], f[6] * x + f[7] * y + f[8]];
+    let ftb0 = f[0] * u + f[3] * v + f[6];
+    let ftb1 = f[1] * u + f[4] * v + f[7];
+    let e = u * fa[0] + v * fa[1] + fa[2];
+    e * e / (fa[0] * fa[0] + fa[1] * fa[1] + ftb0 * ftb0 + ftb1 * ftb1)
 }
 
 /// Normalised 8-point estimate (elimination for exactly 8 points, least squares on the normal

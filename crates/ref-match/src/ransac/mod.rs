@@ -10,7 +10,11 @@
 //!
 //! **Algorithm.** Each iteration draws a uniform minimal sample from a PCG seeded with
 //! [`RansacConfig::seed`] (redrawing degenerate samples, up to 1000 times, then stopping as
-//! OpenCV does), fits it, and counts inliers. A model with more inliers than the best so far is
+//! OpenCV does), fits it (homography: in closed form, the DLT where the sample is nearly
+//! degenerate), and counts inliers (over a structure of arrays laid out once per run, in
+//! loops the compiler vectorises; the homography's test is division-free, with the exact test
+//! for the rare points within rounding of the threshold, so the count is exactly that of the
+//! residual test). A model with more inliers than the best so far is
 //! locally optimised when [`RansacConfig::local_optimisation`] is on (least-squares re-fits on
 //! its inliers while that gains inliers, as LO-RANSAC does) and becomes the best; the iteration
 //! budget then shrinks to `log(1 - confidence) / log(1 - w^s)` for inlier ratio `w` and sample
@@ -24,7 +28,9 @@ mod consensus;
 mod fundamental;
 mod homography;
 mod linalg;
+mod points;
 mod sampler;
+mod simd;
 
 use crate::Error;
 use serde::{Deserialize, Serialize};
@@ -149,6 +155,18 @@ pub(crate) trait Estimator {
     fn reject_sample(&self, sample: &[Correspondence]) -> bool;
     /// Fits a model to at least `SAMPLE_SIZE` correspondences (least squares beyond that).
     fn fit(&self, points: &[Correspondence]) -> Option<[f64; 9]>;
+    /// Fits a model to a minimal sample that [`Estimator::reject_sample`] accepted: [`fit`]
+    /// unless the model has a cheaper exact minimal solver.
+    ///
+    /// [`fit`]: Estimator::fit
+    fn fit_minimal(&self, sample: &[Correspondence]) -> Option<[f64; 9]> {
+        self.fit(sample)
+    }
     /// Squared residual of one correspondence, in pixels².
     fn residual_sq(&self, model: &[f64; 9], c: &Correspondence) -> f64;
+    /// Number of correspondences with `residual_sq(model, c) <= thr_sq`: exactly that count,
+    /// whatever faster arithmetic an estimator uses to get it.
+    fn count_inliers(&self, model: &[f64; 9], points: &points::Points, thr_sq: f64) -> usize {
+        (0..points.len()).filter(|&i| self.residual_sq(model, &points.get(i)) <= thr_sq).count()
+    }
 }

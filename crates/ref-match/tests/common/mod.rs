@@ -93,6 +93,14 @@ pub fn homography_scene(seed: u64, n: usize, outliers: f64, noise_px: f64, min_o
     Scene { correspondences, inlier, model: h }
 }
 
+/// `n` correspondences with both points uniform in the image, independently: a wrong
+/// retrieval candidate, whose matches have (almost) no geometric consensus.
+pub fn uncorrelated_correspondences(seed: u64, n: usize) -> Vec<Correspondence> {
+    let mut rng = rng(seed);
+    let mut point = || [rng.random_range(0.0..WIDTH), rng.random_range(0.0..HEIGHT)];
+    (0..n).map(|_| Correspondence { a: point(), b: point() }).collect()
+}
+
 /// Recall and precision of an estimated inlier index set against the labels.
 pub fn recall_precision(estimated: &[u32], truth: &[bool]) -> (f64, f64) {
     let hits = estimated.iter().filter(|&&i| truth[i as usize]).count() as f64;
