@@ -1,9 +1,7 @@
 //! The fundamental-matrix estimator: Hartley's normalised 8-point algorithm with rank-2
 //! enforcement, and the Sampson distance.
 
-use super::linalg::{
-    Normalisation, mul3, normal_matrix, null_vector_8x9, null_vector9, symmetric_eigen, transpose3, unit_frobenius,
-};
+use super::linalg::{Normalisation, dlt_null_vector, mul3, symmetric_eigen, transpose3, unit_frobenius};
 use super::points::Points;
 use super::{Correspondence, Estimator, simd};
 
@@ -76,13 +74,7 @@ pub(crate) fn eight_point(points: &[Correspondence]) -> Option<[f64; 9]> {
         let [u, v] = tb.apply(c.b);
         [u * x, u * y, u, v * x, v * y, v, x, y, 1.0]
     });
-    let f = if points.len() == 8 {
-        let mut a = [[0.0; 9]; 8];
-        a.iter_mut().zip(rows).for_each(|(dst, r)| *dst = r);
-        null_vector_8x9(a)?
-    } else {
-        null_vector9(normal_matrix(rows))?
-    };
+    let f = dlt_null_vector(rows, points.len())?;
     let fn_ = rank2(f);
     unit_frobenius(mul3(&mul3(&transpose3(&tb.matrix()), &fn_), &ta.matrix()))
 }

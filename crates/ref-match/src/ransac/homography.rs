@@ -2,7 +2,7 @@
 //! Hartley-normalised DLT where a sample is close to degenerate), the DLT for least squares,
 //! OpenCV's sample checks, and the forward reprojection error with a vectorised inlier count.
 
-use super::linalg::{Normalisation, mul3, normal_matrix, null_vector_8x9, null_vector9, unit_frobenius};
+use super::linalg::{Normalisation, dlt_null_vector, mul3, unit_frobenius};
 use super::points::Points;
 use super::{Correspondence, Estimator, simd};
 
@@ -282,13 +282,7 @@ pub(crate) fn dlt(points: &[Correspondence]) -> Option<[f64; 9]> {
         let [u, v] = tb.apply(c.b);
         [[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u], [0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y, -v]]
     });
-    let hn = if points.len() == 4 {
-        let mut a = [[0.0; 9]; 8];
-        a.iter_mut().zip(rows).for_each(|(dst, r)| *dst = r);
-        null_vector_8x9(a)?
-    } else {
-        null_vector9(normal_matrix(rows))?
-    };
+    let hn = dlt_null_vector(rows, 2 * points.len())?;
     scale_like_dlt(mul3(&mul3(&tb.inverse(), &hn), &ta.matrix()))
 }
 

@@ -234,6 +234,19 @@ pub(crate) fn null_vector_8x9(mut a: [[f64; 9]; 8]) -> Option<[f64; 9]> {
     (norm.is_finite() && norm > 0.0).then(|| out.map(|v| v / norm))
 }
 
+/// The null vector of a DLT-style system given by its rows: exact elimination
+/// ([`null_vector_8x9`]) when there are exactly 8 equations (a minimal sample), else the
+/// least-squares solution ([`null_vector9`] of the normal equations). `None` when degenerate.
+pub(crate) fn dlt_null_vector(rows: impl Iterator<Item = [f64; 9]>, equations: usize) -> Option<[f64; 9]> {
+    if equations == 8 {
+        let mut a = [[0.0; 9]; 8];
+        a.iter_mut().zip(rows).for_each(|(dst, r)| *dst = r);
+        null_vector_8x9(a)
+    } else {
+        null_vector9(normal_matrix(rows))
+    }
+}
+
 /// Scales a model to unit Frobenius norm.
 pub(crate) fn unit_frobenius(m: [f64; 9]) -> Option<[f64; 9]> {
     let norm = m.iter().map(|v| v * v).sum::<f64>().sqrt();
