@@ -49,6 +49,9 @@ pub enum TrainError {
         /// What happened.
         problem: String,
     },
+    /// A tensor operation or the network failed.
+    #[error("training: {0}")]
+    Model(String),
     /// The output folder holds pairs made with another configuration or seed.
     #[error("{path}: {problem}")]
     Conflict {
