@@ -1,8 +1,15 @@
-//! Training data for ReF and the RoRD-style baseline (the losses and the training loop come
-//! later and live above this crate; it does not depend on the tensor library).
+//! Training ReF and the RoRD-style baseline: the data, R2D2's losses, the two networks and the
+//! loop (`ref-dataset train`).
 //!
 //! # What this crate owns
-//! [`data`]: image pairs with dense ground-truth correspondences, each a pure function of a
+//! - [`loss`]: R2D2's reliability-weighted AP loss, cosim and peaky losses on burn autodiff
+//!   tensors (checked against PyTorch in `tests/losses.rs`);
+//! - [`model`]: the trainable ReF (e2cnn basis coefficients expanded through the fixed C8
+//!   basis, so every filter stays steerable) and R2D2-architecture networks, exported in the
+//!   checkpoint forms `ref-nets` loads;
+//! - [`train`]: Adam, BatchNorm statistics, checkpoints, the loss log, resume;
+//! - [`equivariance`]: the 90- and 45-degree measurements of a ReF network;
+//! - [`data`]: image pairs with dense ground-truth correspondences, each a pure function of a
 //! [`data::DataConfig`], a seed and an index:
 //! - **rendered pairs**: two views of a procedural city (`ref-synth`, never the evaluation
 //!   scene's seed, never an imported mesh) from the drone's downward camera with varied
@@ -35,6 +42,11 @@
 //! `docs/conventions.md`; `docs/training.md` describes the data and its parameters.
 
 pub mod data;
+pub mod equivariance;
 mod error;
+pub mod loss;
+pub mod model;
+pub mod plot;
+pub mod train;
 
 pub use error::TrainError;

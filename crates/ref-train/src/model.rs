@@ -1,0 +1,493 @@
+//! The two trainable networks, on burn tensors, and their export to the checkpoint forms
+//! `ref-nets` loads for inference:
+//!
+//! - **RoRD-style** ([`Arch::RordStyle`]): R2D2's `Quad_L2Net_ConfCFS` (the same layers as
+//!   `ref_nets::r2d2`), BatchNorm without affine parameters as in R2D2, heads on the squared
+//!   raw descriptors. Exported as an R2D2 safetensors file with its `net` string, so the R2D2
+//!   loader reads it unchanged.
+//! - **ReF** ([`Arch::Ref`]): the C8-steerable network of `ref_nets::refnet`. The trainable
+//!   parameters are e2cnn's: per layer the basis coefficients (`weights`), one bias per output
+//!   field, and InnerBatchNorm's per-field affine. Every forward pass expands the filters from
+//!   the coefficients and the fixed C8 basis (`ref_nets::steerable`, equal to e2cnn's
+//!   `sampled_basis`), so every filter stays in the steerable subspace whatever the optimiser
+//!   does. Exported in e2cnn's "train form" (coefficients plus `sampled_basis`), with the
+//!   architecture in the metadata.
+//!
+//! Parameters live on the host as flat `f32` vectors ([`Params`]); each step turns them into
+//! leaves of burn's autodiff graph ([`Model::leaves`]). BatchNorm normalises with the batch's
+//! statistics in training and updates running statistics (momentum 0.1, unbiased variance), as
+//! PyTorch does.
+
+use std::collections::BTreeMap;
+
+use burn::tensor::activation::{relu, sigmoid, softplus};
+use burn::tensor::module::conv2d;
+use burn::tensor::ops::ConvOptions;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::Rng;
+use rand_pcg::Pcg64Mcg;
+use ref_nets::r2d2::{IMAGENET_MEAN, IMAGENET_STD, LayerSpec, R2d2Arch};
+use ref_nets::refnet::{GROUP, RefArch, expand_filter};
+use ref_nets::steerable::{Basis, FieldType, c8_block_basis, regular_bias_expansion};
+use serde::{Deserialize, Serialize};
+
+use crate::TrainError;
+use crate::loss::Outputs;
+
+/// Which network to train.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Arch {
+    /// The R2D2 architecture, trained with rotation augmentation.
+    RordStyle { mchan: usize, dim: usize },
+    /// The C8-steerable ReF network, trained without it.
+    Ref { fields: Vec<usize>, dilations: Vec<usize> },
+}
+
+impl Arch {
+    /// The default architecture for `--arch NAME` (`ref` or `rord-style`).
+    pub fn named(name: &str) -> Option<Arch> {
+        match name {
+            "ref" => Some(Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1, 1, 2, 2, 4] }),
+            "rord-style" | "rord" => Some(Arch::RordStyle { mchan: 2, dim: 128 }),
+            _ => None,
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Arch::RordStyle { .. } => "rord-style",
+            Arch::Ref { .. } => "ref",
+        }
+    }
+
+    fn r2d2(&self) -> Option<R2d2Arch> {
+        match self {
+            Arch::RordStyle { mchan, dim } => Some(R2d2Arch { fast: false, mchan: *mchan, dim: *dim, relu22: false }),
+            Arch::Ref { .. } => None,
+        }
+    }
+}
+
+/// Named flat parameter vectors with their shapes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    pub names: Vec<String>,
+    pub shapes: Vec<Vec<usize>>,
+    pub values: Vec<Vec<f32>>,
+}
+
+impl Params {
+    fn new() -> Params {
+        Params { names: Vec::new(), shapes: Vec::new(), values: Vec::new() }
+    }
+
+    fn push(&mut self, name: String, shape: Vec<usize>, values: Vec<f32>) -> usize {
+        debug_assert_eq!(shape.iter().product::<usize>(), values.len());
+        self.names.push(name);
+        self.shapes.push(shape);
+        self.values.push(values);
+        self.values.len() - 1
+    }
+
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    /// Total number of scalars.
+    pub fn count(&self) -> usize {
+        self.values.iter().map(Vec::len).sum()
+    }
+}
+
+/// One convolution of a trainable network.
+#[derive(Debug, Clone)]
+struct Layer {
+    cin: usize,
+    cout: usize,
+    kernel: usize,
+    dilation: usize,
+    padding: usize,
+    relu: bool,
+    /// Index of the weight (R2D2) or coefficient (ReF) parameter, and of the bias.
+    weight: usize,
+    bias: usize,
+    /// BatchNorm: affine parameters (ReF only) and the running-statistics buffer index.
+    bn: Option<Bn>,
+    /// ReF: the basis and the field counts.
+    steer: Option<Steer>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Bn {
+    affine: Option<(usize, usize)>,
+    stats: usize,
+    /// Channels per statistic: 1 (BatchNorm2d) or 8 (e2cnn's InnerBatchNorm over a field).
+    group: usize,
+}
+
+#[derive(Debug, Clone)]
+struct Steer {
+    /// `D x (8 * i * 9)`, row-major.
+    basis: Vec<f32>,
+    dims: [usize; 4],
+    n_out: usize,
+    n_in: usize,
+    in_type: FieldType,
+}
+
+/// BatchNorm running statistics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Running {
+    pub mean: Vec<f32>,
+    pub var: Vec<f32>,
+}
+
+/// A trainable network: architecture, parameters and BatchNorm statistics.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub arch: Arch,
+    pub params: Params,
+    pub running: Vec<Running>,
+    layers: Vec<Layer>,
+    clf: (usize, usize),
+    sal: (usize, usize),
+    dim: usize,
+}
+
+/// PyTorch's default convolution init: weight and bias uniform in `+-1/sqrt(fan_in)`.
+fn torch_default(rng: &mut Pcg64Mcg, n: usize, fan_in: usize) -> Vec<f32> {
+    let bound = 1.0 / (fan_in as f32).sqrt();
+    (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+}
+
+fn gaussian(rng: &mut Pcg64Mcg) -> f32 {
+    // Box-Muller; the first of the pair.
+    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
+    let u2: f64 = rng.random();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
+
+/// Runs once, outside the graph: the batch statistics to fold into the running ones.
+#[derive(Debug, Clone)]
+pub struct BatchStats {
+    pub mean: Tensor<1>,
+    pub var: Tensor<1>,
+    pub count: usize,
+}
+
+impl Model {
+    /// A freshly initialised network (`seed` decides every value).
+    pub fn new(arch: Arch, seed: u64) -> Result<Model, TrainError> {
+        let mut rng = Pcg64Mcg::new(0xcafe_f00d_d15e_a5e5_u128 ^ (u128::from(seed) << 32));
+        let mut params = Params::new();
+        let mut running = Vec::new();
+        let mut layers = Vec::new();
+        let dim;
+        match &arch {
+            Arch::RordStyle { .. } => {
+                let r = arch.r2d2().ok_or_else(|| TrainError::Model("not an R2D2 architecture".into()))?;
+                if r.mchan == 0 || r.dim == 0 {
+                    return Err(TrainError::Model("mchan and dim must be positive".into()));
+                }
+                for s in r.layers() {
+                    let LayerSpec { index, cin, cout, kernel, dilation, padding, bn, relu, .. } = s;
+                    let fan = cin * kernel * kernel;
+                    let weight = params.push(
+                        format!("ops.{index}.weight"),
+                        vec![cout, cin, kernel, kernel],
+                        torch_default(&mut rng, cout * fan, fan),
+                    );
+                    let bias = params.push(format!("ops.{index}.bias"), vec![cout], torch_default(&mut rng, cout, fan));
+                    let bn = bn.then(|| {
+                        running.push(Running { mean: vec![0.0; cout], var: vec![1.0; cout] });
+                        Bn { affine: None, stats: running.len() - 1, group: 1 }
+                    });
+                    layers.push(Layer { cin, cout, kernel, dilation, padding, relu, weight, bias, bn, steer: None });
+                }
+                dim = r.dim;
+            }
+            Arch::Ref { fields, dilations } => {
+                if fields.is_empty() || fields.len() != dilations.len() || fields.contains(&0) || dilations.contains(&0)
+                {
+                    return Err(TrainError::Model("ReF needs as many positive field counts as dilations".into()));
+                }
+                let mut n_in = 0usize;
+                for (l, (&n_out, &d)) in fields.iter().zip(dilations).enumerate() {
+                    let in_type = if n_in == 0 { FieldType::Trivial } else { FieldType::Regular };
+                    let fields_in = if n_in == 0 { 3 } else { n_in };
+                    let basis: Basis = c8_block_basis(in_type, 3, d);
+                    let (cin, cout) = (fields_in * in_type.size(), n_out * GROUP);
+                    let count = basis.coefficients(n_out, fields_in);
+                    // Generalised He init: scale the coefficients so that the expanded filter
+                    // has variance 2 / fan_in.
+                    let raw: Vec<f32> = (0..count).map(|_| gaussian(&mut rng)).collect();
+                    let w = basis.expand(&raw, n_out, fields_in);
+                    let ms = w.iter().map(|v| f64::from(v * v)).sum::<f64>() / w.len() as f64;
+                    let scale = ((2.0 / (cin * 9) as f64) / ms.max(1e-30)).sqrt() as f32;
+                    let coef: Vec<f32> = raw.iter().map(|v| v * scale).collect();
+                    let conv = 3 * l;
+                    let weight = params.push(format!("body.{conv}.weights"), vec![count], coef);
+                    let bias = params.push(format!("body.{conv}.bias"), vec![n_out], vec![0.0; n_out]);
+                    let norm = format!("body.{}.batch_norm_[{GROUP}]", conv + 1);
+                    let g = params.push(format!("{norm}.weight"), vec![n_out], vec![1.0; n_out]);
+                    let b = params.push(format!("{norm}.bias"), vec![n_out], vec![0.0; n_out]);
+                    running.push(Running { mean: vec![0.0; n_out], var: vec![1.0; n_out] });
+                    let bn = Some(Bn { affine: Some((g, b)), stats: running.len() - 1, group: GROUP });
+                    let dims = basis.dims;
+                    let steer = Steer { basis: basis.data, dims, n_out, n_in: fields_in, in_type };
+                    layers.push(Layer {
+                        cin,
+                        cout,
+                        kernel: 3,
+                        dilation: d,
+                        padding: d,
+                        relu: true,
+                        weight,
+                        bias,
+                        bn,
+                        steer: Some(steer),
+                    });
+                    n_in = n_out;
+                }
+                dim = n_in;
+            }
+        }
+        let head = |params: &mut Params, rng: &mut Pcg64Mcg, name: &str, o: usize| {
+            let w = params.push(format!("{name}.weight"), vec![o, dim, 1, 1], torch_default(rng, o * dim, dim));
+            let b = params.push(format!("{name}.bias"), vec![o], torch_default(rng, o, dim));
+            (w, b)
+        };
+        let clf = head(&mut params, &mut rng, "clf", 2);
+        let sal = head(&mut params, &mut rng, "sal", 1);
+        Ok(Model { arch, params, running, layers, clf, sal, dim })
+    }
+
+    /// Descriptor dimension.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// The parameters as autodiff leaves on `device` (flat, one per parameter); `device` must
+    /// be an autodiff device (`Device::flex().autodiff()`).
+    pub fn leaves(&self, device: &Device) -> Vec<Tensor<1>> {
+        self.params
+            .values
+            .iter()
+            .map(|v| Tensor::<1>::from_data(TensorData::new(v.clone(), [v.len()]), device).require_grad())
+            .collect()
+    }
+
+    /// The expanded OIHW filter of layer `l` from its (leaf) parameter.
+    fn filter(&self, l: &Layer, p: &[Tensor<1>], device: &Device) -> Tensor<4> {
+        let w = p[l.weight].clone();
+        match &l.steer {
+            None => w.reshape([l.cout, l.cin, l.kernel, l.kernel]),
+            Some(s) => {
+                let [d, o, i, taps] = s.dims;
+                let basis = Tensor::<2>::from_data(TensorData::new(s.basis.clone(), [d, o * i * taps]), device);
+                let coef = w.reshape([s.n_out * s.n_in, d]);
+                coef.matmul(basis)
+                    .reshape([s.n_out, s.n_in, o, i * taps])
+                    .swap_dims(1, 2)
+                    .reshape([l.cout, l.cin, 3, 3])
+            }
+        }
+    }
+
+    fn conv_bias(&self, l: &Layer, p: &[Tensor<1>], device: &Device) -> Tensor<1> {
+        let b = p[l.bias].clone();
+        match &l.steer {
+            None => b,
+            Some(s) => {
+                let be =
+                    Tensor::<2>::from_data(TensorData::new(regular_bias_expansion(s.n_out), [l.cout, s.n_out]), device);
+                be.matmul(b.reshape([s.n_out, 1])).reshape([l.cout])
+            }
+        }
+    }
+
+    /// The forward pass on a normalised `B x 3 x H x W` batch. In training mode BatchNorm uses
+    /// the batch's statistics and returns them (detached), one per BatchNorm, for
+    /// [`Model::update_running`].
+    pub fn forward(&self, p: &[Tensor<1>], input: Tensor<4>, train: bool) -> (Outputs, Vec<BatchStats>) {
+        let device = input.device();
+        let mut x = input;
+        let mut stats = Vec::new();
+        for l in &self.layers {
+            let opts = ConvOptions::new([1, 1], [l.padding, l.padding], [l.dilation, l.dilation], 1);
+            x = conv2d(x, self.filter(l, p, &device), Some(self.conv_bias(l, p, &device)), opts);
+            if let Some(bn) = l.bn {
+                let [b, c, h, w] = x.dims();
+                let groups = c / bn.group;
+                let per = bn.group * h * w;
+                let g = x.reshape([b, groups, per]);
+                let (mean, var) = if train {
+                    let mean = g.clone().mean_dim(2).mean_dim(0); // 1 x groups x 1
+                    let var = (g.clone() - mean.clone()).powi_scalar(2).mean_dim(2).mean_dim(0);
+                    let n = b * per;
+                    stats.push(BatchStats {
+                        mean: mean.clone().detach().reshape([groups]),
+                        var: var.clone().detach().reshape([groups]),
+                        count: n,
+                    });
+                    (mean, var)
+                } else {
+                    let r = &self.running[bn.stats];
+                    (
+                        Tensor::<1>::from_data(TensorData::new(r.mean.clone(), [groups]), &device)
+                            .reshape([1, groups, 1]),
+                        Tensor::<1>::from_data(TensorData::new(r.var.clone(), [groups]), &device)
+                            .reshape([1, groups, 1]),
+                    )
+                };
+                let mut y = (g - mean) / var.add_scalar(1e-5).sqrt();
+                if let Some((gi, bi)) = bn.affine {
+                    y = y * p[gi].clone().reshape([1, groups, 1]) + p[bi].clone().reshape([1, groups, 1]);
+                }
+                x = y.reshape([b, c, h, w]);
+            }
+            if l.relu {
+                x = relu(x);
+            }
+        }
+        let raw = match &self.arch {
+            Arch::RordStyle { .. } => x,
+            Arch::Ref { .. } => {
+                let [b, c, h, w] = x.dims();
+                x.reshape([b, c / GROUP, GROUP, h * w]).max_dim(2).reshape([b, c / GROUP, h, w])
+            }
+        };
+        let norm = raw.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(1e-12);
+        let descriptors = raw.clone() / norm;
+        // R2D2 applies its heads to the raw output squared, ReF to the normalised descriptors.
+        let sq = match &self.arch {
+            Arch::RordStyle { .. } => raw.powi_scalar(2),
+            Arch::Ref { .. } => descriptors.clone().powi_scalar(2),
+        };
+        let head = |(w, b): (usize, usize), o: usize| {
+            conv2d(
+                sq.clone(),
+                p[w].clone().reshape([o, self.dim, 1, 1]),
+                Some(p[b].clone()),
+                ConvOptions::new([1, 1], [0, 0], [1, 1], 1),
+            )
+        };
+        let z = head(self.clf, 2);
+        let reliability = sigmoid(z.clone().narrow(1, 1, 1) - z.narrow(1, 0, 1));
+        let s = softplus(head(self.sal, 1), 1.0);
+        let repeatability = s.clone() / s.add_scalar(1.0);
+        (Outputs { descriptors, reliability, repeatability }, stats)
+    }
+
+    /// Folds a step's batch statistics into the running ones (PyTorch: momentum 0.1, unbiased
+    /// variance).
+    pub fn update_running(&mut self, stats: &[BatchStats]) -> Result<(), TrainError> {
+        let mut k = 0;
+        for l in &self.layers {
+            let Some(bn) = l.bn else { continue };
+            let s = stats.get(k).ok_or_else(|| TrainError::Model("missing BatchNorm statistics".into()))?;
+            k += 1;
+            let mean = tensor_values(&s.mean)?;
+            let var = tensor_values(&s.var)?;
+            let unbias = s.count as f32 / (s.count.max(2) - 1) as f32;
+            let r = &mut self.running[bn.stats];
+            for (i, (m, v)) in mean.iter().zip(&var).enumerate() {
+                r.mean[i] = 0.9 * r.mean[i] + 0.1 * m;
+                r.var[i] = 0.9 * r.var[i] + 0.1 * v * unbias;
+            }
+        }
+        Ok(())
+    }
+
+    /// The checkpoint `ref-nets` loads: tensors and safetensors metadata.
+    pub fn export(&self) -> Result<(Vec<(String, ref_weights::Tensor)>, BTreeMap<String, String>), TrainError> {
+        let t = |shape: Vec<usize>, v: &[f32]| {
+            ref_weights::Tensor::from_f32(shape, v).map_err(|e| TrainError::Model(e.to_string()))
+        };
+        let mut out = Vec::new();
+        for (i, name) in self.params.names.iter().enumerate() {
+            out.push((name.clone(), t(self.params.shapes[i].clone(), &self.params.values[i])?));
+        }
+        let mut meta = BTreeMap::new();
+        meta.insert("trained_by".into(), "ref-dataset train".into());
+        meta.insert("arch".into(), serde_json::to_string(&self.arch).map_err(|e| TrainError::Model(e.to_string()))?);
+        match &self.arch {
+            Arch::RordStyle { .. } => {
+                let r = self.arch.r2d2().ok_or_else(|| TrainError::Model("not R2D2".into()))?;
+                for (l, s) in self.layers.iter().zip(r.layers()) {
+                    if let Some(bn) = l.bn {
+                        let run = &self.running[bn.stats];
+                        out.push((format!("ops.{}.running_mean", s.index + 1), t(vec![l.cout], &run.mean)?));
+                        out.push((format!("ops.{}.running_var", s.index + 1), t(vec![l.cout], &run.var)?));
+                    }
+                }
+                meta.insert("net".into(), r.net_string());
+                meta.insert(
+                    "label".into(),
+                    "RoRD-style (R2D2 architecture trained by ref-dataset with rotation augmentation)".into(),
+                );
+            }
+            Arch::Ref { fields, dilations } => {
+                for (li, l) in self.layers.iter().enumerate() {
+                    let (Some(s), Some(bn)) = (&l.steer, l.bn) else { continue };
+                    let conv = 3 * li;
+                    let key = format!(
+                        "body.{conv}._basisexpansion.block_expansion_('{}', 'regular').sampled_basis",
+                        s.in_type.e2cnn_name()
+                    );
+                    out.push((key, t(s.dims.to_vec(), &s.basis)?));
+                    out.push((
+                        format!("body.{conv}.bias_expansion"),
+                        t(vec![l.cout, s.n_out], &regular_bias_expansion(s.n_out))?,
+                    ));
+                    let run = &self.running[bn.stats];
+                    let norm = format!("body.{}.batch_norm_[{GROUP}]", conv + 1);
+                    out.push((format!("{norm}.running_mean"), t(vec![s.n_out], &run.mean)?));
+                    out.push((format!("{norm}.running_var"), t(vec![s.n_out], &run.var)?));
+                }
+                let ref_arch = RefArch { fields: fields.clone(), dilations: dilations.clone() };
+                meta.insert(
+                    "ref_arch".into(),
+                    serde_json::to_string(&ref_arch).map_err(|e| TrainError::Model(e.to_string()))?,
+                );
+                meta.insert(
+                    "label".into(),
+                    "ReF (C8-steerable, trained by ref-dataset without rotation augmentation)".into(),
+                );
+            }
+        }
+        Ok((out, meta))
+    }
+
+    /// The filters of every layer as plain OIHW arrays (for the equivariance checks).
+    pub fn expanded_filters(&self) -> Vec<Vec<f32>> {
+        self.layers
+            .iter()
+            .map(|l| match &l.steer {
+                None => self.params.values[l.weight].clone(),
+                Some(s) => expand_filter(&self.params.values[l.weight], &s.basis, s.dims, s.n_out, s.n_in),
+            })
+            .collect()
+    }
+}
+
+/// A 1-D tensor's values.
+pub fn tensor_values(t: &Tensor<1>) -> Result<Vec<f32>, TrainError> {
+    t.clone().into_data().try_into_vec_as::<f32>().map_err(|e| TrainError::Model(format!("{e:?}")))
+}
+
+/// `ToTensor()` then ImageNet `Normalize` of RGB rows into `out` (`3 x H x W`).
+pub fn normalise_into(rgb: &[u8], out: &mut Vec<f32>, hw: usize) {
+    let start = out.len();
+    out.resize(start + 3 * hw, 0.0);
+    for (i, p) in rgb.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            out[start + c * hw + i] = (f32::from(p[c]) / 255.0 - IMAGENET_MEAN[c]) / IMAGENET_STD[c];
+        }
+    }
+}

@@ -1,0 +1,388 @@
+//! The training loop: pairs from [`crate::data`], the network of [`crate::model`], the losses of
+//! [`crate::loss`], Adam, periodic checkpoints and a loss log; resumable, and a pure function of
+//! the configuration (for a fixed thread count).
+//!
+//! # Files
+//! Training `--out weights/NAME.safetensors` writes, besides that file (the inference
+//! checkpoint, rewritten at every checkpoint), a folder `weights/NAME.safetensors.train/`:
+//! - `config.json`: the [`TrainConfig`];
+//! - `state.safetensors`: parameters, Adam moments and BatchNorm statistics at the last
+//!   checkpoint, with the step in its metadata;
+//! - `log.jsonl`: one line per step (the losses and the elapsed time).
+//!
+//! Every file is written to a temporary name and renamed, so an interrupted run leaves the last
+//! checkpoint intact, and `resume` continues from it with the same pairs, samples and updates
+//! as an uninterrupted run.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use rand_pcg::Pcg64Mcg;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::TrainError;
+use crate::data::{DataConfig, Pair, PairSource};
+use crate::loss::{LossConfig, r2d2_loss};
+use crate::model::{Arch, Model, normalise_into, tensor_values};
+
+/// Everything that decides a training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub arch: Arch,
+    /// The pairs (the ReF recipe without rotation augmentation, RoRD-style with it).
+    pub data: DataConfig,
+    /// Seed of the pair stream (the same for both models: the same pairs).
+    pub data_seed: u64,
+    /// Seed of the initial weights and of the loss's query sampling.
+    pub seed: u64,
+    /// Pairs per step.
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// L2 weight decay added to the gradient (PyTorch's Adam `weight_decay`).
+    pub weight_decay: f64,
+    pub loss: LossConfig,
+    /// Steps between checkpoints.
+    pub checkpoint_every: usize,
+}
+
+impl TrainConfig {
+    /// The project's recipe for `--arch ref|rord-style`: the same pairs, losses, batch and
+    /// schedule; only the architecture and the rotation augmentation differ.
+    pub fn recipe(arch_name: &str) -> Option<TrainConfig> {
+        let arch = Arch::named(arch_name)?;
+        let preset = match arch {
+            Arch::Ref { .. } => "ref",
+            Arch::RordStyle { .. } => "rord",
+        };
+        let mut data = DataConfig::preset(preset)?;
+        // Reduced resolution for a 2-core CPU: 128 x 128 crops, cut from renders of the
+        // evaluation's size (640 x 480, the rig's field of view), so that the ground sampling
+        // distance and the perspective are the benchmark's (0.3 m per pixel at 120 m).
+        data.view.render_width = 640;
+        data.view.render_height = 480;
+        data.view.crop_width = 128;
+        data.view.crop_height = 128;
+        Some(TrainConfig {
+            arch,
+            data,
+            data_seed: 1,
+            seed: 1,
+            batch: 4,
+            lr: 5e-4,
+            weight_decay: 5e-4,
+            loss: LossConfig::default(),
+            checkpoint_every: 25,
+        })
+    }
+
+    pub fn validate(&self) -> Result<(), TrainError> {
+        self.data.validate()?;
+        if self.batch == 0 {
+            return Err(TrainError::config("batch", "must be at least 1"));
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(TrainError::config("lr", "must be positive"));
+        }
+        if !(self.weight_decay >= 0.0 && self.weight_decay.is_finite()) {
+            return Err(TrainError::config("weight_decay", "must be at least 0"));
+        }
+        if self.checkpoint_every == 0 {
+            return Err(TrainError::config("checkpoint_every", "must be at least 1"));
+        }
+        let (w, h) = (self.data.view.crop_width as i64, self.data.view.crop_height as i64);
+        let b = self.loss.sampler.border;
+        if w <= 2 * b || h <= 2 * b || (w as usize) < self.loss.patch || (h as usize) < self.loss.patch {
+            return Err(TrainError::config(
+                "data.view.crop_width",
+                format!("crops of {w} x {h} leave no queries inside the {b}-pixel border"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One line of the loss log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogEntry {
+    pub step: usize,
+    pub total: f32,
+    pub reliability: f32,
+    pub cosim: f32,
+    pub peaky: f32,
+    /// Seconds of training so far (over all sessions of a resumed run).
+    pub seconds: f64,
+}
+
+/// Adam's moments.
+#[derive(Debug, Clone)]
+struct Adam {
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+}
+
+/// A training run in progress.
+#[allow(missing_debug_implementations)]
+pub struct Trainer {
+    pub config: TrainConfig,
+    pub model: Model,
+    /// Steps done.
+    pub step: usize,
+    pub log: Vec<LogEntry>,
+    adam: Adam,
+    source: PairSource,
+    out: PathBuf,
+    dir: PathBuf,
+    device: Device,
+    seconds_before: f64,
+}
+
+/// The folder beside `out` that holds the training state.
+pub fn state_dir(out: &Path) -> PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".train");
+    PathBuf::from(s)
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| TrainError::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| TrainError::io(path, e))
+}
+
+impl Trainer {
+    /// Starts a run writing to `out`, or continues the one there when `resume` is set.
+    ///
+    /// # Errors
+    /// A bad configuration; a state folder that exists without `resume` or holds another
+    /// configuration; unreadable state.
+    pub fn open(config: TrainConfig, out: &Path, resume: bool) -> Result<Trainer, TrainError> {
+        config.validate()?;
+        let dir = state_dir(out);
+        let state = dir.join("state.safetensors");
+        let source = PairSource::new(config.data.clone(), config.data_seed)?;
+        let device = Device::flex().autodiff();
+        let mut model = Model::new(config.arch.clone(), config.seed)?;
+        let zeros = |m: &Model| m.params.values.iter().map(|v| vec![0.0; v.len()]).collect::<Vec<_>>();
+        let mut t = Trainer {
+            adam: Adam { m: zeros(&model), v: zeros(&model) },
+            config,
+            model: model.clone(),
+            step: 0,
+            log: Vec::new(),
+            source,
+            out: out.to_path_buf(),
+            dir: dir.clone(),
+            device,
+            seconds_before: 0.0,
+        };
+        if state.exists() {
+            if !resume {
+                return Err(TrainError::Conflict {
+                    path: dir,
+                    problem: "a training run is already here; pass --resume to continue it or remove the folder".into(),
+                });
+            }
+            let saved: TrainConfig = read_json(&dir.join("config.json"))?;
+            if saved != t.config {
+                return Err(TrainError::Conflict {
+                    path: dir,
+                    problem: "the run here used other settings (see config.json); only --steps may change on --resume"
+                        .into(),
+                });
+            }
+            let ck = ref_weights::load(&state).map_err(|e| TrainError::io(&state, e))?;
+            let get = |name: &str, n: usize| -> Result<Vec<f32>, TrainError> {
+                let v = ck.require(name).and_then(|t| t.to_f32()).map_err(|e| TrainError::io(&state, e))?;
+                if v.len() != n {
+                    return Err(TrainError::io(&state, format!("{name} holds {} values, expected {n}", v.len())));
+                }
+                Ok(v)
+            };
+            for i in 0..model.params.len() {
+                let (name, n) = (model.params.names[i].clone(), model.params.values[i].len());
+                model.params.values[i] = get(&format!("p/{name}"), n)?;
+                t.adam.m[i] = get(&format!("m/{name}"), n)?;
+                t.adam.v[i] = get(&format!("v/{name}"), n)?;
+            }
+            for (i, r) in model.running.iter_mut().enumerate() {
+                r.mean = get(&format!("running_mean/{i}"), r.mean.len())?;
+                r.var = get(&format!("running_var/{i}"), r.var.len())?;
+            }
+            let meta = |k: &str| ck.extra.get(k).and_then(|v| v.as_str()).map(str::to_string);
+            t.step = meta("step")
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| TrainError::io(&state, "no step in the metadata"))?;
+            t.model = model;
+            let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap_or_default();
+            t.log = log
+                .lines()
+                .filter_map(|l| serde_json::from_str::<LogEntry>(l).ok())
+                .filter(|e| e.step <= t.step)
+                .collect();
+            t.seconds_before = t.log.last().map_or(0.0, |e| e.seconds);
+        } else if resume && !dir.exists() {
+            // Nothing to resume: a fresh start.
+        }
+        Ok(t)
+    }
+
+    /// The pairs of step `step`.
+    fn batch(&self, step: usize) -> Result<Vec<Pair>, TrainError> {
+        let b = self.config.batch as u64;
+        (0..b).into_par_iter().map(|k| self.source.pair(step as u64 * b + k)).collect()
+    }
+
+    fn sampler_rng(&self, step: usize) -> Pcg64Mcg {
+        let s = (u128::from(self.config.seed) << 64)
+            ^ (step as u128).wrapping_mul(0x9e37_79b9_7f4a_7c15_f39c_c060_5ced_c835);
+        Pcg64Mcg::new(s | 1)
+    }
+
+    /// One optimisation step; returns its log entry.
+    pub fn step_once(&mut self, started: Instant) -> Result<LogEntry, TrainError> {
+        let pairs = self.batch(self.step)?;
+        let (w, h) = (pairs[0].a.width as usize, pairs[0].a.height as usize);
+        let bsz = pairs.len();
+        let mut input = Vec::with_capacity(2 * bsz * 3 * w * h);
+        for p in &pairs {
+            normalise_into(&p.a.data, &mut input, w * h);
+        }
+        for p in &pairs {
+            normalise_into(&p.b.data, &mut input, w * h);
+        }
+        let x = Tensor::<4>::from_data(TensorData::new(input, [2 * bsz, 3, h, w]), &self.device);
+        let leaves = self.model.leaves(&self.device);
+        let (out, stats) = self.model.forward(&leaves, x, true);
+        let split = |t: &Tensor<4>, i: usize| t.clone().narrow(0, i * bsz, bsz);
+        let o1 = crate::loss::Outputs {
+            descriptors: split(&out.descriptors, 0),
+            reliability: split(&out.reliability, 0),
+            repeatability: split(&out.repeatability, 0),
+        };
+        let o2 = crate::loss::Outputs {
+            descriptors: split(&out.descriptors, 1),
+            reliability: split(&out.reliability, 1),
+            repeatability: split(&out.repeatability, 1),
+        };
+        let flows: Vec<&[[f32; 2]]> = pairs.iter().map(|p| p.flow.as_slice()).collect();
+        let mut rng = self.sampler_rng(self.step);
+        let terms = r2d2_loss(&o1, &o2, &flows, &self.config.loss, &mut rng);
+        let scalar = |t: &Tensor<1>| tensor_values(&t.clone().detach()).map(|v| v.first().copied().unwrap_or(f32::NAN));
+        let (total, reliability, cosim, peaky) =
+            (scalar(&terms.total)?, scalar(&terms.reliability)?, scalar(&terms.cosim)?, scalar(&terms.peaky)?);
+        if !total.is_finite() {
+            return Err(TrainError::Model(format!("step {}: the loss is {total}", self.step)));
+        }
+        let grads = terms.total.backward();
+        let mut g: Vec<Vec<f32>> = Vec::with_capacity(leaves.len());
+        for (leaf, v) in leaves.iter().zip(&self.model.params.values) {
+            g.push(match leaf.grad(&grads) {
+                Some(t) => tensor_values(&t)?,
+                None => vec![0.0; v.len()],
+            });
+        }
+        self.adam_update(&g);
+        self.model.update_running(&stats)?;
+        self.step += 1;
+        let entry = LogEntry {
+            step: self.step,
+            total,
+            reliability,
+            cosim,
+            peaky,
+            seconds: self.seconds_before + started.elapsed().as_secs_f64(),
+        };
+        self.log.push(entry.clone());
+        Ok(entry)
+    }
+
+    /// PyTorch's Adam (betas 0.9, 0.999, eps 1e-8) with L2 weight decay added to the gradient.
+    fn adam_update(&mut self, grads: &[Vec<f32>]) {
+        let (b1, b2, eps) = (0.9f64, 0.999f64, 1e-8f64);
+        let t = (self.step + 1) as i32;
+        let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+        let (lr, wd) = (self.config.lr, self.config.weight_decay);
+        for (i, g) in grads.iter().enumerate() {
+            let p = &mut self.model.params.values[i];
+            let (m, v) = (&mut self.adam.m[i], &mut self.adam.v[i]);
+            for k in 0..p.len() {
+                let gk = f64::from(g[k]) + wd * f64::from(p[k]);
+                let mk = b1 * f64::from(m[k]) + (1.0 - b1) * gk;
+                let vk = b2 * f64::from(v[k]) + (1.0 - b2) * gk * gk;
+                m[k] = mk as f32;
+                v[k] = vk as f32;
+                let step = lr * (mk / c1) / ((vk / c2).sqrt() + eps);
+                p[k] = (f64::from(p[k]) - step) as f32;
+            }
+        }
+    }
+
+    /// Writes the inference checkpoint, the state and the log.
+    pub fn checkpoint(&self) -> Result<(), TrainError> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, e))?;
+        if let Some(parent) = self.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| TrainError::io(parent, e))?;
+        }
+        let cfg = serde_json::to_vec_pretty(&self.config).map_err(|e| TrainError::Model(e.to_string()))?;
+        write_atomic(&self.dir.join("config.json"), &cfg)?;
+        let t = |shape: Vec<usize>, v: &[f32]| {
+            ref_weights::Tensor::from_f32(shape, v).map_err(|e| TrainError::Model(e.to_string()))
+        };
+        let mut entries = Vec::new();
+        for (i, name) in self.model.params.names.iter().enumerate() {
+            let n = self.model.params.values[i].len();
+            entries.push((format!("p/{name}"), t(vec![n], &self.model.params.values[i])?));
+            entries.push((format!("m/{name}"), t(vec![n], &self.adam.m[i])?));
+            entries.push((format!("v/{name}"), t(vec![n], &self.adam.v[i])?));
+        }
+        for (i, r) in self.model.running.iter().enumerate() {
+            entries.push((format!("running_mean/{i}"), t(vec![r.mean.len()], &r.mean)?));
+            entries.push((format!("running_var/{i}"), t(vec![r.var.len()], &r.var)?));
+        }
+        let mut meta = BTreeMap::new();
+        meta.insert("step".to_string(), self.step.to_string());
+        let state = self.dir.join("state.safetensors");
+        // The log first: a state never refers to steps the log lacks.
+        let mut log = String::new();
+        for e in &self.log {
+            log.push_str(&serde_json::to_string(e).map_err(|e| TrainError::Model(e.to_string()))?);
+            log.push('\n');
+        }
+        write_atomic(&self.dir.join("log.jsonl"), log.as_bytes())?;
+        let title = format!("{} training loss ({} steps)", self.config.arch.name(), self.step);
+        write_atomic(&self.dir.join("loss.svg"), crate::plot::loss_svg(&title, &self.log).as_bytes())?;
+        ref_weights::save_safetensors(&state, &entries, Some(meta)).map_err(|e| TrainError::io(&state, e))?;
+        let (tensors, mut meta) = self.model.export()?;
+        meta.insert("steps".into(), self.step.to_string());
+        meta.insert("train_config".into(), String::from_utf8_lossy(&cfg).into_owned());
+        ref_weights::save_safetensors(&self.out, &tensors, Some(meta)).map_err(|e| TrainError::io(&self.out, e))?;
+        Ok(())
+    }
+
+    /// Trains until `steps` steps are done, checkpointing every `checkpoint_every` steps and at
+    /// the end; `on_step` sees every log entry.
+    pub fn run(&mut self, steps: usize, mut on_step: impl FnMut(&LogEntry)) -> Result<(), TrainError> {
+        let started = Instant::now();
+        while self.step < steps {
+            let e = self.step_once(started)?;
+            on_step(&e);
+            if self.step % self.config.checkpoint_every == 0 || self.step == steps {
+                self.checkpoint()?;
+            }
+        }
+        if self.step == steps && !self.out.exists() {
+            self.checkpoint()?;
+        }
+        Ok(())
+    }
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError> {
+    let s = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+    serde_json::from_str(&s).map_err(|e| TrainError::io(path, e))
+}

@@ -1,0 +1,197 @@
+//! The trained networks as the benchmark loads them: a checkpoint exported by `ref-train`
+//! loads in `ref-nets` (ReF with its architecture from the metadata, the RoRD-style network
+//! as an R2D2 network named `rord-style`) and computes what the training graph computes in
+//! evaluation mode (BatchNorm on running statistics), to 1e-4; ReF's filters stay in the C8
+//! steerable subspace, so 90-degree equivariance holds to float rounding, for fresh weights
+//! and for the shipped trained ones (`weights/ref.safetensors`).
+
+use std::path::Path;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use ref_features::{FeatureExtractor, RgbImage};
+use ref_nets::detect::ConfidenceNet;
+use ref_nets::r2d2::R2d2Net;
+use ref_nets::refnet::{RefArch, RefNet};
+use ref_nets::{Method, NetConfig, NetExtractor};
+use ref_train::equivariance::measure;
+use ref_train::model::{Arch, Model, normalise_into, tensor_values};
+
+/// A textured test image (sums of oriented sinusoids and a hashed speckle).
+fn texture(w: u32, h: u32) -> RgbImage {
+    let mut data = Vec::with_capacity((w * h * 3) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let (xf, yf) = (f64::from(x), f64::from(y));
+            let hash = ((x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 97) as f64 / 97.0;
+            for c in 0..3 {
+                let cf = f64::from(c);
+                let v = 0.5
+                    + 0.2 * (0.21 * xf + 0.13 * yf + cf).sin()
+                    + 0.15 * (0.07 * xf - 0.29 * yf + 2.0 * cf).cos()
+                    + 0.1 * ((xf - 90.0).hypot(yf - 70.0) * 0.3).sin()
+                    + 0.05 * (hash - 0.5);
+                data.push((v * 255.0).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    RgbImage { width: w, height: h, data }
+}
+
+fn small_archs() -> [Arch; 2] {
+    [Arch::Ref { fields: vec![2, 3, 4], dilations: vec![1, 2, 1] }, Arch::RordStyle { mchan: 1, dim: 16 }]
+}
+
+/// A model whose running statistics are those of a few training-mode passes.
+fn warmed(arch: Arch, img: &RgbImage) -> Model {
+    let mut m = Model::new(arch, 7).unwrap_or_else(|e| panic!("{e}"));
+    let device = Device::flex().autodiff();
+    let (w, h) = (img.width as usize, img.height as usize);
+    for _ in 0..3 {
+        let mut input = Vec::new();
+        normalise_into(&img.data, &mut input, w * h);
+        let x = Tensor::<4>::from_data(TensorData::new(input, [1, 3, h, w]), &device);
+        let (_, stats) = m.forward(&m.leaves(&device), x, true);
+        m.update_running(&stats).unwrap_or_else(|e| panic!("{e}"));
+    }
+    m
+}
+
+fn save(m: &Model, path: &Path) {
+    let (tensors, meta) = m.export().unwrap_or_else(|e| panic!("{e}"));
+    ref_weights::save_safetensors(path, &tensors, Some(meta)).unwrap_or_else(|e| panic!("{e}"));
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+#[test]
+fn exported_checkpoints_compute_what_the_training_graph_computes() {
+    let img = texture(40, 36);
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    for arch in small_archs() {
+        let m = warmed(arch.clone(), &img);
+        let path = dir.path().join(format!("{}.safetensors", arch.name()));
+        save(&m, &path);
+        let ck = ref_weights::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let dev = ref_nets::backend::device();
+        let net: Box<dyn ConfidenceNet> = match &arch {
+            Arch::Ref { fields, dilations } => Box::new(
+                RefNet::from_checkpoint(&ck, RefArch { fields: fields.clone(), dilations: dilations.clone() }, &dev)
+                    .unwrap_or_else(|e| panic!("{e}")),
+            ),
+            Arch::RordStyle { .. } => Box::new(R2d2Net::from_checkpoint(&ck, &dev).unwrap_or_else(|e| panic!("{e}"))),
+        };
+        let out = net.forward(&net.preprocess(&img)).unwrap_or_else(|e| panic!("{e}"));
+        let device = Device::flex().autodiff();
+        let (w, h) = (img.width as usize, img.height as usize);
+        let mut input = Vec::new();
+        normalise_into(&img.data, &mut input, w * h);
+        let x = Tensor::<4>::from_data(TensorData::new(input, [1, 3, h, w]), &device);
+        let (train, _) = m.forward(&m.leaves(&device), x, false);
+        let flat = |t: Tensor<4>| tensor_values(&t.reshape([-1])).unwrap_or_else(|e| panic!("{e}"));
+        for (name, ours, theirs) in [
+            ("descriptors", flat(train.descriptors), &out.descriptors.data),
+            ("reliability", flat(train.reliability), &out.reliability.data),
+            ("repeatability", flat(train.repeatability), &out.repeatability.data),
+        ] {
+            let d = max_diff(&ours, theirs);
+            eprintln!("{}: {name} max abs diff {d:.2e}", arch.name());
+            assert!(d <= 1e-4, "{}: {name} differs by {d} between training and inference", arch.name());
+        }
+        // Through the benchmark's loader: the architecture comes from the file.
+        let method = if matches!(arch, Arch::Ref { .. }) { Method::Ref } else { Method::Rord };
+        let e = NetExtractor::load(method, &path, NetConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        let want = if method == Method::Ref { "ref" } else { "rord-style" };
+        assert_eq!(e.method(), want);
+        assert_eq!(e.descriptor_dim(), m.dim());
+    }
+}
+
+fn ref_net_of(path: &Path) -> RefNet {
+    let e = NetExtractor::load(Method::Ref, path, NetConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(e.method(), "ref");
+    let ck = ref_weights::load(path).unwrap_or_else(|e| panic!("{e}"));
+    let arch: RefArch = match ck.extra.get("ref_arch") {
+        Some(ref_weights::Value::Str(s)) => serde_json::from_str(s).unwrap_or_else(|e| panic!("{e}")),
+        _ => panic!("{}: no ref_arch metadata", path.display()),
+    };
+    RefNet::from_checkpoint(&ck, arch, &ref_nets::backend::device()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn ref_stays_exactly_equivariant_to_90_degrees() {
+    let img = texture(150, 150);
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let fresh = dir.path().join("ref.safetensors");
+    save(&warmed(Arch::named("ref").unwrap_or_else(|| panic!("arch")), &img), &fresh);
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights/ref.safetensors");
+    let mut nets = vec![("fresh weights", fresh)];
+    if shipped.is_file() {
+        nets.push(("shipped weights", shipped));
+    }
+    for (what, path) in nets {
+        let net = ref_net_of(&path);
+        let e = measure(&net, &img, 96, 30.0).unwrap_or_else(|e| panic!("{e}"));
+        eprintln!("{what}: {e:?}");
+        assert!(e.rot90_max_abs <= 1e-5, "{what}: 90-degree error {}", e.rot90_max_abs);
+        // 45 degrees is approximate; the test only checks the measurement is meaningful.
+        assert!(e.rot45_centred_rel_mse.is_finite() && e.shift1_centred_rel_mse > 0.0, "{what}: {e:?}");
+    }
+}
+
+#[path = "../../../tests/common/shared.rs"]
+mod shared;
+
+/// The 45-degree figures next to e2cnn's random-init network (`../shared/golden/ref_c8`), all
+/// on the same protocol: R2D2's test image (256x192), 128-pixel crops about its centre, a disc
+/// of radius 40. Printed for docs/training.md; asserted: 90 degrees exact for all three, and
+/// our measurement of e2cnn's network equal to e2cnn's recorded one.
+#[test]
+fn equivariance_against_the_e2cnn_reference() {
+    let Some(s) = shared::shared() else { return };
+    let bytes = std::fs::read(s.join("golden/r2d2/input.png")).unwrap_or_else(|e| panic!("{e}"));
+    let (w, h, data) = ref_import::png::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    let img = RgbImage::new(w, h, data).unwrap_or_else(|| panic!("bad image"));
+    let ck = ref_weights::load(&s.join("golden/ref_c8/e2cnn_state_dict.pth")).unwrap_or_else(|e| panic!("{e}"));
+    let golden = RefNet::from_checkpoint(&ck, RefArch::default(), &ref_nets::backend::device())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let fresh = dir.path().join("ref.safetensors");
+    save(&warmed(Arch::named("ref").unwrap_or_else(|| panic!("arch")), &img), &fresh);
+    let mut nets: Vec<(&str, RefNet)> =
+        vec![("e2cnn random init (golden)", golden), ("ours, fresh init", ref_net_of(&fresh))];
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights/ref.safetensors");
+    if shipped.is_file() {
+        nets.push(("ours, trained (weights/ref.safetensors)", ref_net_of(&shipped)));
+    }
+    for (what, net) in &nets {
+        let e = measure(net, &img, 128, 40.0).unwrap_or_else(|e| panic!("{e}"));
+        eprintln!(
+            "| {what} | {:.1e} | {:.3} / {:.3} | {:.2} | {:.2} |",
+            e.rot90_max_abs, e.rot45_cos_mean, e.rot45_cos_p05, e.rot45_centred_rel_mse, e.shift1_centred_rel_mse
+        );
+        assert!(e.rot90_max_abs <= 1e-5, "{what}: 90-degree error {}", e.rot90_max_abs);
+        if what.starts_with("e2cnn") {
+            // Our measurement reproduces e2cnn's own figures for its network (their test used
+            // the same 128-pixel window of the same imagery): cosines to 0.01 and 0.015,
+            // errors to 0.05.
+            let json: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(s.join("golden/ref_c8/equivariance_results.json"))
+                    .unwrap_or_else(|e| panic!("{e}")),
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
+            let r = &json["rot"]["ReF_raw_theta45.0_r40"];
+            let g = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}"));
+            for (name, ours, theirs, tol) in [
+                ("cos mean", e.rot45_cos_mean, g("desc_cos_mean"), 0.01),
+                ("cos p05", e.rot45_cos_p05, g("desc_cos_p05"), 0.015),
+                ("centred rel. MSE", e.rot45_centred_rel_mse, g("desc_centred_rel_mse"), 0.05),
+                ("1-px shift", e.shift1_centred_rel_mse, g("calib_centred_rel_mse_1px_shift"), 0.05),
+            ] {
+                assert!((ours - theirs).abs() <= tol, "e2cnn 45 degrees {name}: ours {ours:.3}, e2cnn's {theirs:.3}");
+            }
+        }
+    }
+}
