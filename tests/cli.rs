@@ -468,7 +468,7 @@ fn extract_writes_feature_files_and_refuses_bad_input_with_exit_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("bad.png"), "{}", stderr(&o));
     assert!(!out.join("bad.png.sift.safetensors").exists());
-    let o = run(&["extract", "--method", "rord", &img_s, "--out", &out_s]);
+    let o = run(&["extract", "--method", "r2d2", &img_s, "--out", &out_s]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--weights is required"), "{}", stderr(&o));
 }
@@ -479,4 +479,78 @@ fn eval_without_a_dataset_exits_2_naming_it() {
     let o = run(&["eval", "--method", "sift", "--dataset", &tmp.path().join("none").to_string_lossy()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("none"), "{}", stderr(&o));
+}
+
+#[test]
+fn train_checkpoints_resumes_and_refuses_a_clash() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("tiny.safetensors");
+    let o = out.to_string_lossy().into_owned();
+    let tiny = [
+        "train",
+        "--arch",
+        "rord-style",
+        "--out",
+        &o,
+        "--crop",
+        "48",
+        "--render-size",
+        "64x48",
+        "--batch",
+        "1",
+        "--checkpoint-every",
+        "1",
+        "--quiet",
+    ];
+    let mut first = tiny.to_vec();
+    first.extend(["--steps", "2"]);
+    ok(&first);
+    let state = dir.path().join("tiny.safetensors.train");
+    let log = |p: &Path| std::fs::read_to_string(p.join("log.jsonl")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log(&state).lines().count(), 2);
+    assert!(state.join("loss.svg").is_file() && state.join("config.json").is_file());
+    // Again without --resume: refused, nothing touched.
+    let before = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));
+    let o2 = run(&first);
+    assert_eq!(o2.status.code(), Some(2), "{}", stderr(&o2));
+    assert!(stderr(&o2).contains("--resume"), "{}", stderr(&o2));
+    assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), before);
+    // --resume continues to step 3 with the same first two log lines.
+    let two = log(&state);
+    let mut resume = tiny.to_vec();
+    resume.extend(["--steps", "3", "--resume"]);
+    ok(&resume);
+    let three = log(&state);
+    assert_eq!(three.lines().count(), 3);
+    let strip = |l: &str| l.split("\"seconds\"").next().unwrap_or_default().to_string();
+    assert_eq!(two.lines().map(strip).collect::<Vec<_>>(), three.lines().take(2).map(strip).collect::<Vec<_>>());
+    // Another setting on --resume is a clash.
+    let mut clash = resume.clone();
+    clash.extend(["--lr", "0.01"]);
+    let o3 = run(&clash);
+    assert_eq!(o3.status.code(), Some(2), "{}", stderr(&o3));
+    // The result is a checkpoint the benchmark loads, labelled RoRD-style.
+    if let Some(shared) = common::shared() {
+        let feats = dir.path().join("feats");
+        let img = shared.join("golden/r2d2/input.png");
+        let f = feats.to_string_lossy().into_owned();
+        ok(&[
+            "extract",
+            "--method",
+            "rord",
+            "--weights",
+            &o,
+            img.to_string_lossy().as_ref(),
+            "--out",
+            &f,
+            "--top-k",
+            "50",
+        ]);
+        assert!(feats.join("input.png.rord-style.safetensors").is_file(), "features are named rord-style");
+    }
+    // Bad output name: exit 2.
+    let bad = dir.path().join("x.bin").to_string_lossy().into_owned();
+    let o4 = run(&["train", "--arch", "ref", "--out", &bad, "--steps", "1", "--quiet"]);
+    assert_eq!(o4.status.code(), Some(2));
+    assert!(stderr(&o4).contains("x.bin"), "{}", stderr(&o4));
 }

@@ -45,6 +45,8 @@ enum Command {
     Mma(commands::eval::MmaArgs),
     /// Local features for images: one feature file (safetensors) per image.
     Extract(commands::extract::ExtractArgs),
+    /// Train ReF or the RoRD-style baseline on rendered pairs (resumable).
+    Train(commands::train::TrainArgs),
     /// Benchmarks (rasteriser throughput, feature extraction).
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
@@ -63,6 +65,7 @@ fn main() -> ExitCode {
         Command::Match(a) => commands::eval::match_pair(&a),
         Command::Mma(a) => commands::eval::mma(&a),
         Command::Extract(a) => commands::extract::run(&a),
+        Command::Train(a) => commands::train::run(&a),
         Command::Bench(c) => commands::bench::run(c),
     };
     match result {

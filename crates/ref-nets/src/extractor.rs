@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use ref_features::{Error as FeatureError, FeatureExtractor, Features, RgbImage, sha256_hex};
+use ref_weights::Value;
 
 use crate::Error;
 use crate::backend::device;
@@ -62,6 +63,9 @@ enum Net {
 /// A network with its extraction settings.
 pub struct NetExtractor {
     method: Method,
+    /// The name in feature files and reports: the method's, or `rord-style` for an R2D2
+    /// network trained by `ref-dataset train` loaded as `rord`.
+    name: &'static str,
     net: Net,
     config: NetConfig,
     fingerprint: String,
@@ -69,39 +73,64 @@ pub struct NetExtractor {
 
 impl std::fmt::Debug for NetExtractor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "NetExtractor({}, {})", self.method.name(), &self.fingerprint[..12.min(self.fingerprint.len())])
+        write!(f, "NetExtractor({}, {})", self.name, &self.fingerprint[..12.min(self.fingerprint.len())])
     }
 }
 
 impl NetExtractor {
     /// Loads `weights` as a `method` network.
-    pub fn load(method: Method, weights: &Path, config: NetConfig) -> Result<Self, Error> {
+    ///
+    /// Checkpoints written by `ref-dataset train` carry their architecture: a ReF file its
+    /// `ref_arch` (which then replaces `config.ref_arch`), a RoRD-style file the R2D2 `net`
+    /// string, so `rord` loads it as an R2D2 network named `rord-style` (never to be mistaken
+    /// for the published RoRD checkpoint, a D2-Net VGG16).
+    pub fn load(method: Method, weights: &Path, mut config: NetConfig) -> Result<Self, Error> {
         let ck = ref_weights::load(weights)?;
         let dev = device();
+        let mut name = method.name();
         let net = match method {
             Method::R2d2 => Net::R2d2(R2d2Net::from_checkpoint(&ck, &dev)?),
             Method::Ref => {
+                if let Some(Value::Str(s)) = ck.extra.get("ref_arch") {
+                    config.ref_arch = serde_json::from_str(s).map_err(|e| Error::WrongCheckpoint {
+                        path: weights.to_path_buf(),
+                        method: "ref".into(),
+                        reason: format!("metadata `ref_arch` is not a ReF architecture: {e}"),
+                    })?;
+                }
                 let mut n = RefNet::from_checkpoint(&ck, config.ref_arch.clone(), &dev)?;
                 n.descriptors = config.ref_descriptors;
                 Net::Ref(n)
+            }
+            Method::Rord if ck.extra.contains_key("net") => {
+                name = RORD_STYLE;
+                Net::R2d2(R2d2Net::from_checkpoint(&ck, &dev)?)
             }
             Method::Rord => Net::Rord(D2Net::from_checkpoint(&ck, &dev)?),
         };
         let weights_hash = hash_path(weights)?;
         let cfg = serde_json::to_string(&config).map_err(|e| Error::Backend(e.to_string()))?;
         let fingerprint = sha256_hex(&[
-            method.name().as_bytes(),
+            name.as_bytes(),
             weights_hash.as_bytes(),
             cfg.as_bytes(),
             crate::ALGORITHM_VERSION.as_bytes(),
         ]);
-        Ok(NetExtractor { method, net, config, fingerprint })
+        Ok(NetExtractor { method, name, net, config, fingerprint })
     }
 
     pub fn config(&self) -> &NetConfig {
         &self.config
     }
+
+    /// The method this extractor was loaded as.
+    pub fn loaded_as(&self) -> Method {
+        self.method
+    }
 }
+
+/// The name of an R2D2-architecture network trained with rotation augmentation.
+pub const RORD_STYLE: &str = "rord-style";
 
 /// sha256 of a weights file, or of a directory's files in name order.
 fn hash_path(path: &Path) -> Result<String, Error> {
@@ -123,7 +152,7 @@ fn hash_path(path: &Path) -> Result<String, Error> {
 
 impl FeatureExtractor for NetExtractor {
     fn method(&self) -> &str {
-        self.method.name()
+        self.name
     }
 
     fn fingerprint(&self) -> String {

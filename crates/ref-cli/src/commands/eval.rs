@@ -29,7 +29,9 @@ pub struct MethodArgs {
     /// the ensemble of any extractors.
     #[arg(long, default_value = "ensemble")]
     pub method: String,
-    /// Weights per network, `NAME=PATH` (repeatable), or one PATH when one network is used.
+    /// Weights per network, `NAME=PATH` (repeatable), or one PATH when one network is used
+    /// [default: ref and rord use the shipped weights/ref.safetensors and
+    /// weights/rord-style.safetensors; r2d2 has none].
     #[arg(long)]
     pub weights: Vec<String>,
     /// Keypoints per image (best scores).
@@ -172,10 +174,23 @@ impl Methods {
                 unpooled: false,
                 config: None,
             };
-            if ea.method != MethodArg::Sift && ea.weights.is_none() {
-                bail!("--weights {n}=PATH is required for {n} (the project does not ship {n} weights yet)");
+            let mut ea = ea;
+            if ea.weights.is_none() {
+                ea.weights = super::extract::default_weights(ea.method)?;
             }
             extractors.insert(n.clone(), build_extractor(&ea).with_context(|| format!("method {n}"))?);
+        }
+        // A RoRD-style network (R2D2 architecture, our weights) is reported under its own name.
+        if extractors.get("rord").is_some_and(|e| e.method() == ref_nets::extractor::RORD_STYLE) {
+            for (name, _) in &mut specs {
+                if name != "ensemble" {
+                    *name = name
+                        .split('+')
+                        .map(|p| if p == "rord" { ref_nets::extractor::RORD_STYLE } else { p })
+                        .collect::<Vec<_>>()
+                        .join("+");
+                }
+            }
         }
         Ok(Methods { extractors, specs })
     }

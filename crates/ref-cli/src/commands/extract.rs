@@ -21,7 +21,8 @@ pub enum MethodArg {
     R2d2,
     /// ReF, the C8-steerable network (e2cnn state dict, exported filters or safetensors).
     Ref,
-    /// RoRD / D2-Net (`{'model': state_dict}` checkpoints such as rord.pth or d2_tf.pth).
+    /// RoRD / D2-Net (`{'model': state_dict}` checkpoints such as rord.pth or d2_tf.pth), or
+    /// the shipped RoRD-style network (R2D2 architecture, reported as `rord-style`).
     Rord,
     /// SIFT, as OpenCV computes it (no weights).
     Sift,
@@ -44,7 +45,8 @@ pub struct ExtractorArgs {
     /// Feature method.
     #[arg(long, value_enum)]
     pub method: MethodArg,
-    /// Network weights (required for r2d2, ref and rord).
+    /// Network weights (required for r2d2; ref and rord default to the shipped
+    /// weights/ref.safetensors and weights/rord-style.safetensors).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Keep at most this many keypoints per image (best scores).
@@ -53,8 +55,8 @@ pub struct ExtractorArgs {
     /// R2D2 / ReF: one full-resolution level instead of the official pyramid.
     #[arg(long)]
     pub single_scale: bool,
-    /// ReF: unpooled 512-D descriptors (8 orientation channels per field) instead of the
-    /// rotation-invariant pooled 64-D ones.
+    /// ReF: unpooled descriptors (8 orientation channels per field, 512-D for the published
+    /// architecture) instead of the rotation-invariant pooled ones.
     #[arg(long)]
     pub unpooled: bool,
     /// A JSON file with the method's full settings (`NetConfig` or `SiftConfig`); the flags
@@ -95,7 +97,11 @@ pub fn build_extractor(a: &ExtractorArgs) -> anyhow::Result<Box<dyn FeatureExtra
         return Ok(Box::new(Sift::new(cfg).map_err(|e| anyhow::anyhow!("sift settings: {e}"))?));
     }
     let method = Method::parse(a.method.name()).context("unknown method")?;
-    let Some(weights) = &a.weights else {
+    let default = match &a.weights {
+        Some(_) => None,
+        None => default_weights(a.method)?,
+    };
+    let Some(weights) = a.weights.as_ref().or(default.as_ref()) else {
         bail!(
             "--weights is required for {}: {}",
             a.method.name(),
@@ -129,6 +135,37 @@ pub fn build_extractor(a: &ExtractorArgs) -> anyhow::Result<Box<dyn FeatureExtra
     }
     let e = NetExtractor::load(method, weights, cfg).with_context(|| format!("loading {} weights", a.method.name()))?;
     Ok(Box::new(e))
+}
+
+/// The weights the project ships (trained by `ref-dataset train`), used when `--weights` is not
+/// given: `weights/ref.safetensors` for `ref` and `weights/rord-style.safetensors` for `rord`
+/// (an R2D2-architecture network trained with rotation augmentation, reported as
+/// `rord-style`). They are looked up in `$REF_WEIGHTS_DIR`, then `./weights`, then the
+/// source tree this binary was built from. R2D2 has no shipped default: its official
+/// checkpoints are loaded with `--weights`.
+pub fn default_weights(method: MethodArg) -> anyhow::Result<Option<PathBuf>> {
+    let file = match method {
+        MethodArg::Ref => "ref.safetensors",
+        MethodArg::Rord => "rord-style.safetensors",
+        _ => return Ok(None),
+    };
+    let mut dirs = Vec::new();
+    if let Some(d) = std::env::var_os("REF_WEIGHTS_DIR") {
+        dirs.push(PathBuf::from(d));
+    }
+    dirs.push(PathBuf::from("weights"));
+    dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights"));
+    for d in &dirs {
+        let p = d.join(file);
+        if p.is_file() {
+            return Ok(Some(p));
+        }
+    }
+    bail!(
+        "no {} weights given and the shipped {file} is in none of {}; pass --weights PATH",
+        method.name(),
+        dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
+    )
 }
 
 /// Reads an image for feature extraction (the evaluation's reader: PNG or JPEG to RGB, errors

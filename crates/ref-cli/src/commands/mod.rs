@@ -6,4 +6,5 @@ pub mod extract;
 pub mod publish;
 pub mod render;
 pub mod scene;
+pub mod train;
 pub mod traj;

@@ -1,0 +1,120 @@
+//! `ref-dataset train`: trains ReF or the RoRD-style baseline on rendered and synthetic pairs
+//! (`ref-train`), with a progress bar, periodic checkpoints, a loss log and `--resume`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use ref_train::train::{TrainConfig, Trainer, state_dir};
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The network: `ref` (C8-steerable, no rotation augmentation) or `rord-style` (the R2D2
+    /// architecture with rotation augmentation).
+    #[arg(long, value_parser = ["ref", "rord-style"])]
+    pub arch: String,
+    /// The inference checkpoint to write (rewritten at every checkpoint); the training state
+    /// goes to `<OUT>.train/`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Train until this many steps are done (in total, over resumed runs).
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// Continue the run whose state is beside `--out`.
+    #[arg(long)]
+    pub resume: bool,
+    /// Pairs per step.
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Adam learning rate.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Seed of the initial weights and of the loss's sampling.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Seed of the pair stream.
+    #[arg(long)]
+    pub data_seed: Option<u64>,
+    /// Steps between checkpoints.
+    #[arg(long)]
+    pub checkpoint_every: Option<usize>,
+    /// Side of the square training crops, pixels.
+    #[arg(long)]
+    pub crop: Option<u32>,
+    /// Size of the renders the crops are cut from, WIDTHxHEIGHT [default: 640x480, the
+    /// benchmark's].
+    #[arg(long)]
+    pub render_size: Option<String>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: &TrainArgs) -> Result<()> {
+    let mut config = TrainConfig::recipe(&args.arch).with_context(|| format!("unknown --arch {}", args.arch))?;
+    if let Some(b) = args.batch {
+        config.batch = b;
+    }
+    if let Some(lr) = args.lr {
+        config.lr = lr;
+    }
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    if let Some(s) = args.data_seed {
+        config.data_seed = s;
+    }
+    if let Some(c) = args.checkpoint_every {
+        config.checkpoint_every = c;
+    }
+    if let Some(c) = args.crop {
+        config.data.view.crop_width = c;
+        config.data.view.crop_height = c;
+    }
+    if let Some(s) = &args.render_size {
+        let (w, h) = super::bench::parse_size(s)?;
+        config.data.view.render_width = w;
+        config.data.view.render_height = h;
+    }
+    if args.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+        bail!("{}: --out must name a .safetensors file", args.out.display());
+    }
+    let mut trainer = Trainer::open(config, &args.out, args.resume)
+        .with_context(|| format!("{}: cannot start training", args.out.display()))?;
+    let start = trainer.step;
+    if start >= args.steps {
+        eprintln!("{}: already trained for {start} steps (--steps {})", args.out.display(), args.steps);
+        return Ok(());
+    }
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} steps  {per_sec}  ETA {eta_precise}  {prefix}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(args.arch.clone());
+    bar.set_position(start as u64);
+    bar.reset_eta();
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let result = trainer.run(args.steps, |e| {
+        bar.set_position(e.step as u64);
+        bar.set_prefix(format!(
+            "loss {:.3} (ap {:.3} cosim {:.3} peaky {:.3})",
+            e.total, e.reliability, e.cosim, e.peaky
+        ));
+    });
+    bar.finish_and_clear();
+    result.with_context(|| format!("{}: training stopped at step {}", args.out.display(), trainer.step))?;
+    let last = trainer.log.last();
+    eprintln!(
+        "{}: {} steps of {} (loss {:.4}); state and loss log in {}",
+        args.out.display(),
+        trainer.step,
+        args.arch,
+        last.map_or(f32::NAN, |e| e.total),
+        state_dir(&args.out).display()
+    );
+    Ok(())
+}
