@@ -10,17 +10,17 @@
 //! - [`train`]: Adam, BatchNorm statistics, checkpoints, the loss log, resume;
 //! - [`equivariance`]: the 90- and 45-degree measurements of a ReF network;
 //! - [`data`]: image pairs with dense ground-truth correspondences, each a pure function of a
-//! [`data::DataConfig`], a seed and an index:
-//! - **rendered pairs**: two views of a procedural city (`ref-synth`, never the evaluation
-//!   scene's seed, never an imported mesh) from the drone's downward camera with varied
-//!   altitude, heading, small tilts, a horizontal offset and a time-of-day tint; the flow
-//!   comes from the first view's depth and both poses, with occlusions checked against the
-//!   second view's depth;
-//! - **synthetic pairs** (R2D2's): one rendered view and a copy warped by a random homography
-//!   with photometric changes; the flow comes from the homography;
-//! - **rotation augmentation** (the RoRD-style recipe): the second image of any pair rotated by
-//!   a uniform angle in `[0, 360)` degrees plus a small shear and perspective, the flow
-//!   updated with it.
+//!   [`data::DataConfig`], a seed and an index:
+//!   - **rendered pairs**: two views of a procedural city (`ref-synth`, never the evaluation
+//!     scene's seed, never an imported mesh) from the drone's downward camera with varied
+//!     altitude, heading, small tilts, a horizontal offset and a time-of-day tint; the flow
+//!     comes from the first view's depth and both poses, with occlusions checked against the
+//!     second view's depth;
+//!   - **synthetic pairs** (R2D2's): one rendered view and a copy warped by a random homography
+//!     with photometric changes; the flow comes from the homography;
+//!   - **rotation augmentation** (the RoRD-style recipe): the second image of any pair rotated by
+//!     a uniform angle in `[0, 360)` degrees plus a small shear and perspective, the flow
+//!     updated with it.
 //!
 //! [`data::PairSource`] yields pair `i` on demand; [`data::write_pairs`] writes pairs to a
 //! folder (PNG images, flow as `.npy`, a JSON manifest), atomically and resumably.

@@ -278,14 +278,14 @@ impl Sampler {
     }
 }
 
-/// Per-query AP of score rows `x` (`Q x M`, in [0, 1]) whose only positive is column 0, with
-/// R2D2's fixed quantiser of `nq` triangular bins.
-pub fn ap_first_positive(x: Tensor<2>, nq: usize) -> Tensor<1> {
+/// R2D2's fixed quantiser: each score's share of `nq` triangular bins over `[0, 1]`,
+/// `Q x nq x M` (`APLoss`'s 1x1 convolution, then the min of its two halves, clamped at 0).
+fn quantise(x: &Tensor<2>, nq: usize) -> Tensor<3> {
     let [q, m] = x.dims();
     let device = x.device();
     let a = (nq - 1) as f32;
-    // First half: weight -a, bias a*min + (nq - k); second half: weight a, bias (2 - nq + k) - a*min;
-    // the first and last lines are horizontal at 1.
+    // First half: weight -a, bias nq - k; second half: weight a, bias 2 - nq + k; the first
+    // and last lines are horizontal at 1.
     let mut w1: Vec<f32> = vec![-a; nq];
     let mut b1: Vec<f32> = (0..nq).map(|k| (nq - k) as f32).collect();
     let mut w2: Vec<f32> = vec![a; nq];
@@ -295,15 +295,26 @@ pub fn ap_first_positive(x: Tensor<2>, nq: usize) -> Tensor<1> {
     w2[nq - 1] = 0.0;
     b2[nq - 1] = 1.0;
     let line = |w: Vec<f32>, b: Vec<f32>| {
-        let x3 = x.clone().reshape([q, 1, m]);
-        x3.mul(floats(w, [1, nq, 1], &device)).add(floats(b, [1, nq, 1], &device))
+        x.clone().reshape([q, 1, m]).mul(floats(w, [1, nq, 1], &device)).add(floats(b, [1, nq, 1], &device))
     };
-    let quant = relu(line(w1, b1).min_pair(line(w2, b2))); // Q x nq x M
-    let nbs = quant.clone().sum_dim(2); // Q x nq x 1
-    let rec = quant.narrow(2, 0, 1); // the positive's share of each bin
+    relu(line(w1, b1).min_pair(line(w2, b2)))
+}
+
+/// AP from the quantised scores and the positives' share of each bin (`Q x nq x 1`).
+fn ap_from_bins(quant: Tensor<3>, rec: Tensor<3>) -> Tensor<1> {
+    let q = quant.dims()[0];
+    let nbs = quant.sum_dim(2); // Q x nq x 1
     let prec = rec.clone().cumsum(1) / nbs.cumsum(1).add_scalar(1e-16);
     let rec = rec.clone() / rec.sum_dim(1);
     (prec * rec).sum_dim(1).reshape([q])
+}
+
+/// Per-query AP of score rows `x` (`Q x M`, in [0, 1]) whose only positive is column 0, with
+/// R2D2's fixed quantiser of `nq` triangular bins.
+pub fn ap_first_positive(x: Tensor<2>, nq: usize) -> Tensor<1> {
+    let quant = quantise(&x, nq);
+    let rec = quant.clone().narrow(2, 0, 1);
+    ap_from_bins(quant, rec)
 }
 
 /// The reliability-weighted AP loss (`ReliabilityLoss`), averaged over valid queries.
@@ -368,26 +379,9 @@ pub fn reliability_loss_sampled(out1: &Outputs, out2: &Outputs, s: &Sampled, con
 
 /// AP with the first `n_pos` columns positive (`maxpool_pos = False`).
 fn ap_many_positives(x: Tensor<2>, n_pos: usize, nq: usize) -> Tensor<1> {
-    let [q, m] = x.dims();
-    let device = x.device();
-    let a = (nq - 1) as f32;
-    let mut w1: Vec<f32> = vec![-a; nq];
-    let mut b1: Vec<f32> = (0..nq).map(|k| (nq - k) as f32).collect();
-    let mut w2: Vec<f32> = vec![a; nq];
-    let mut b2: Vec<f32> = (0..nq).map(|k| (2 + k) as f32 - nq as f32).collect();
-    w1[0] = 0.0;
-    b1[0] = 1.0;
-    w2[nq - 1] = 0.0;
-    b2[nq - 1] = 1.0;
-    let line = |w: Vec<f32>, b: Vec<f32>| {
-        x.clone().reshape([q, 1, m]).mul(floats(w, [1, nq, 1], &device)).add(floats(b, [1, nq, 1], &device))
-    };
-    let quant = relu(line(w1, b1).min_pair(line(w2, b2)));
-    let nbs = quant.clone().sum_dim(2);
-    let rec = quant.narrow(2, 0, n_pos).sum_dim(2);
-    let prec = rec.clone().cumsum(1) / nbs.cumsum(1).add_scalar(1e-16);
-    let rec = rec.clone() / rec.sum_dim(1);
-    (prec * rec).sum_dim(1).reshape([q])
+    let quant = quantise(&x, nq);
+    let rec = quant.clone().narrow(2, 0, n_pos).sum_dim(2);
+    ap_from_bins(quant, rec)
 }
 
 /// Bilinear gather weights of `map` (`B x 1 x H x W`) at each flow target, R2D2's warp.
@@ -485,4 +479,24 @@ pub fn peaky_loss(rep1: &Tensor<4>, rep2: &Tensor<4>, n: usize) -> Tensor<1> {
         (mx - av).mean().neg().add_scalar(1.0)
     };
     (one(rep1) + one(rep2)).div_scalar(2.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values(t: Tensor<1>) -> Vec<f32> {
+        t.into_data().try_into_vec_as::<f32>().unwrap_or_else(|e| panic!("{e:?}"))
+    }
+
+    #[test]
+    fn many_positives_with_one_equals_the_first_positive_form() {
+        let device = Device::flex();
+        let x = floats(vec![0.9, 0.2, 0.95, 0.4, 0.3, 0.7, 0.1, 0.8], [2, 4], &device);
+        let (a, b) = (values(ap_first_positive(x.clone(), 20)), values(ap_many_positives(x.clone(), 1, 20)));
+        assert!(a.iter().zip(&b).all(|(u, v)| (u - v).abs() < 1e-6), "{a:?} vs {b:?}");
+        // Two positives ranked first and third: AP = (1 + 2/3) / 2.
+        let two = values(ap_many_positives(floats(vec![0.9, 0.5, 0.2, 0.7, 0.1], [1, 5], &device), 2, 20));
+        assert!((two[0] - (1.0 + 2.0 / 3.0) / 2.0).abs() < 0.02, "{two:?}");
+    }
 }

@@ -140,6 +140,9 @@ struct Steer {
     in_type: FieldType,
 }
 
+/// A checkpoint's named tensors and its safetensors metadata.
+pub type Exported = (Vec<(String, ref_weights::Tensor)>, BTreeMap<String, String>);
+
 /// BatchNorm running statistics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Running {
@@ -405,7 +408,7 @@ impl Model {
     }
 
     /// The checkpoint `ref-nets` loads: tensors and safetensors metadata.
-    pub fn export(&self) -> Result<(Vec<(String, ref_weights::Tensor)>, BTreeMap<String, String>), TrainError> {
+    pub fn export(&self) -> Result<Exported, TrainError> {
         let t = |shape: Vec<usize>, v: &[f32]| {
             ref_weights::Tensor::from_f32(shape, v).map_err(|e| TrainError::Model(e.to_string()))
         };

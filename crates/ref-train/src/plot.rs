@@ -4,6 +4,9 @@
 
 use crate::train::LogEntry;
 
+/// A curve: its legend, its colour and the value it plots.
+type Series = (&'static str, &'static str, Box<dyn Fn(&LogEntry) -> f32>);
+
 const W: f64 = 720.0;
 const H: f64 = 400.0;
 const LEFT: f64 = 56.0;
@@ -26,7 +29,7 @@ fn moving_average(v: &[f64], n: usize) -> Vec<f64> {
 
 /// The SVG of `log` titled `title`.
 pub fn loss_svg(title: &str, log: &[LogEntry]) -> String {
-    let series: [(&str, &str, Box<dyn Fn(&LogEntry) -> f32>); 4] = [
+    let series: [Series; 4] = [
         ("total", "#222222", Box::new(|e| e.total)),
         ("AP (reliability)", "#1f77b4", Box::new(|e| e.reliability)),
         ("cosim", "#2ca02c", Box::new(|e| e.cosim)),

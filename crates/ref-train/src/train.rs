@@ -371,7 +371,7 @@ impl Trainer {
         while self.step < steps {
             let e = self.step_once(started)?;
             on_step(&e);
-            if self.step % self.config.checkpoint_every == 0 || self.step == steps {
+            if self.step.is_multiple_of(self.config.checkpoint_every) || self.step == steps {
                 self.checkpoint()?;
             }
         }
