@@ -88,6 +88,19 @@ impl NetExtractor {
         let ck = ref_weights::load(weights)?;
         let dev = device();
         let mut name = method.name();
+        // Networks trained by `ref-dataset train` are young: their confidences sit below R2D2's
+        // absolute thresholds (0.7, tuned to R2D2's own training), which would keep no
+        // keypoint. They are detected by score rank alone (thresholds 0, then top-k), unless
+        // the settings ask for other thresholds.
+        let trained_here = matches!(ck.extra.get("trained_by"), Some(Value::Str(s)) if s == "ref-dataset train");
+        let defaults = PyramidConfig::default();
+        if trained_here
+            && config.pyramid.reliability_thr == defaults.reliability_thr
+            && config.pyramid.repeatability_thr == defaults.repeatability_thr
+        {
+            config.pyramid.reliability_thr = 0.0;
+            config.pyramid.repeatability_thr = 0.0;
+        }
         let net = match method {
             Method::R2d2 => Net::R2d2(R2d2Net::from_checkpoint(&ck, &dev)?),
             Method::Ref => {
