@@ -62,7 +62,6 @@ enum Net {
 
 /// A network with its extraction settings.
 pub struct NetExtractor {
-    method: Method,
     /// The name in feature files and reports: the method's, or `rord-style` for an R2D2
     /// network trained by `ref-dataset train` loaded as `rord`.
     name: &'static str,
@@ -129,16 +128,11 @@ impl NetExtractor {
             cfg.as_bytes(),
             crate::ALGORITHM_VERSION.as_bytes(),
         ]);
-        Ok(NetExtractor { method, name, net, config, fingerprint })
+        Ok(NetExtractor { name, net, config, fingerprint })
     }
 
     pub fn config(&self) -> &NetConfig {
         &self.config
-    }
-
-    /// The method this extractor was loaded as.
-    pub fn loaded_as(&self) -> Method {
-        self.method
     }
 }
 

@@ -174,10 +174,6 @@ impl Methods {
                 unpooled: false,
                 config: None,
             };
-            let mut ea = ea;
-            if ea.weights.is_none() {
-                ea.weights = super::extract::default_weights(ea.method)?;
-            }
             extractors.insert(n.clone(), build_extractor(&ea).with_context(|| format!("method {n}"))?);
         }
         // A RoRD-style network (R2D2 architecture, our weights) is reported under its own name.
