@@ -27,6 +27,9 @@ pub trait ConfidenceNet: Send + Sync {
     fn forward(&self, input: &Dense) -> Result<DenseOutput, Error>;
 }
 
+/// R2D2's `extract.py` thresholds on both maps, tuned to its own training.
+pub const R2D2_THRESHOLD: f32 = 0.7;
+
 /// Settings of the multi-scale extraction; the defaults are those of R2D2's `extract.py`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -41,8 +44,12 @@ pub struct PyramidConfig {
     pub min_size: f64,
     /// Levels whose longer side would be above this many pixels are skipped.
     pub max_size: f64,
-    pub reliability_thr: f32,
-    pub repeatability_thr: f32,
+    /// Keypoints need at least this reliability. `None` (the default): the threshold the
+    /// checkpoint records (`ref-dataset train` records 0, detection by score rank), else
+    /// R2D2's [`R2D2_THRESHOLD`]. [`crate::NetExtractor::load`] resolves it.
+    pub reliability_thr: Option<f32>,
+    /// Keypoints need at least this repeatability; `None` as for `reliability_thr`.
+    pub repeatability_thr: Option<f32>,
     /// Keep this many best-scoring keypoints over all levels (`None`: all).
     pub top_k: Option<usize>,
 }
@@ -55,8 +62,8 @@ impl Default for PyramidConfig {
             max_scale: 1.0,
             min_size: 256.0,
             max_size: 1024.0,
-            reliability_thr: 0.7,
-            repeatability_thr: 0.7,
+            reliability_thr: None,
+            repeatability_thr: None,
             top_k: Some(5000),
         }
     }
@@ -76,13 +83,21 @@ impl PyramidConfig {
         if !(self.max_scale <= 1.0 && self.max_scale > 0.0) {
             return Err(format!("max_scale must be in (0, 1], got {}", self.max_scale));
         }
+        for (name, t) in [("reliability_thr", self.reliability_thr), ("repeatability_thr", self.repeatability_thr)] {
+            if let Some(t) = t.filter(|t| !t.is_finite()) {
+                return Err(format!("{name} must be a number, got {t}"));
+            }
+        }
         Ok(())
     }
 }
 
 /// Peaks of one level: `(y, x)` in row-major order where the repeatability equals its 3x3
-/// maximum (the border counts as -inf) and both maps reach their thresholds.
+/// maximum (the border counts as -inf) and both maps reach their thresholds (unset ones:
+/// [`R2D2_THRESHOLD`]).
 pub fn peaks(out: &DenseOutput, cfg: &PyramidConfig) -> Vec<(usize, usize)> {
+    let rel_thr = cfg.reliability_thr.unwrap_or(R2D2_THRESHOLD);
+    let rep_thr = cfg.repeatability_thr.unwrap_or(R2D2_THRESHOLD);
     let (h, w) = (out.repeatability.h, out.repeatability.w);
     let rep = out.repeatability.channel(0);
     let rel = out.reliability.channel(0);
@@ -90,7 +105,7 @@ pub fn peaks(out: &DenseOutput, cfg: &PyramidConfig) -> Vec<(usize, usize)> {
     for y in 0..h {
         for x in 0..w {
             let v = rep[y * w + x];
-            if v < cfg.repeatability_thr || rel[y * w + x] < cfg.reliability_thr {
+            if v < rep_thr || rel[y * w + x] < rel_thr {
                 continue;
             }
             let mut is_max = true;

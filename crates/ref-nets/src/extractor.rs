@@ -3,12 +3,12 @@
 use std::path::Path;
 
 use ref_features::{Error as FeatureError, FeatureExtractor, Features, RgbImage, sha256_hex};
-use ref_weights::Value;
+use ref_weights::{Checkpoint, Value};
 
 use crate::Error;
 use crate::backend::device;
 use crate::d2net::{D2Net, D2NetConfig};
-use crate::detect::{PyramidConfig, extract_multiscale};
+use crate::detect::{PyramidConfig, R2D2_THRESHOLD, extract_multiscale};
 use crate::r2d2::R2d2Net;
 use crate::refnet::{RefArch, RefDescriptors, RefNet};
 
@@ -82,23 +82,22 @@ impl NetExtractor {
     /// Checkpoints written by `ref-dataset train` carry their architecture: a ReF file its
     /// `ref_arch` (which then replaces `config.ref_arch`), a RoRD-style file the R2D2 `net`
     /// string, so `rord` loads it as an R2D2 network named `rord-style` (never to be mistaken
-    /// for the published RoRD checkpoint, a D2-Net VGG16).
+    /// for the published RoRD checkpoint, a D2-Net VGG16), and the detection thresholds it was
+    /// trained for (`reliability_thr`, `repeatability_thr`), which fill the ones `config`
+    /// leaves unset (R2D2's 0.7 for checkpoints that record none). The resolved settings are
+    /// what [`NetExtractor::config`] returns and what the fingerprint covers.
     pub fn load(method: Method, weights: &Path, mut config: NetConfig) -> Result<Self, Error> {
         let ck = ref_weights::load(weights)?;
         let dev = device();
         let mut name = method.name();
-        // Networks trained by `ref-dataset train` are young: their confidences sit below R2D2's
-        // absolute thresholds (0.7, tuned to R2D2's own training), which would keep no
-        // keypoint. They are detected by score rank alone (thresholds 0, then top-k), unless
-        // the settings ask for other thresholds.
-        let trained_here = matches!(ck.extra.get("trained_by"), Some(Value::Str(s)) if s == "ref-dataset train");
-        let defaults = PyramidConfig::default();
-        if trained_here
-            && config.pyramid.reliability_thr == defaults.reliability_thr
-            && config.pyramid.repeatability_thr == defaults.repeatability_thr
-        {
-            config.pyramid.reliability_thr = 0.0;
-            config.pyramid.repeatability_thr = 0.0;
+        // Thresholds the settings leave unset come from the checkpoint, else R2D2's.
+        for (key, slot) in [
+            ("reliability_thr", &mut config.pyramid.reliability_thr),
+            ("repeatability_thr", &mut config.pyramid.repeatability_thr),
+        ] {
+            if slot.is_none() {
+                *slot = Some(recorded_threshold(&ck, key, weights)?.unwrap_or(R2D2_THRESHOLD));
+            }
         }
         let net = match method {
             Method::R2d2 => Net::R2d2(R2d2Net::from_checkpoint(&ck, &dev)?),
@@ -133,6 +132,23 @@ impl NetExtractor {
 
     pub fn config(&self) -> &NetConfig {
         &self.config
+    }
+}
+
+/// A detection threshold recorded in a checkpoint's metadata (`ref-dataset train` records the
+/// thresholds its networks are meant to be detected with).
+fn recorded_threshold(ck: &Checkpoint, key: &str, path: &Path) -> Result<Option<f32>, Error> {
+    let bad = |v: &dyn std::fmt::Debug| Error::WrongCheckpoint {
+        path: path.to_path_buf(),
+        method: "detection".into(),
+        reason: format!("metadata `{key}` is {v:?}, not a number"),
+    };
+    match ck.extra.get(key) {
+        None => Ok(None),
+        Some(Value::Str(s)) => s.trim().parse::<f32>().ok().filter(|t| t.is_finite()).map(Some).ok_or_else(|| bad(s)),
+        Some(Value::Float(f)) if f.is_finite() => Ok(Some(*f as f32)),
+        Some(Value::Int(i)) => Ok(Some(*i as f32)),
+        Some(other) => Err(bad(other)),
     }
 }
 

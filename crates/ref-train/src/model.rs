@@ -418,6 +418,11 @@ impl Model {
         }
         let mut meta = BTreeMap::new();
         meta.insert("trained_by".into(), "ref-dataset train".into());
+        // Detection by score rank alone (thresholds 0, then top-k): a young network's
+        // confidences sit below R2D2's absolute 0.7, tuned to R2D2's own training, which would
+        // keep none of its keypoints. `ref-nets` applies these unless the settings give others.
+        meta.insert("reliability_thr".into(), "0".into());
+        meta.insert("repeatability_thr".into(), "0".into());
         meta.insert("arch".into(), serde_json::to_string(&self.arch).map_err(|e| TrainError::Model(e.to_string()))?);
         match &self.arch {
             Arch::RordStyle { .. } => {

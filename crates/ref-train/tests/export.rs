@@ -106,6 +106,30 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
         let want = if method == Method::Ref { "ref" } else { "rord-style" };
         assert_eq!(e.method(), want);
         assert_eq!(e.descriptor_dim(), m.dim());
+        // The checkpoint's detection thresholds (0: by score rank) fill unset settings only.
+        let thr = |c: &NetConfig| (c.pyramid.reliability_thr, c.pyramid.repeatability_thr);
+        assert_eq!(thr(e.config()), (Some(0.0), Some(0.0)));
+        let mut explicit = NetConfig::default();
+        explicit.pyramid.reliability_thr = Some(0.7);
+        let e2 = NetExtractor::load(method, &path, explicit).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(thr(e2.config()), (Some(0.7), Some(0.0)), "explicit settings win");
+        assert_ne!(e2.fingerprint(), e.fingerprint(), "the resolved thresholds are in the fingerprint");
+        // Without recorded thresholds: R2D2's; with a malformed one: an error naming the file.
+        let (tensors, mut meta) = m.export().unwrap_or_else(|e| panic!("{e}"));
+        meta.remove("reliability_thr");
+        meta.remove("repeatability_thr");
+        let bare = dir.path().join(format!("{}-bare.safetensors", arch.name()));
+        ref_weights::save_safetensors(&bare, &tensors, Some(meta.clone())).unwrap_or_else(|e| panic!("{e}"));
+        let e3 = NetExtractor::load(method, &bare, NetConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(thr(e3.config()), (Some(0.7), Some(0.7)));
+        meta.insert("reliability_thr".into(), "high".into());
+        let bad = dir.path().join(format!("{}-bad.safetensors", arch.name()));
+        ref_weights::save_safetensors(&bad, &tensors, Some(meta)).unwrap_or_else(|e| panic!("{e}"));
+        let err = match NetExtractor::load(method, &bad, NetConfig::default()) {
+            Ok(_) => panic!("a malformed threshold loaded"),
+            Err(e) => e.to_string(),
+        };
+        assert!(err.contains("bad.safetensors") && err.contains("reliability_thr"), "{err}");
     }
 }
 
