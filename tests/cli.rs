@@ -529,6 +529,30 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     clash.extend(["--lr", "0.01"]);
     let o3 = run(&clash);
     assert_eq!(o3.status.code(), Some(2), "{}", stderr(&o3));
+    // A removed inference checkpoint is written again from the state, the same bytes.
+    let written = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::remove_file(&out).unwrap_or_else(|e| panic!("{e}"));
+    let o5 = run(&resume);
+    assert!(o5.status.success() && stderr(&o5).contains("rewritten"), "{}", stderr(&o5));
+    assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), written);
+    assert_eq!(log(&state), three, "rewriting trains nothing");
+    // A run started under another recipe (here: another learning rate in its config.json)
+    // resumes with its own settings.
+    let cfg_path = state.join("config.json");
+    let cfg = std::fs::read_to_string(&cfg_path).unwrap_or_else(|e| panic!("{e}"));
+    assert!(cfg.contains("\"lr\": 0.0005,"), "{cfg}");
+    std::fs::write(&cfg_path, cfg.replace("\"lr\": 0.0005,", "\"lr\": 0.0004,")).unwrap_or_else(|e| panic!("{e}"));
+    let mut four = tiny.to_vec();
+    four.extend(["--steps", "4", "--resume"]);
+    ok(&four);
+    assert_eq!(log(&state).lines().count(), 4);
+    assert!(std::fs::read_to_string(&cfg_path).unwrap_or_default().contains("\"lr\": 0.0004,"));
+    // ... and --arch must still name its network.
+    let mut other = four.clone();
+    other[2] = "ref";
+    let o6 = run(&other);
+    assert_eq!(o6.status.code(), Some(2), "{}", stderr(&o6));
+    assert!(stderr(&o6).contains("trains rord-style"), "{}", stderr(&o6));
     // The result is a checkpoint the benchmark loads, labelled RoRD-style.
     if let Some(shared) = common::shared() {
         let feats = dir.path().join("feats");

@@ -98,6 +98,18 @@ pub struct LossTerms {
     pub reliability: Tensor<1>,
     pub cosim: Tensor<1>,
     pub peaky: Tensor<1>,
+    /// Diagnostics of the reliability term (not part of the loss).
+    pub ap: ApStats,
+}
+
+/// What the reliability term saw, averaged over its valid queries (detached, 0 when there were
+/// none): the descriptors' AP and the confidence (the reliability) that weighted it. The
+/// term's gradient reaches the descriptors only through `confidence`, so a confidence that
+/// falls to 0 while `ap` is below `base` means the descriptors have stopped learning.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ApStats {
+    pub ap: f32,
+    pub confidence: f32,
 }
 
 /// The full R2D2 loss of a batch of pairs: `out1` are image 1's outputs, `out2` image 2's.
@@ -108,12 +120,12 @@ pub fn r2d2_loss(
     config: &LossConfig,
     rng: &mut Pcg64Mcg,
 ) -> LossTerms {
-    let reliability = reliability_loss(out1, out2, flows, config, rng);
+    let (reliability, ap) = reliability_loss_with_stats(out1, out2, flows, config, rng);
     let cosim = cosim_loss(&out1.repeatability, &out2.repeatability, flows, config.patch);
     let peaky = peaky_loss(&out1.repeatability, &out2.repeatability, config.patch);
     let [a, b, c] = config.weights;
     let total = reliability.clone().mul_scalar(a) + cosim.clone().mul_scalar(b) + peaky.clone().mul_scalar(c);
-    LossTerms { total, reliability, cosim, peaky }
+    LossTerms { total, reliability, cosim, peaky, ap }
 }
 
 fn ints(v: Vec<i64>, device: &Device) -> Tensor<1, Int> {
@@ -325,19 +337,40 @@ pub fn reliability_loss(
     config: &LossConfig,
     rng: &mut Pcg64Mcg,
 ) -> Tensor<1> {
+    reliability_loss_with_stats(out1, out2, flows, config, rng).0
+}
+
+/// [`reliability_loss`] and what it saw.
+pub fn reliability_loss_with_stats(
+    out1: &Outputs,
+    out2: &Outputs,
+    flows: Flows<'_>,
+    config: &LossConfig,
+    rng: &mut Pcg64Mcg,
+) -> (Tensor<1>, ApStats) {
     let [_, _, h, w] = out1.descriptors.dims();
     let sampler = Sampler::new(config.sampler.clone());
     let s = sampler.sample(flows, h, w, rng);
-    reliability_loss_sampled(out1, out2, &s, config)
+    reliability_loss_sampled_with_stats(out1, out2, &s, config)
 }
 
 /// [`reliability_loss`] on given samples.
 pub fn reliability_loss_sampled(out1: &Outputs, out2: &Outputs, s: &Sampled, config: &LossConfig) -> Tensor<1> {
+    reliability_loss_sampled_with_stats(out1, out2, s, config).0
+}
+
+/// [`reliability_loss_sampled`] and what it saw.
+pub fn reliability_loss_sampled_with_stats(
+    out1: &Outputs,
+    out2: &Outputs,
+    s: &Sampled,
+    config: &LossConfig,
+) -> (Tensor<1>, ApStats) {
     let device = out1.descriptors.device();
     let nquery = s.queries.len();
     let n_valid = s.valid.iter().filter(|&&v| v).count();
     if nquery == 0 || n_valid == 0 {
-        return Tensor::zeros([1], &device);
+        return (Tensor::zeros([1], &device), ApStats::default());
     }
     let f1 = pixel_rows(&out1.descriptors).select(0, ints(s.queries.clone(), &device)); // Q x C
     let c = f1.dims()[1];
@@ -372,9 +405,15 @@ pub fn reliability_loss_sampled(out1: &Outputs, out2: &Outputs, s: &Sampled, con
     };
     let base = config.base as f32;
     // 1 - ap * rel - (1 - rel) * base
-    let pixel = ap.mul(qconf.clone()).neg().add(qconf.mul_scalar(base)).add_scalar(1.0 - base);
     let mask: Vec<f32> = s.valid.iter().map(|&v| if v { 1.0 } else { 0.0 }).collect();
-    (pixel * floats(mask, [nquery], &device)).sum().div_scalar(n_valid as f32)
+    let mask = floats(mask, [nquery], &device);
+    let mean = |t: &Tensor<1>| {
+        let v = (t.clone().detach() * mask.clone()).sum().div_scalar(n_valid as f32);
+        v.into_data().try_into_vec_as::<f32>().ok().and_then(|v| v.first().copied()).unwrap_or(f32::NAN)
+    };
+    let stats = ApStats { ap: mean(&ap), confidence: mean(&qconf) };
+    let pixel = ap.mul(qconf.clone()).neg().add(qconf.mul_scalar(base)).add_scalar(1.0 - base);
+    ((pixel * mask).sum().div_scalar(n_valid as f32), stats)
 }
 
 /// AP with the first `n_pos` columns positive (`maxpool_pos = False`).

@@ -67,12 +67,17 @@ impl TrainConfig {
         data.view.render_height = 480;
         data.view.crop_width = 128;
         data.view.crop_height = 128;
+        let batch = 4;
+        if data.rotation.enabled {
+            // The rotation range widens over the first 400 steps (see `RotationConfig::ramp_pairs`).
+            data.rotation.ramp_pairs = 400 * batch as u64;
+        }
         Some(TrainConfig {
             arch,
             data,
             data_seed: 1,
             seed: 1,
-            batch: 4,
+            batch,
             lr: 5e-4,
             weight_decay: 5e-4,
             loss: LossConfig::default(),
@@ -116,6 +121,13 @@ pub struct LogEntry {
     pub peaky: f32,
     /// Seconds of training so far (over all sessions of a resumed run).
     pub seconds: f64,
+    /// The descriptors' mean AP in the reliability term (see [`crate::loss::ApStats`]); absent
+    /// in logs written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ap: Option<f32>,
+    /// The mean reliability that weighted that AP.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<f32>,
 }
 
 /// Adam's moments.
@@ -296,6 +308,8 @@ impl Trainer {
             cosim,
             peaky,
             seconds: self.seconds_before + started.elapsed().as_secs_f64(),
+            ap: Some(terms.ap.ap),
+            confidence: Some(terms.ap.confidence),
         };
         self.log.push(entry.clone());
         Ok(entry)
@@ -385,4 +399,31 @@ impl Trainer {
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError> {
     let s = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
     serde_json::from_str(&s).map_err(|e| TrainError::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_recipes_differ_only_in_architecture_and_rotation() {
+        let (Some(r), Some(s)) = (TrainConfig::recipe("ref"), TrainConfig::recipe("rord-style")) else {
+            panic!("both recipes exist");
+        };
+        assert!(!r.data.rotation.enabled && s.data.rotation.enabled);
+        assert_eq!(s.data.rotation.ramp_pairs, 400 * s.batch as u64, "the ramp lasts 400 steps");
+        let mut same = s.clone();
+        same.arch = r.arch.clone();
+        same.data.rotation = r.data.rotation.clone();
+        assert_eq!(same, r);
+    }
+
+    #[test]
+    fn a_config_saved_before_the_ramp_existed_still_resumes() {
+        // The shipped ReF run's config.json was written before `rotation.ramp_pairs` existed.
+        let saved: TrainConfig =
+            serde_json::from_str(include_str!("../../../weights/ref.safetensors.train/config.json"))
+                .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(Some(saved), TrainConfig::recipe("ref"));
+    }
 }

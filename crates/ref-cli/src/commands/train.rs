@@ -53,7 +53,19 @@ pub struct TrainArgs {
 }
 
 pub fn run(args: &TrainArgs) -> Result<()> {
-    let mut config = TrainConfig::recipe(&args.arch).with_context(|| format!("unknown --arch {}", args.arch))?;
+    let recipe = TrainConfig::recipe(&args.arch).with_context(|| format!("unknown --arch {}", args.arch))?;
+    // A resumed run continues with its own settings (the recipe may have changed since it
+    // started); flags given with --resume must agree with them.
+    let mut config = match saved_config(&args.out, args.resume)? {
+        Some(saved) if saved.arch.name() != recipe.arch.name() => bail!(
+            "{}: the run here trains {}, not {} (see config.json)",
+            state_dir(&args.out).display(),
+            saved.arch.name(),
+            args.arch
+        ),
+        Some(saved) => saved,
+        None => recipe,
+    };
     if let Some(b) = args.batch {
         config.batch = b;
     }
@@ -85,7 +97,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         .with_context(|| format!("{}: cannot start training", args.out.display()))?;
     let start = trainer.step;
     if start >= args.steps {
-        eprintln!("{}: already trained for {start} steps (--steps {})", args.out.display(), args.steps);
+        if start > 0 && !args.out.exists() {
+            // The inference checkpoint is missing (or was removed to be rewritten by this
+            // version): write it again from the state.
+            trainer.checkpoint().with_context(|| format!("{}: cannot write the checkpoint", args.out.display()))?;
+            eprintln!("{}: rewritten from the training state at step {start}", args.out.display());
+        } else {
+            eprintln!("{}: already trained for {start} steps (--steps {})", args.out.display(), args.steps);
+        }
         return Ok(());
     }
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
@@ -101,8 +120,13 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let result = trainer.run(args.steps, |e| {
         bar.set_position(e.step as u64);
         bar.set_prefix(format!(
-            "loss {:.3} (ap {:.3} cosim {:.3} peaky {:.3})",
-            e.total, e.reliability, e.cosim, e.peaky
+            "loss {:.3} (ap {:.3} cosim {:.3} peaky {:.3}; mean AP {:.3}, reliability {:.3})",
+            e.total,
+            e.reliability,
+            e.cosim,
+            e.peaky,
+            e.ap.unwrap_or(f32::NAN),
+            e.confidence.unwrap_or(f32::NAN)
         ));
     });
     bar.finish_and_clear();
@@ -117,4 +141,16 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         state_dir(&args.out).display()
     );
     Ok(())
+}
+
+/// The settings of the run beside `out`, when resuming one.
+fn saved_config(out: &std::path::Path, resume: bool) -> Result<Option<TrainConfig>> {
+    let path = state_dir(out).join("config.json");
+    if !resume || !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let config =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a training configuration", path.display()))?;
+    Ok(Some(config))
 }

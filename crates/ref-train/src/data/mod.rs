@@ -223,7 +223,7 @@ impl PairSource {
             (p.a, p.b, p.flow, p.counts, PairKind::Rendered(p.info))
         };
         let (b, rotation) = if c.rotation.enabled {
-            let warp = c.rotation.draw(&mut stream(self.seed, index, Stream::Rotation));
+            let warp = c.rotation.draw(index, &mut stream(self.seed, index, Stream::Rotation));
             let (rotated, new_b_from_b) = warp.apply(&b, &mut flow, &mut counts)?;
             (rotated, Some(RotationInfo { warp, new_b_from_b }))
         } else {

@@ -1,6 +1,13 @@
 //! Rotation augmentation, the RoRD-style recipe: image `b` of a pair is rotated about its
 //! centre by an angle uniform in `[0, 360)` degrees, with a small shear and perspective, and
 //! the flow follows it. ReF is trained without it.
+//!
+//! RoRD fine-tunes a pretrained D2-Net; a network trained from scratch on full-range rotations
+//! from the first step matches so badly that R2D2's reliability term drives its reliability
+//! to 0, and with it the term's gradient to the descriptors (measured: mean reliability 0.003
+//! on a benchmark image after 275 steps). `ramp_pairs` is the from-scratch stand-in for the
+//! pretraining: the range widens linearly from 0 to the full circle over the first pairs of
+//! the stream.
 
 use rand::Rng;
 use rand_pcg::Pcg64;
@@ -22,11 +29,15 @@ pub struct RotationConfig {
     /// Largest perspective: `w` varies by up to this much across half the image, per axis,
     /// 0 to 0.5. Default 0.05.
     pub max_perspective: f64,
+    /// Pairs over which the angle's range widens linearly from 0 to `[0, 360)`: pair `i` of
+    /// the stream is rotated by up to `180 * i / ramp_pairs` degrees either way. Default 0
+    /// (the full range from the first pair).
+    pub ramp_pairs: u64,
 }
 
 impl Default for RotationConfig {
     fn default() -> Self {
-        RotationConfig { enabled: false, max_shear: 0.1, max_perspective: 0.05 }
+        RotationConfig { enabled: false, max_shear: 0.1, max_perspective: 0.05, ramp_pairs: 0 }
     }
 }
 
@@ -40,9 +51,18 @@ impl RotationConfig {
         Ok(())
     }
 
-    /// Draws the warp of one pair.
-    pub fn draw(&self, rng: &mut Pcg64) -> RotationWarp {
-        let angle_deg = rng.random_range(0.0..360.0);
+    /// The largest rotation either way for pair `index` of the stream, degrees (180: the full
+    /// circle).
+    pub fn max_angle_deg(&self, index: u64) -> f64 {
+        if index >= self.ramp_pairs { 180.0 } else { 180.0 * index as f64 / self.ramp_pairs as f64 }
+    }
+
+    /// Draws the warp of pair `index` of the stream.
+    pub fn draw(&self, index: u64, rng: &mut Pcg64) -> RotationWarp {
+        let full = rng.random_range(0.0..360.0);
+        let range = self.max_angle_deg(index);
+        // The same draw, scaled into `[-range, range)` while the ramp lasts.
+        let angle_deg = if range < 180.0 { ((full - 180.0) * range / 180.0).rem_euclid(360.0) } else { full };
         let sym = |rng: &mut Pcg64, m: f64| if m > 0.0 { rng.random_range(-m..=m) } else { 0.0 };
         let shear = sym(rng, self.max_shear);
         let perspective = [sym(rng, self.max_perspective), sym(rng, self.max_perspective)];
@@ -98,4 +118,45 @@ pub struct RotationInfo {
     pub warp: RotationWarp,
     /// `new_b_from_b`, pixel-index coordinates.
     pub new_b_from_b: Homography,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::streams::{Stream, stream};
+
+    /// The angle as a signed turn in `[-180, 180)`.
+    fn signed(a: f64) -> f64 {
+        (a + 180.0).rem_euclid(360.0) - 180.0
+    }
+
+    #[test]
+    fn the_ramp_widens_the_range_linearly_then_draws_as_without_it() {
+        let full = RotationConfig { enabled: true, ..RotationConfig::default() };
+        let ramped = RotationConfig { ramp_pairs: 1000, ..full.clone() };
+        assert_eq!(ramped.max_angle_deg(0), 0.0);
+        assert_eq!(ramped.max_angle_deg(250), 45.0);
+        assert_eq!(ramped.max_angle_deg(1000), 180.0);
+        assert_eq!(full.max_angle_deg(0), 180.0);
+        let (mut widest_early, mut widest_late) = (0.0f64, 0.0f64);
+        for index in 0..2000u64 {
+            let rng = || stream(7, index, Stream::Rotation);
+            let (r, f) = (ramped.draw(index, &mut rng()), full.draw(index, &mut rng()));
+            assert!((0.0..360.0).contains(&r.angle_deg), "pair {index}: {}", r.angle_deg);
+            let limit = ramped.max_angle_deg(index);
+            assert!(signed(r.angle_deg).abs() <= limit + 1e-9, "pair {index}: {} beyond {limit}", r.angle_deg);
+            // Shear and perspective are drawn as without the ramp.
+            assert_eq!((r.shear, r.perspective), (f.shear, f.perspective), "pair {index}");
+            if index >= 1000 {
+                assert_eq!(r, f, "pair {index}: after the ramp the draws are the unramped ones");
+            }
+            if index < 100 {
+                widest_early = widest_early.max(signed(r.angle_deg).abs());
+            } else if index < 1000 {
+                widest_late = widest_late.max(signed(r.angle_deg).abs() / limit);
+            }
+        }
+        assert!(widest_early <= 18.0, "the first tenth stays within 18 degrees: {widest_early}");
+        assert!(widest_late > 0.95, "the draws fill the range: {widest_late}");
+    }
 }
