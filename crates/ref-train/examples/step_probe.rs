@@ -1,22 +1,34 @@
-//! Times the parts of one training step (forward, each loss, backward).
+//! Times the parts of one training step (forward, each loss, backward) on the first batch of
+//! the training stream.
+//!
+//! `step_probe ARCH [--rounds N] [--dump DIR]`: `--dump` also writes that batch's pairs to
+//! `DIR` (`write_pairs`: PNGs and `.flow.npy`), the input of the PyTorch peer
+//! `bench/train_step_peer.py`.
 use std::time::Instant;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use rand_pcg::Pcg64Mcg;
-use ref_train::data::PairSource;
+use ref_train::data::{PairSource, write_pairs};
 use ref_train::loss::{LossConfig, Outputs, cosim_loss, peaky_loss, reliability_loss};
 use ref_train::model::{Model, normalise_into};
 use ref_train::train::TrainConfig;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let arch = std::env::args().nth(1).unwrap_or_else(|| "ref".into());
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let arch = args.first().cloned().unwrap_or_else(|| "ref".into());
+    let flag = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    let rounds: usize = flag("--rounds").map_or(Ok(2), |r| r.parse())?;
     let cfg = TrainConfig::recipe(&arch).ok_or("arch")?;
     let src = PairSource::new(cfg.data.clone(), 1)?;
+    if let Some(dir) = flag("--dump") {
+        write_pairs(&src, std::path::Path::new(&dir), cfg.batch as u64, cfg.batch)?;
+    }
+    let mut steps = Vec::new();
     let model = Model::new(cfg.arch.clone(), 1)?;
     let device = Device::flex().autodiff();
     let pairs: Vec<_> = (0..cfg.batch as u64).map(|i| src.pair(i)).collect::<Result<_, _>>()?;
     let (w, h) = (pairs[0].a.width as usize, pairs[0].a.height as usize);
-    for round in 0..2 {
+    for round in 0..rounds.max(1) {
         let mut input = Vec::new();
         for p in &pairs {
             normalise_into(&p.a.data, &mut input, w * h);
@@ -62,6 +74,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!(
             "{arch} round {round}: forward {tf:.2} s, ap {tr:.2} s, cosim {tc:.2} s, peaky {tp:.2} s, backward {tb:.2} s ({n} grads)"
         );
+        if round > 0 || rounds == 1 {
+            steps.push(tf + tr + tc + tp + tb);
+        }
+    }
+    steps.sort_by(f64::total_cmp);
+    if let Some(m) = steps.get(steps.len() / 2) {
+        println!("{arch}: forward + losses + backward, median of {} rounds after the first: {m:.2} s", steps.len());
     }
     Ok(())
 }
