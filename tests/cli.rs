@@ -508,6 +508,7 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     let state = dir.path().join("tiny.safetensors.train");
     let log = |p: &Path| std::fs::read_to_string(p.join("log.jsonl")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(log(&state).lines().count(), 2);
+    assert!(log(&state).contains("\"rotation_range_deg\":0.0"), "RoRD-style's adaptive range starts at 0");
     assert!(state.join("loss.svg").is_file() && state.join("config.json").is_file());
     // Again without --resume: refused, nothing touched.
     let before = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));

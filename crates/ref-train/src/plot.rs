@@ -120,6 +120,7 @@ mod tests {
                 seconds: s as f64,
                 ap: None,
                 confidence: None,
+                rotation_range_deg: None,
             })
             .collect();
         let svg = loss_svg("a <b>", &log);
@@ -143,6 +144,7 @@ mod tests {
                 seconds: s as f64,
                 ap: (s > 20).then_some(0.25),
                 confidence: (s > 20).then_some(0.125),
+                rotation_range_deg: None,
             })
             .collect();
         let svg = loss_svg("run", &log);

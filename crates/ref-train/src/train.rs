@@ -24,7 +24,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
-use crate::data::{DataConfig, Pair, PairSource};
+use crate::data::{AdaptiveRange, DataConfig, Pair, PairSource};
 use crate::loss::{LossConfig, r2d2_loss};
 use crate::model::{Arch, Model, normalise_into, tensor_values};
 
@@ -68,9 +68,13 @@ impl TrainConfig {
         data.view.crop_width = 128;
         data.view.crop_height = 128;
         let batch = 4;
+        let loss = LossConfig::default();
         if data.rotation.enabled {
-            // The rotation range widens over the first 400 steps (see `RotationConfig::ramp_pairs`).
-            data.rotation.ramp_pairs = 400 * batch as u64;
+            // The rotation range widens from 0 while the network keeps its mean AP at R2D2's
+            // `base` (see `AdaptiveRange`): at most 0.45 degrees per step, the full circle in
+            // 400 steps at the earliest.
+            data.rotation.adaptive =
+                Some(AdaptiveRange { start_deg: 0.0, step_deg: 0.45, window: 25, min_ap: loss.base });
         }
         Some(TrainConfig {
             arch,
@@ -80,7 +84,7 @@ impl TrainConfig {
             batch,
             lr: 5e-4,
             weight_decay: 5e-4,
-            loss: LossConfig::default(),
+            loss,
             checkpoint_every: 25,
         })
     }
@@ -128,6 +132,9 @@ pub struct LogEntry {
     /// The mean reliability that weighted that AP.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub confidence: Option<f32>,
+    /// The adaptive rotation range the step's pairs were drawn within, degrees either way.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_range_deg: Option<f64>,
 }
 
 /// Adam's moments.
@@ -243,10 +250,26 @@ impl Trainer {
         Ok(t)
     }
 
-    /// The pairs of step `step`.
-    fn batch(&self, step: usize) -> Result<Vec<Pair>, TrainError> {
+    /// The adaptive rotation range of the next step, when the recipe has one: a function of
+    /// the mean APs logged so far.
+    ///
+    /// # Errors
+    /// A log step without its mean AP (a log written before it was recorded).
+    pub fn rotation_range(&self) -> Result<Option<f64>, TrainError> {
+        let r = &self.config.data.rotation;
+        let Some(adaptive) = r.adaptive.as_ref().filter(|_| r.enabled) else { return Ok(None) };
+        let aps: Vec<f32> = self
+            .log
+            .iter()
+            .map(|e| e.ap.ok_or_else(|| TrainError::Model(format!("step {}: no mean AP in the log", e.step))))
+            .collect::<Result<_, _>>()?;
+        Ok(adaptive.ranges(&aps).last().copied())
+    }
+
+    /// The pairs of step `step`, rotated within `range` when given.
+    fn batch(&self, step: usize, range: Option<f64>) -> Result<Vec<Pair>, TrainError> {
         let b = self.config.batch as u64;
-        (0..b).into_par_iter().map(|k| self.source.pair(step as u64 * b + k)).collect()
+        (0..b).into_par_iter().map(|k| self.source.pair_within(step as u64 * b + k, range)).collect()
     }
 
     fn sampler_rng(&self, step: usize) -> Pcg64Mcg {
@@ -257,7 +280,8 @@ impl Trainer {
 
     /// One optimisation step; returns its log entry.
     pub fn step_once(&mut self, started: Instant) -> Result<LogEntry, TrainError> {
-        let pairs = self.batch(self.step)?;
+        let range = self.rotation_range()?;
+        let pairs = self.batch(self.step, range)?;
         let (w, h) = (pairs[0].a.width as usize, pairs[0].a.height as usize);
         let bsz = pairs.len();
         let mut input = Vec::with_capacity(2 * bsz * 3 * w * h);
@@ -310,6 +334,7 @@ impl Trainer {
             seconds: self.seconds_before + started.elapsed().as_secs_f64(),
             ap: Some(terms.ap.ap),
             confidence: Some(terms.ap.confidence),
+            rotation_range_deg: range,
         };
         self.log.push(entry.clone());
         Ok(entry)
@@ -411,7 +436,9 @@ mod tests {
             panic!("both recipes exist");
         };
         assert!(!r.data.rotation.enabled && s.data.rotation.enabled);
-        assert_eq!(s.data.rotation.ramp_pairs, 400 * s.batch as u64, "the ramp lasts 400 steps");
+        let a = s.data.rotation.adaptive.clone().unwrap_or_else(|| panic!("RoRD-style's range adapts"));
+        assert_eq!((a.start_deg, a.window, a.min_ap), (0.0, 25, s.loss.base));
+        assert!((180.0 / a.step_deg - 400.0).abs() < 1e-9, "the full circle in 400 steps at the earliest");
         let mut same = s.clone();
         same.arch = r.arch.clone();
         same.data.rotation = r.data.rotation.clone();

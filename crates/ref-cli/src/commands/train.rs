@@ -120,13 +120,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let result = trainer.run(args.steps, |e| {
         bar.set_position(e.step as u64);
         bar.set_prefix(format!(
-            "loss {:.3} (ap {:.3} cosim {:.3} peaky {:.3}; mean AP {:.3}, reliability {:.3})",
+            "loss {:.3} (ap {:.3} cosim {:.3} peaky {:.3}; mean AP {:.3}, reliability {:.3}){}",
             e.total,
             e.reliability,
             e.cosim,
             e.peaky,
             e.ap.unwrap_or(f32::NAN),
-            e.confidence.unwrap_or(f32::NAN)
+            e.confidence.unwrap_or(f32::NAN),
+            e.rotation_range_deg.map(|r| format!(", rotation +-{r:.0} deg")).unwrap_or_default()
         ));
     });
     bar.finish_and_clear();

@@ -37,7 +37,7 @@ pub use flow::{ColourError, DepthTolerance, FlowCounts, NO_FLOW, flow_colour_err
 pub use npy::{decode_flow_npy, encode_flow_npy};
 pub use photometric::{JitterConfig, TintConfig};
 pub use rendered::{RenderedConfig, RenderedInfo};
-pub use rotation::{RotationConfig, RotationInfo, RotationWarp};
+pub use rotation::{AdaptiveRange, RotationConfig, RotationInfo, RotationWarp};
 pub use synthetic::{SyntheticConfig, SyntheticInfo};
 pub use view::{ViewConfig, ViewPose};
 pub use write::{MANIFEST, PairFiles, PairRecord, PairsManifest, WriteReport, pair_file_names, write_pairs};
@@ -202,6 +202,12 @@ impl PairSource {
     /// Pair `index`: the same bytes for the same config, seed and index, whatever the thread
     /// count or the order pairs are asked for.
     pub fn pair(&self, index: u64) -> Result<Pair, TrainError> {
+        self.pair_within(index, None)
+    }
+
+    /// Pair `index` with `b`'s rotation drawn within `rotation_range` degrees either way
+    /// instead of the config's schedule (the trainer's adaptive range); the same draw.
+    pub fn pair_within(&self, index: u64, rotation_range: Option<f64>) -> Result<Pair, TrainError> {
         let mut kind_rng = stream(self.seed, index, Stream::Kind);
         let synthetic = kind_rng.random::<f64>() < self.config.synthetic_fraction;
         let k = kind_rng.random_range(0..self.cities.len());
@@ -223,7 +229,11 @@ impl PairSource {
             (p.a, p.b, p.flow, p.counts, PairKind::Rendered(p.info))
         };
         let (b, rotation) = if c.rotation.enabled {
-            let warp = c.rotation.draw(index, &mut stream(self.seed, index, Stream::Rotation));
+            let mut rng = stream(self.seed, index, Stream::Rotation);
+            let warp = match rotation_range {
+                Some(r) => c.rotation.draw_within(r, &mut rng),
+                None => c.rotation.draw(index, &mut rng),
+            };
             let (rotated, new_b_from_b) = warp.apply(&b, &mut flow, &mut counts)?;
             (rotated, Some(RotationInfo { warp, new_b_from_b }))
         } else {

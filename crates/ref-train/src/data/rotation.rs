@@ -5,9 +5,11 @@
 //! RoRD fine-tunes a pretrained D2-Net; a network trained from scratch on full-range rotations
 //! from the first step matches so badly that R2D2's reliability term drives its reliability
 //! to 0, and with it the term's gradient to the descriptors (measured: mean reliability 0.003
-//! on a benchmark image after 275 steps). `ramp_pairs` is the from-scratch stand-in for the
+//! on a benchmark image after 275 steps). `ramp_pairs` is a from-scratch stand-in for the
 //! pretraining: the range widens linearly from 0 to the full circle over the first pairs of
-//! the stream.
+//! the stream. It only delays the collapse (measured: the reliability falls once the range
+//! passes about 60 degrees). `adaptive` widens the range only as fast as the network learns:
+//! the trainer grows it while the reliability term's mean AP is at least the loss's `base`.
 
 use rand::Rng;
 use rand_pcg::Pcg64;
@@ -33,11 +35,48 @@ pub struct RotationConfig {
     /// the stream is rotated by up to `180 * i / ramp_pairs` degrees either way. Default 0
     /// (the full range from the first pair).
     pub ramp_pairs: u64,
+    /// A range that the trainer widens as the network learns (then `ramp_pairs` is unused):
+    /// see [`AdaptiveRange`]. Default none.
+    pub adaptive: Option<AdaptiveRange>,
+}
+
+/// A rotation range that widens only while the network matches well enough at the current one:
+/// it starts at `start_deg` either way and grows by `step_deg` after every training step
+/// whose preceding `window` steps (all of them, if fewer) had a mean AP (the reliability
+/// term's, [`crate::loss::ApStats`]) of at least `min_ap`, up to 180 (the full circle). The
+/// range of a step is a function of the logged APs before it, so a resumed run recomputes it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveRange {
+    pub start_deg: f64,
+    pub step_deg: f64,
+    pub window: usize,
+    pub min_ap: f64,
+}
+
+impl AdaptiveRange {
+    /// The range either way, degrees, of every step `0..=aps.len()` given the mean APs of the
+    /// steps done (`aps[s]` is step `s + 1`'s).
+    pub fn ranges(&self, aps: &[f32]) -> Vec<f64> {
+        let mut out = Vec::with_capacity(aps.len() + 1);
+        let mut range = self.start_deg.clamp(0.0, 180.0);
+        out.push(range);
+        for s in 0..aps.len() {
+            let from = (s + 1).saturating_sub(self.window.max(1));
+            let w = &aps[from..=s];
+            let mean = w.iter().map(|&a| f64::from(a)).sum::<f64>() / w.len() as f64;
+            if mean >= self.min_ap {
+                range = (range + self.step_deg).min(180.0);
+            }
+            out.push(range);
+        }
+        out
+    }
 }
 
 impl Default for RotationConfig {
     fn default() -> Self {
-        RotationConfig { enabled: false, max_shear: 0.1, max_perspective: 0.05, ramp_pairs: 0 }
+        RotationConfig { enabled: false, max_shear: 0.1, max_perspective: 0.05, ramp_pairs: 0, adaptive: None }
     }
 }
 
@@ -46,6 +85,21 @@ impl RotationConfig {
         for (field, v) in [("max_shear", self.max_shear), ("max_perspective", self.max_perspective)] {
             if !(v.is_finite() && (0.0..=0.5).contains(&v)) {
                 return Err(TrainError::config(format!("rotation.{field}"), format!("{v} is outside [0, 0.5]")));
+            }
+        }
+        if let Some(a) = &self.adaptive {
+            for (field, v, hi) in
+                [("start_deg", a.start_deg, 180.0), ("step_deg", a.step_deg, 180.0), ("min_ap", a.min_ap, 1.0)]
+            {
+                if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                    return Err(TrainError::config(
+                        format!("rotation.adaptive.{field}"),
+                        format!("{v} is outside [0, {hi}]"),
+                    ));
+                }
+            }
+            if a.window == 0 {
+                return Err(TrainError::config("rotation.adaptive.window", "must be at least 1"));
             }
         }
         Ok(())
@@ -59,8 +113,13 @@ impl RotationConfig {
 
     /// Draws the warp of pair `index` of the stream.
     pub fn draw(&self, index: u64, rng: &mut Pcg64) -> RotationWarp {
+        self.draw_within(self.max_angle_deg(index), rng)
+    }
+
+    /// Draws a warp whose angle is within `range` degrees either way (180: the full circle).
+    pub fn draw_within(&self, range: f64, rng: &mut Pcg64) -> RotationWarp {
         let full = rng.random_range(0.0..360.0);
-        let range = self.max_angle_deg(index);
+        let range = range.clamp(0.0, 180.0);
         // The same draw, scaled into `[-range, range)` while the ramp lasts.
         let angle_deg = if range < 180.0 { ((full - 180.0) * range / 180.0).rem_euclid(360.0) } else { full };
         let sym = |rng: &mut Pcg64, m: f64| if m > 0.0 { rng.random_range(-m..=m) } else { 0.0 };
@@ -158,5 +217,30 @@ mod tests {
         }
         assert!(widest_early <= 18.0, "the first tenth stays within 18 degrees: {widest_early}");
         assert!(widest_late > 0.95, "the draws fill the range: {widest_late}");
+    }
+
+    #[test]
+    fn the_adaptive_range_grows_only_while_the_mean_ap_reaches_the_threshold() {
+        let a = AdaptiveRange { start_deg: 10.0, step_deg: 2.0, window: 3, min_ap: 0.5 };
+        assert_eq!(a.ranges(&[]), vec![10.0]);
+        // Window means (up to 3 steps): 0.6, 0.6, 0.467, 0.333, 0.433, 0.667.
+        let ranges = a.ranges(&[0.6, 0.6, 0.2, 0.2, 0.9, 0.9]);
+        assert_eq!(ranges, vec![10.0, 12.0, 14.0, 14.0, 14.0, 14.0, 16.0]);
+        // Capped at the full circle.
+        let fast = AdaptiveRange { start_deg: 170.0, step_deg: 7.0, window: 1, min_ap: 0.0 };
+        assert_eq!(fast.ranges(&[0.1, 0.1]), vec![170.0, 177.0, 180.0]);
+        // draw_within is the scaled draw.
+        let cfg = RotationConfig { enabled: true, ..RotationConfig::default() };
+        for index in 0..200u64 {
+            let rng = || stream(3, index, Stream::Rotation);
+            let (w, full) = (cfg.draw_within(30.0, &mut rng()), cfg.draw_within(180.0, &mut rng()));
+            assert!(signed(w.angle_deg).abs() <= 30.0 + 1e-9);
+            assert_eq!(full, cfg.draw(index, &mut rng()), "the full range is the unramped draw");
+            assert_eq!((w.shear, w.perspective), (full.shear, full.perspective));
+        }
+        let bad = RotationConfig { adaptive: Some(AdaptiveRange { window: 0, ..a.clone() }), ..cfg.clone() };
+        assert!(bad.validate().is_err());
+        let bad = RotationConfig { adaptive: Some(AdaptiveRange { min_ap: 2.0, ..a }), ..cfg };
+        assert!(bad.validate().is_err());
     }
 }
