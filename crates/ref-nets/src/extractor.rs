@@ -143,13 +143,9 @@ fn recorded_threshold(ck: &Checkpoint, key: &str, path: &Path) -> Result<Option<
         method: "detection".into(),
         reason: format!("metadata `{key}` is {v:?}, not a number"),
     };
-    match ck.extra.get(key) {
-        None => Ok(None),
-        Some(Value::Str(s)) => s.trim().parse::<f32>().ok().filter(|t| t.is_finite()).map(Some).ok_or_else(|| bad(s)),
-        Some(Value::Float(f)) if f.is_finite() => Ok(Some(*f as f32)),
-        Some(Value::Int(i)) => Ok(Some(*i as f32)),
-        Some(other) => Err(bad(other)),
-    }
+    let Some(v) = ck.extra.get(key) else { return Ok(None) };
+    let number = v.as_float().or_else(|| v.as_str().and_then(|s| s.trim().parse().ok()));
+    number.filter(|t| t.is_finite()).map(|t| Some(t as f32)).ok_or_else(|| bad(v))
 }
 
 /// The name of an R2D2-architecture network trained with rotation augmentation.

@@ -206,7 +206,7 @@ impl Trainer {
                     problem: "a training run is already here; pass --resume to continue it or remove the folder".into(),
                 });
             }
-            let saved: TrainConfig = read_json(&dir.join("config.json"))?;
+            let saved = saved_config(out)?.ok_or_else(|| TrainError::io(dir.join("config.json"), "missing"))?;
             if saved != t.config {
                 return Err(TrainError::Conflict {
                     path: dir,
@@ -419,6 +419,18 @@ impl Trainer {
         }
         Ok(())
     }
+}
+
+/// The settings of the run whose state is beside `out` (its `config.json`), if there is one.
+///
+/// # Errors
+/// An unreadable or malformed `config.json`.
+pub fn saved_config(out: &Path) -> Result<Option<TrainConfig>, TrainError> {
+    let path = state_dir(out).join("config.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    read_json(&path).map(Some)
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError> {

@@ -7,7 +7,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use ref_train::train::{TrainConfig, Trainer, state_dir};
+use ref_train::train::{TrainConfig, Trainer, saved_config, state_dir};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -56,7 +56,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let recipe = TrainConfig::recipe(&args.arch).with_context(|| format!("unknown --arch {}", args.arch))?;
     // A resumed run continues with its own settings (the recipe may have changed since it
     // started); flags given with --resume must agree with them.
-    let mut config = match saved_config(&args.out, args.resume)? {
+    let saved = if args.resume { saved_config(&args.out).context("cannot resume")? } else { None };
+    let mut config = match saved {
         Some(saved) if saved.arch.name() != recipe.arch.name() => bail!(
             "{}: the run here trains {}, not {} (see config.json)",
             state_dir(&args.out).display(),
@@ -142,16 +143,4 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         state_dir(&args.out).display()
     );
     Ok(())
-}
-
-/// The settings of the run beside `out`, when resuming one.
-fn saved_config(out: &std::path::Path, resume: bool) -> Result<Option<TrainConfig>> {
-    let path = state_dir(out).join("config.json");
-    if !resume || !path.is_file() {
-        return Ok(None);
-    }
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let config =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a training configuration", path.display()))?;
-    Ok(Some(config))
 }
