@@ -64,7 +64,10 @@ def main():
         c = cams[r["camera"]]
         cam.fx, cam.fy, cam.cx, cam.cy = c["fx_px"], c["fy_px"], c["cx_px"], c["cy_px"]
         cam.znear, cam.zfar = c["near_m"], c["far_m"]
-        m = [float(r[k]) for k in ("r00", "r01", "r02", "tx", "r10", "r11", "r12", "ty", "r20", "r21", "r22", "tz")]
+        keys = ("r00", "r01", "r02", "tx", "r10", "r11", "r12", "ty", "r20", "r21", "r22", "tz")
+        # Dataset layout 2 names the columns world_from_camera_r00 .. world_from_camera_tz_m.
+        col = lambda k: f"world_from_camera_{k}_m" if k.startswith("t") else f"world_from_camera_{k}"
+        m = [float(r.get(col(k), r.get(k))) for k in keys]
         pose = np.array(m + [0.0, 0.0, 0.0, 1.0]).reshape(4, 4) @ cv_from_gl
         scene.set_pose(cam_node, pose)
 

@@ -2,7 +2,7 @@
 //! and never panics (cases in `common/bad_cases.rs`; the CLI's exit code is checked in
 //! `cli.rs`).
 
-mod common;
+use ref_testkit as common;
 
 use ref_import::{ImportOptions, load};
 

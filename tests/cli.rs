@@ -1,6 +1,6 @@
 //! End-to-end tests of the `ref-dataset` binary in temporary folders.
 
-mod common;
+use ref_testkit as common;
 
 use std::path::Path;
 use std::process::{Command, Output};

@@ -2,7 +2,7 @@
 //! Khronos sample and glTF-Asset-Generator case loads, and the things that can be checked
 //! against the assets' documented intent are checked.
 
-mod common;
+use ref_testkit as common;
 
 use glam::{Vec2, Vec3};
 use ref_import::{ImportOptions, UpAxis, load};

@@ -14,8 +14,7 @@
 
 // Only the shared-data helpers: the rest of `common` needs dev-dependencies (base64,
 // serde_json) that this package does not have.
-#[path = "common/shared.rs"]
-mod common;
+use ref_testkit as common;
 
 use glam::{DAffine3, DMat3, DVec2, DVec3, Vec2, Vec3, Vec4};
 use ref_raster::color::{decode_table, encode};

@@ -24,7 +24,9 @@ def main():
     poses = {}
     for path in glob.glob(os.path.join(dataset, "*", "poses.csv")):
         for row in csv.DictReader(open(path)):
-            poses[row["image"]] = np.array([float(row["tx"]), float(row["ty"]), float(row["tz"])])
+            # Dataset layout 2 names the columns with frame and unit; layout 1 wrote tx, ty, tz.
+            t = [row.get(f"world_from_camera_{c}_m", row.get(c)) for c in ("tx", "ty", "tz")]
+            poses[row["image"]] = np.array([float(v) for v in t])
     if len(rec.images) != len(poses):
         print(f"model has {len(rec.images)} images, the dataset {len(poses)}")
         return 1

@@ -13,7 +13,7 @@ Outputs, with --out PREFIX:
   PREFIX.json      {"opencv": version, "width", "height", "gray_sha256", "n", "dim",
                     "keypoints": [[x, y, size, angle, response, octave], ...]}
   PREFIX.desc.f32  n x dim float32 little-endian: OpenCV's descriptors (integers 0..255).
-"gray_sha256" hashes the gray bytes as ref_features::sha256_hex(&[bytes]) does (an 8-byte
+"gray_sha256" hashes the gray bytes as ref_features::fingerprint_hash(&[bytes]) does (an 8-byte
 little-endian length, then the bytes), so the test can check both sides saw the same pixels.
 
 With --time N it times detectAndCompute N times after one warm-up run (cv2.setNumThreads from

@@ -1,21 +1,25 @@
-//! Renders a trajectory with a rig into an indexed, verifiable image set.
+//! Renders a trajectory with a rig into an indexed, verifiable image set, in the layout of
+//! `ref_dataset_format` (which writes and reads every file).
 //!
-//! Layout of a dataset folder `DIR` (all paths in the manifest are relative to it):
-//! ```text
-//! DIR/manifest.json                      scene, rasteriser, trajectories, sha256 of every file
-//! DIR/<traj>/trajectory.json, rig.json    the resolved inputs (re-render with them)
-//! DIR/<traj>/intrinsics.json              K and size of every camera, depth encoding
-//! DIR/<traj>/poses.csv                    world_from_camera of every image (OpenCV frame)
-//! DIR/<traj>/<camera>/<image_index:05>.png           8-bit sRGB colour
-//! DIR/<traj>/depth/<camera>/<image_index:05>.png     16-bit depth (or .npy float32)
-//! DIR/<query>/ground_truth.json           true references and overlaps (see [`crate::truth`])
-//! ```
-//! Every file is written to a temporary name and renamed when complete. A run skips the
-//! poses whose files the manifest lists with a matching size and sha256, and renders the
-//! rest, so an interrupted run resumes where it stopped and a corrupted file is redone.
+//! A run goes through four stages: [`plan_work`] (poses, image indices, depth unit),
+//! [`reconcile`] (the manifest this run extends, refuses, or replaces with `force`),
+//! [`render_poses`] (the images not yet present and verified, in batches, the manifest saved
+//! after each) and finalising (warnings, the shard manifests an unsharded run has merged). Every
+//! file is written to a temporary name and renamed when complete. A run skips the poses whose
+//! files the manifest lists with a matching size and sha256, and renders the rest, so an
+//! interrupted run resumes where it stopped and a corrupted file is redone.
 
 use glam::DVec2;
 use rayon::prelude::*;
+use ref_dataset_format::depth::{self, DepthFormat};
+use ref_dataset_format::intrinsics::IntrinsicsFile;
+use ref_dataset_format::layout::{self, depth_path, image_path};
+use ref_dataset_format::manifest::{
+    FORMAT, FileRecord, MANIFEST, Manifest, SceneRecord, TrajectoryRecord, file_record, load_merged,
+    shard_manifest_name, shard_manifests, verified,
+};
+use ref_dataset_format::poses::View;
+use ref_dataset_format::write_atomic;
 use ref_raster::{Camera, RasterConfig, RasterScene, render_views};
 use ref_rig::{DronePose, Rig, Trajectory};
 use serde::Serialize;
@@ -23,12 +27,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::CaptureError;
-use crate::depth::{self, DepthFormat};
-use crate::hash::{sha256_file, sha256_hex};
-use crate::manifest::{
-    FORMAT, FileRecord, MANIFEST, Manifest, SceneRecord, TrajectoryRecord, shard_manifest_name, shard_manifests, tool,
-    write_atomic,
-};
 use crate::surface::SurfaceMap;
 
 /// Which part of the poses a run renders.
@@ -208,15 +206,6 @@ pub fn nearest_pose(p: &DronePose, reference: &[DronePose]) -> Option<u32> {
         .map(|(_, i)| i)
 }
 
-/// Relative paths of one image's files.
-fn image_path(traj: &str, camera: &str, image_index: u32) -> String {
-    format!("{traj}/{camera}/{image_index:05}.png")
-}
-
-pub(crate) fn depth_path(traj: &str, camera: &str, image_index: u32, format: DepthFormat) -> Option<String> {
-    format.suffix().map(|s| format!("{traj}/depth/{camera}/{image_index:05}{s}"))
-}
-
 /// The depth unit for 16-bit PNG: covers the largest depth any view can see.
 fn depth_unit(format: DepthFormat, poses: &[DronePose], rig: &Rig, surface: &SurfaceMap) -> Option<f64> {
     if format != DepthFormat::Png16 {
@@ -233,167 +222,72 @@ fn depth_unit(format: DepthFormat, poses: &[DronePose], rig: &Rig, surface: &Sur
 
 /// Loads the dataset's manifests (the main one and any shard manifests), merged.
 pub fn load_manifests(dir: &Path) -> Result<Option<Manifest>, CaptureError> {
-    let main = dir.join(MANIFEST);
-    let mut merged = if main.exists() { Some(Manifest::read(&main)?) } else { None };
-    for path in shard_manifests(dir)? {
-        let shard = Manifest::read(&path)?;
-        match &mut merged {
-            None => merged = Some(shard),
-            Some(m) => {
-                if let Some(problem) = m.same_dataset(&shard) {
-                    return Err(CaptureError::Conflict { path, problem });
-                }
-                for (name, rec) in shard.trajectories {
-                    match m.trajectories.get(&name) {
-                        Some(existing) if !existing.same_config(&rec) => {
-                            return Err(CaptureError::Conflict {
-                                path,
-                                problem: format!("trajectory '{name}' was rendered with another configuration"),
-                            });
-                        }
-                        Some(_) => {}
-                        None => {
-                            m.trajectories.insert(name, rec);
-                        }
-                    }
-                }
-                m.files.extend(shard.files);
-            }
-        }
-    }
-    Ok(merged)
+    Ok(load_merged(dir)?)
 }
 
-/// Whether `rel` is present with the size and hash the manifest lists.
-fn verified(dir: &Path, rel: &str, record: Option<&FileRecord>) -> bool {
-    let Some(record) = record else { return false };
-    let path = dir.join(rel);
-    match std::fs::metadata(&path) {
-        Ok(m) if m.len() == record.bytes => {
-            sha256_file(&path).is_ok_and(|(sha, bytes)| bytes == record.bytes && sha == record.sha256)
-        }
-        _ => false,
-    }
-}
-
-/// One camera's intrinsics as written to `intrinsics.json`.
-#[derive(Serialize)]
-struct CameraIntrinsics {
-    width: u32,
-    height: u32,
-    fx_px: f64,
-    fy_px: f64,
-    cx_px: f64,
-    cy_px: f64,
-    k: [[f64; 3]; 3],
-    fov_x_deg: f64,
-    near_m: f64,
-    far_m: f64,
-    yaw_deg: f64,
-    pitch_deg: f64,
-    roll_deg: f64,
-    body_from_camera: [[f64; 4]; 3],
-}
-
-#[derive(Serialize)]
-struct IntrinsicsFile<'a> {
-    conventions: &'a str,
-    depth: DepthInfo,
-    cameras: BTreeMap<String, CameraIntrinsics>,
-}
-
-#[derive(Serialize)]
-struct DepthInfo {
-    format: DepthFormat,
-    unit_m: Option<f64>,
-    meaning: &'static str,
-}
-
-const CONVENTIONS: &str = "World: the scene frame, right-handed, +Y up, metres. Camera: OpenCV (x right, y down, z \
-                           forward). Pixel centres at integer + 0.5: the top-left pixel's centre is (0.5, 0.5). \
-                           poses.csv holds world_from_camera, row-major 3x4. Depth is camera-frame z in metres.";
-
-fn rows3x4(m: glam::DAffine3) -> [[f64; 4]; 3] {
-    let (r, t) = (m.matrix3, m.translation);
-    [
-        [r.x_axis.x, r.y_axis.x, r.z_axis.x, t.x],
-        [r.x_axis.y, r.y_axis.y, r.z_axis.y, t.y],
-        [r.x_axis.z, r.y_axis.z, r.z_axis.z, t.z],
-    ]
-}
-
-fn intrinsics_json(rig: &Rig, format: DepthFormat, unit_m: Option<f64>) -> Result<Vec<u8>, CaptureError> {
-    let mut cameras = BTreeMap::new();
-    for (k, c) in rig.cameras.iter().enumerate() {
-        let body_from_camera = ref_rig::body_from_camera(c);
-        let cam = rig.model.camera(body_from_camera);
-        cameras.insert(
-            rig.camera_name(k),
-            CameraIntrinsics {
-                width: cam.width,
-                height: cam.height,
-                fx_px: cam.fx_px,
-                fy_px: cam.fy_px,
-                cx_px: cam.cx_px,
-                cy_px: cam.cy_px,
-                k: cam.k(),
-                fov_x_deg: rig.model.fov_x_deg,
-                near_m: cam.near_m,
-                far_m: cam.far_m,
-                yaw_deg: c.yaw_deg,
-                pitch_deg: c.pitch_deg,
-                roll_deg: c.roll_deg,
-                body_from_camera: rows3x4(body_from_camera),
-            },
-        );
-    }
-    let meaning = match format {
-        DepthFormat::Png16 => "16-bit PNG: depth_m = value * unit_m; 0 = sky; 65535 = beyond range",
-        DepthFormat::Npy => "float32 .npy of shape (height, width): depth in metres; 0 = sky",
-        DepthFormat::None => "no depth stored",
-    };
-    let file = IntrinsicsFile { conventions: CONVENTIONS, depth: DepthInfo { format, unit_m, meaning }, cameras };
-    serde_json::to_vec_pretty(&file).map_err(|e| CaptureError::invalid("intrinsics", e.to_string()))
-}
-
-fn poses_csv(traj: &str, rig: &Rig, poses: &[DronePose], indices: &[u32], format: DepthFormat) -> String {
-    let mut s = String::from(
-        "image_index,pose_index,camera,image,depth,r00,r01,r02,tx,r10,r11,r12,ty,r20,r21,r22,tz,drone_x,drone_y,drone_z,\
-         heading_deg,distance_m\n",
-    );
+/// The rows of `poses.csv` for a trajectory flown with a rig.
+pub fn pose_views(traj: &str, rig: &Rig, poses: &[DronePose], indices: &[u32], format: DepthFormat) -> Vec<View> {
+    let mut views = Vec::with_capacity(poses.len() * rig.cameras.len());
     for (p, &idx) in poses.iter().zip(indices) {
         for (k, cam) in rig.cameras(p.world_from_body()).iter().enumerate() {
             let name = rig.camera_name(k);
-            let m = rows3x4(cam.world_from_camera);
-            let depth = depth_path(traj, &name, idx, format).unwrap_or_default();
-            s.push_str(&format!("{idx},{},{name},{},{depth}", p.index, image_path(traj, &name, idx)));
-            for row in m {
-                for v in row {
-                    s.push_str(&format!(",{v:.9}"));
-                }
-            }
-            s.push_str(&format!(
-                ",{:.6},{:.6},{:.6},{:.6},{:.6}\n",
-                p.position.x,
-                p.position.y,
-                p.position.z,
-                p.heading_rad.to_degrees(),
-                p.distance_m
-            ));
+            views.push(View {
+                image_index: idx,
+                pose_index: p.index,
+                image: image_path(traj, &name, idx),
+                depth: depth_path(traj, &name, idx, format),
+                camera: name,
+                camera_index: k,
+                world_from_camera: cam.world_from_camera,
+                drone_position: p.position,
+                heading_deg: p.heading_rad.to_degrees(),
+                distance_m: p.distance_m,
+            });
         }
     }
-    s
+    views
 }
 
 /// Writes `bytes` under `dir/rel` and returns its record.
 fn put(dir: &Path, rel: &str, bytes: &[u8], sky_fraction: Option<f32>) -> Result<(String, FileRecord), CaptureError> {
     write_atomic(&dir.join(rel), bytes)?;
-    Ok((rel.to_owned(), FileRecord { sha256: sha256_hex(bytes), bytes: bytes.len() as u64, sky_fraction }))
+    Ok((rel.to_owned(), file_record(bytes, sky_fraction)))
 }
 
-/// Renders the job; see the module docs.
-pub fn render_trajectory(job: &RenderJob<'_>, progress: &dyn Progress) -> Result<RenderReport, CaptureError> {
-    let started = std::time::Instant::now();
+/// What a run must do: the trajectory's poses and image indices, checked.
+#[derive(Debug)]
+pub struct Work {
+    /// The trajectory's name.
+    pub name: String,
+    /// Every pose.
+    pub poses: Vec<DronePose>,
+    /// The image_index of every pose.
+    pub indices: Vec<u32>,
+    /// Metres per step of 16-bit depth.
+    pub unit_m: Option<f64>,
+    /// Poses this run covers (after `limit` and `shard`).
+    pub wanted: Vec<usize>,
+}
+
+impl Work {
+    /// Relative paths of every file of pose `i`.
+    fn pose_files(&self, rig: &Rig, depth: DepthFormat, i: usize) -> Vec<String> {
+        (0..rig.cameras.len())
+            .flat_map(|k| {
+                let cam = rig.camera_name(k);
+                std::iter::once(image_path(&self.name, &cam, self.indices[i])).chain(depth_path(
+                    &self.name,
+                    &cam,
+                    self.indices[i],
+                    depth,
+                ))
+            })
+            .collect()
+    }
+}
+
+/// Stage 1: samples and checks the poses, their image indices and the depth unit.
+pub fn plan_work(job: &RenderJob<'_>) -> Result<Work, CaptureError> {
     let traj = &job.trajectory;
     let name = traj.name.clone();
     job.rig.validate()?;
@@ -411,137 +305,158 @@ pub fn render_trajectory(job: &RenderJob<'_>, progress: &dyn Progress) -> Result
     };
     let indices = image_indices(traj, &poses, reference_poses.as_deref())?;
     let unit_m = depth_unit(job.depth, &poses, &job.rig, job.surface);
-    let dir = &job.out_dir;
-    std::fs::create_dir_all(dir)
-        .map_err(|e| CaptureError::io(dir, format!("cannot create the dataset folder: {e}")))?;
+    let limit = job.limit.map_or(poses.len(), |l| (l as usize).min(poses.len()));
+    let wanted: Vec<usize> = (0..limit).filter(|&i| job.shard.is_none_or(|s| i as u32 % s.count == s.index)).collect();
+    Ok(Work { name, poses, indices, unit_m, wanted })
+}
 
-    // The manifest this run extends (or refuses, or replaces with --force).
+/// The trajectory's record as this run renders it (no poses rendered yet).
+fn trajectory_record(job: &RenderJob<'_>, work: &Work) -> TrajectoryRecord {
+    TrajectoryRecord {
+        trajectory: job.trajectory.clone(),
+        rig: job.rig.clone(),
+        depth_format: job.depth,
+        depth_unit_m: work.unit_m,
+        image_indices: work.indices.clone(),
+        poses_rendered: 0,
+        complete: false,
+        warnings: Vec::new(),
+    }
+}
+
+/// Stage 2: the manifest this run extends. A folder holding a dataset of another scene, tool or
+/// rasteriser, or this trajectory with another configuration, is refused unless `force`, which
+/// removes the stale files.
+pub fn reconcile(job: &RenderJob<'_>, work: &Work) -> Result<Manifest, CaptureError> {
+    let dir = &job.out_dir;
+    let name = &work.name;
     let mut manifest = Manifest {
         format: FORMAT.into(),
-        tool: tool(),
+        tool: ref_dataset_format::tool(),
         scene: job.scene_record.clone(),
         raster: job.raster.clone(),
         trajectories: BTreeMap::new(),
         files: BTreeMap::new(),
     };
-    let record = TrajectoryRecord {
-        trajectory: traj.clone(),
-        rig: job.rig.clone(),
-        depth_format: job.depth,
-        depth_unit_m: unit_m,
-        image_indices: indices.clone(),
-        poses_rendered: 0,
-        complete: false,
-        warnings: Vec::new(),
-    };
-    if let Some(old) = load_manifests(dir)? {
-        let mut stale: Vec<String> = Vec::new();
-        if let Some(problem) = manifest.same_dataset(&old) {
+    let Some(old) = load_manifests(dir)? else { return Ok(manifest) };
+    let mut stale: Vec<String> = Vec::new();
+    if let Some(problem) = manifest.same_dataset(&old) {
+        if !job.force {
+            return Err(CaptureError::Conflict {
+                path: dir.clone(),
+                problem: format!("holds a dataset {problem}; choose another --out or pass --force to replace it"),
+            });
+        }
+        stale.extend(old.files.keys().cloned());
+    } else {
+        manifest.trajectories = old.trajectories.clone();
+        manifest.files = old.files.clone();
+        if let Some(existing) = old.trajectories.get(name)
+            && !existing.same_config(&trajectory_record(job, work))
+        {
             if !job.force {
                 return Err(CaptureError::Conflict {
                     path: dir.clone(),
-                    problem: format!("holds a dataset {problem}; choose another --out or pass --force to replace it"),
+                    problem: format!(
+                        "trajectory '{name}' was rendered with another trajectory, rig or depth setting; choose \
+                         another --out or pass --force to replace it"
+                    ),
                 });
             }
-            stale.extend(old.files.keys().cloned());
-        } else {
-            manifest.trajectories = old.trajectories.clone();
-            manifest.files = old.files.clone();
-            if let Some(existing) = old.trajectories.get(&name)
-                && !existing.same_config(&record)
-            {
-                if !job.force {
-                    return Err(CaptureError::Conflict {
-                        path: dir.clone(),
-                        problem: format!(
-                            "trajectory '{name}' was rendered with another trajectory, rig or depth setting; choose \
-                             another --out or pass --force to replace it"
-                        ),
-                    });
-                }
-                let prefix = format!("{name}/");
-                stale.extend(old.files.keys().filter(|k| k.starts_with(&prefix)).cloned());
-                manifest.trajectories.remove(&name);
-            }
-        }
-        for rel in &stale {
-            let _ = std::fs::remove_file(dir.join(rel));
-            manifest.files.remove(rel);
-        }
-        if !stale.is_empty() {
-            manifest.trajectories.retain(|n, _| stale.iter().all(|s| !s.starts_with(&format!("{n}/"))));
+            let prefix = format!("{name}/");
+            stale.extend(old.files.keys().filter(|k| k.starts_with(&prefix)).cloned());
+            manifest.trajectories.remove(name);
         }
     }
+    for rel in &stale {
+        let _ = std::fs::remove_file(dir.join(rel));
+        manifest.files.remove(rel);
+    }
+    if !stale.is_empty() {
+        manifest.trajectories.retain(|n, _| stale.iter().all(|s| !s.starts_with(&format!("{n}/"))));
+    }
+    Ok(manifest)
+}
 
-    // The small files first: they also prove the folder is writable.
-    let mut files: BTreeMap<String, FileRecord> = BTreeMap::new();
-    let rig_json = serde_json::to_vec_pretty(&job.rig).map_err(|e| CaptureError::invalid("rig", e.to_string()))?;
-    let traj_json = serde_json::to_vec_pretty(traj).map_err(|e| CaptureError::invalid("trajectory", e.to_string()))?;
+/// The pretty JSON of `value` (an object) with the dataset format's `format` tag as its first
+/// field, the value's own fields after it in their order.
+fn tagged_json(format: &str, value: &impl Serialize, what: &str) -> Result<Vec<u8>, CaptureError> {
+    let body = serde_json::to_string_pretty(value).map_err(|e| CaptureError::invalid(what, e.to_string()))?;
+    let Some(fields) = body.strip_prefix('{') else {
+        return Err(CaptureError::invalid(what, "not a JSON object"));
+    };
+    let tag = serde_json::to_string(format).map_err(|e| CaptureError::invalid(what, e.to_string()))?;
+    let sep = if fields.trim() == "}" { "" } else { "," };
+    Ok(format!("{{\n  \"format\": {tag}{sep}{fields}").into_bytes())
+}
+
+/// The small files of a trajectory (also proving the folder is writable).
+fn write_trajectory_files(job: &RenderJob<'_>, work: &Work) -> Result<BTreeMap<String, FileRecord>, CaptureError> {
+    let name = &work.name;
+    let views = pose_views(name, &job.rig, &work.poses, &work.indices, job.depth);
+    let mut files = BTreeMap::new();
     for (rel, bytes) in [
-        (format!("{name}/trajectory.json"), traj_json),
-        (format!("{name}/rig.json"), rig_json),
-        (format!("{name}/intrinsics.json"), intrinsics_json(&job.rig, job.depth, unit_m)?),
-        (format!("{name}/poses.csv"), poses_csv(&name, &job.rig, &poses, &indices, job.depth).into_bytes()),
+        (layout::trajectory_json(name), tagged_json(layout::TRAJECTORY_FORMAT, &job.trajectory, "trajectory")?),
+        (layout::rig_json(name), tagged_json(layout::RIG_FORMAT, &job.rig, "rig")?),
+        (layout::intrinsics_json(name), IntrinsicsFile::for_rig(&job.rig, job.depth, work.unit_m).to_json()?),
+        (layout::poses_csv(name), ref_dataset_format::poses::write(&views).into_bytes()),
     ] {
-        let (rel, rec) = put(dir, &rel, &bytes, None)?;
+        let (rel, rec) = put(&job.out_dir, &rel, &bytes, None)?;
         files.insert(rel, rec);
     }
+    Ok(files)
+}
 
-    // Which poses this run covers, and which of those are already done.
-    let limit = job.limit.map_or(poses.len(), |l| (l as usize).min(poses.len()));
-    let wanted: Vec<usize> = (0..limit).filter(|&i| job.shard.is_none_or(|s| i as u32 % s.count == s.index)).collect();
-    let cams = job.rig.cameras.len();
-    let pose_files = |i: usize| -> Vec<String> {
-        (0..cams)
-            .flat_map(|k| {
-                let cam = job.rig.camera_name(k);
-                std::iter::once(image_path(&name, &cam, indices[i]))
-                    .chain(depth_path(&name, &cam, indices[i], job.depth))
-            })
-            .collect()
-    };
-    let done: Vec<bool> = wanted
-        .par_iter()
-        .map(|&i| pose_files(i).iter().all(|rel| verified(dir, rel, manifest.files.get(rel))))
-        .collect();
-    let todo: Vec<usize> = wanted.iter().zip(&done).filter(|(_, d)| !**d).map(|(&i, _)| i).collect();
-    for (&i, _) in wanted.iter().zip(&done).filter(|(_, d)| **d) {
-        for rel in pose_files(i) {
-            if let Some(r) = manifest.files.get(&rel) {
-                files.insert(rel, r.clone());
-            }
-        }
-    }
-    let skipped = (wanted.len() - todo.len()) as u64 * cams as u64;
-    progress.start(wanted.len() as u64 * cams as u64, skipped, &name);
+/// The manifest being extended by a run, saved after every batch.
+struct Saver<'a> {
+    job: &'a RenderJob<'a>,
+    work: &'a Work,
+    record: TrajectoryRecord,
+    path: PathBuf,
+}
 
-    let manifest_path = match job.shard {
-        Some(s) => dir.join(shard_manifest_name(&name, s.index, s.count)),
-        None => dir.join(MANIFEST),
-    };
-    let save = |manifest: &mut Manifest, files: &BTreeMap<String, FileRecord>, final_save: bool| {
+impl Saver<'_> {
+    fn save(
+        &self,
+        manifest: &mut Manifest,
+        files: &BTreeMap<String, FileRecord>,
+        final_save: bool,
+    ) -> Result<(), CaptureError> {
         manifest.files.extend(files.iter().map(|(k, v)| (k.clone(), v.clone())));
-        let rendered = (0..poses.len())
-            .filter(|&i| pose_files(i).iter().all(|rel| manifest.files.contains_key(rel)))
+        let (job, work) = (self.job, self.work);
+        let rendered = (0..work.poses.len())
+            .filter(|&i| work.pose_files(&job.rig, job.depth, i).iter().all(|rel| manifest.files.contains_key(rel)))
             .count() as u32;
-        let mut rec = record.clone();
+        let mut rec = self.record.clone();
         rec.poses_rendered = rendered;
-        rec.complete = rendered as usize == poses.len();
+        rec.complete = rendered as usize == work.poses.len();
         if final_save {
-            rec.warnings = warnings(&rec, manifest, &name, cams, &pose_files);
+            let pose_files = |i: usize| work.pose_files(&job.rig, job.depth, i);
+            rec.warnings = warnings(&rec, manifest, &work.name, job.rig.cameras.len(), &pose_files);
         }
-        manifest.trajectories.insert(name.clone(), rec);
-        manifest.write(&manifest_path)
-    };
-    save(&mut manifest, &files, false)?;
+        manifest.trajectories.insert(work.name.clone(), rec);
+        Ok(manifest.write(&self.path)?)
+    }
+}
 
-    let batch = job.batch_poses.max(1);
+/// Stage 3: renders the poses in `todo` in batches of `job.batch_poses`, writing their images
+/// and saving the manifest after each batch. Returns the number of images rendered.
+fn render_poses(
+    job: &RenderJob<'_>,
+    work: &Work,
+    todo: &[usize],
+    manifest: &mut Manifest,
+    files: &mut BTreeMap<String, FileRecord>,
+    saver: &Saver<'_>,
+    progress: &dyn Progress,
+) -> Result<u64, CaptureError> {
+    let dir = &job.out_dir;
     let mut rendered = 0u64;
-    for chunk in todo.chunks(batch) {
+    for chunk in todo.chunks(job.batch_poses.max(1)) {
         let cameras: Vec<(usize, usize, Camera)> = chunk
             .iter()
             .flat_map(|&i| {
-                job.rig.cameras(poses[i].world_from_body()).into_iter().enumerate().map(move |(k, c)| (i, k, c))
+                job.rig.cameras(work.poses[i].world_from_body()).into_iter().enumerate().map(move |(k, c)| (i, k, c))
             })
             .collect();
         let views: Vec<Camera> = cameras.iter().map(|c| c.2).collect();
@@ -551,14 +466,21 @@ pub fn render_trajectory(job: &RenderJob<'_>, progress: &dyn Progress) -> Result
             .zip(frames.par_iter())
             .map(|(&(i, k, _), frame)| -> Result<Vec<(String, FileRecord)>, CaptureError> {
                 let cam = job.rig.camera_name(k);
+                let idx = work.indices[i];
                 let sky = frame.depth_m.iter().filter(|&&d| d <= 0.0).count() as f32 / frame.depth_m.len() as f32;
-                let png = ref_import::png::encode_rgb8(&frame.rgb, frame.width, frame.height)
+                let png = ref_dataset_format::image::encode_png_rgb8(&frame.rgb, frame.width, frame.height)
                     .map_err(|e| CaptureError::invalid("colour image", e))?;
-                let mut out = vec![put(dir, &image_path(&name, &cam, indices[i]), &png, Some(sky))?];
-                if let Some(rel) = depth_path(&name, &cam, indices[i], job.depth) {
+                let mut out = vec![put(dir, &image_path(&work.name, &cam, idx), &png, Some(sky))?];
+                if let Some(rel) = depth_path(&work.name, &cam, idx, job.depth) {
                     let bytes = match job.depth {
                         DepthFormat::Png16 => {
-                            depth::encode_png16(&frame.depth_m, frame.width, frame.height, unit_m.unwrap_or(0.001))?.0
+                            depth::encode_png16(
+                                &frame.depth_m,
+                                frame.width,
+                                frame.height,
+                                work.unit_m.unwrap_or(0.001),
+                            )?
+                            .0
                         }
                         _ => depth::encode_npy(&frame.depth_m, frame.width, frame.height),
                     };
@@ -572,31 +494,76 @@ pub fn render_trajectory(job: &RenderJob<'_>, progress: &dyn Progress) -> Result
         }
         rendered += views.len() as u64;
         progress.advance(views.len() as u64);
-        save(&mut manifest, &files, false)?;
+        saver.save(manifest, files, false)?;
     }
-    save(&mut manifest, &files, true)?;
+    Ok(rendered)
+}
+
+/// Renders the job; see the module docs.
+pub fn render_trajectory(job: &RenderJob<'_>, progress: &dyn Progress) -> Result<RenderReport, CaptureError> {
+    let started = std::time::Instant::now();
+    let work = plan_work(job)?;
+    let dir = &job.out_dir;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CaptureError::io(dir, format!("cannot create the dataset folder: {e}")))?;
+    let mut manifest = reconcile(job, &work)?;
+    let mut files = write_trajectory_files(job, &work)?;
+
+    // Which of the wanted poses are already done.
+    let cams = job.rig.cameras.len();
+    let done: Vec<bool> = work
+        .wanted
+        .par_iter()
+        .map(|&i| work.pose_files(&job.rig, job.depth, i).iter().all(|rel| verified(dir, rel, manifest.files.get(rel))))
+        .collect();
+    let todo: Vec<usize> = work.wanted.iter().zip(&done).filter(|(_, d)| !**d).map(|(&i, _)| i).collect();
+    for (&i, _) in work.wanted.iter().zip(&done).filter(|(_, d)| **d) {
+        for rel in work.pose_files(&job.rig, job.depth, i) {
+            if let Some(r) = manifest.files.get(&rel) {
+                files.insert(rel, r.clone());
+            }
+        }
+    }
+    let skipped = (work.wanted.len() - todo.len()) as u64 * cams as u64;
+    progress.start(work.wanted.len() as u64 * cams as u64, skipped, &work.name);
+
+    let saver = Saver {
+        job,
+        work: &work,
+        record: trajectory_record(job, &work),
+        path: match job.shard {
+            Some(s) => dir.join(shard_manifest_name(&work.name, s.index, s.count)),
+            None => dir.join(MANIFEST),
+        },
+    };
+    saver.save(&mut manifest, &files, false)?;
+    let rendered = render_poses(job, &work, &todo, &mut manifest, &mut files, &saver, progress)?;
+
+    // Stage 4: finalise.
+    saver.save(&mut manifest, &files, true)?;
     if job.shard.is_none() {
         // The main manifest now lists everything the shard manifests of this trajectory did.
         for path in shard_manifests(dir)? {
-            let shard_of_this =
-                path.file_name().is_some_and(|n| n.to_string_lossy().starts_with(&format!("manifest.{name}.shard")));
+            let shard_of_this = path
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&format!("manifest.{}.shard", work.name)));
             if shard_of_this {
                 std::fs::remove_file(&path).map_err(|e| CaptureError::io(&path, e))?;
             }
         }
     }
     progress.finish();
-    let rec = manifest.trajectories.get(&name).cloned();
+    let rec = manifest.trajectories.get(&work.name).cloned();
     Ok(RenderReport {
-        trajectory: name,
-        poses: poses.len() as u32,
-        images_wanted: wanted.len() as u64 * cams as u64,
+        trajectory: work.name.clone(),
+        poses: work.poses.len() as u32,
+        images_wanted: work.wanted.len() as u64 * cams as u64,
         images_rendered: rendered,
         images_verified: skipped,
         complete: rec.as_ref().is_some_and(|r| r.complete),
         render_s: started.elapsed().as_secs_f64(),
         warnings: rec.map(|r| r.warnings).unwrap_or_default(),
-        manifest: manifest_path,
+        manifest: saver.path.clone(),
     })
 }
 
@@ -611,7 +578,7 @@ fn warnings(
     let mut sky_views = Vec::new();
     let mut worst = (0.0f32, String::new());
     for i in 0..rec.image_indices.len() {
-        for rel in pose_files(i).into_iter().filter(|r| !r.contains("/depth/")) {
+        for rel in pose_files(i).into_iter().filter(|r| !layout::is_depth(r)) {
             if let Some(s) = manifest.files.get(&rel).and_then(|f| f.sky_fraction) {
                 if s > 0.05 {
                     sky_views.push(rel.clone());

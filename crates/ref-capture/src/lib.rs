@@ -1,12 +1,16 @@
 //! Capture: from a scene and a drone's flight plan to an indexed, verifiable image set.
 //!
+//! - [`scene`]: a scene argument (`city`, `city:SEED` or a file) loaded, hashed and prepared
+//!   for the rasteriser, with its height map.
+//! - [`flights`]: trajectory arguments (`brown`, `yellow` or files) resolved for a scene: the
+//!   committed trajectories of the default scene, or planned once for any other.
 //! - [`surface`]: a top-down height map of the scene (top surface and ground), rendered with
 //!   the rasteriser; the planner and the trajectory checks read it.
 //! - [`plan`]: plans the reference ("brown") and query ("yellow") trajectories for any scene.
 //! - [`map`]: a top-down picture of the scene with the trajectories and their indices.
 //! - [`dataset`]: renders a trajectory with a rig into `DIR/<traj>/<camera>/<index>.png`
-//!   with depth, `poses.csv`, `intrinsics.json` and a manifest of sha256 sums; resumes and
-//!   shards.
+//!   with depth, `poses.csv`, `intrinsics.json` and a manifest of sha256 sums (the files of
+//!   `ref_dataset_format`); resumes and shards.
 //! - [`truth`]: ground truth for queries: the true reference index, the +-2 positive set and
 //!   the geometric overlap with every reference view from depth reprojection.
 //!
@@ -14,12 +18,10 @@
 //! [`ref_rig::Trajectory`] poses → [`ref_rig::Rig`] cameras → frames → files.
 
 pub mod dataset;
-pub mod depth;
-pub mod font;
-pub mod hash;
-pub mod manifest;
+pub mod flights;
 pub mod map;
 pub mod plan;
+pub mod scene;
 pub mod surface;
 pub mod truth;
 
@@ -58,6 +60,20 @@ pub enum CaptureError {
     /// A rig or trajectory file is bad.
     #[error(transparent)]
     Rig(#[from] ref_rig::RigError),
+    /// A dataset file could not be read or written.
+    #[error(transparent)]
+    Format(#[from] ref_dataset_format::FormatError),
+    /// A scene file could not be loaded.
+    #[error(transparent)]
+    Import(#[from] ref_import::ImportError),
+    /// The procedural city could not be generated.
+    #[error("generating the procedural city (seed {seed}): {source}")]
+    Synth {
+        /// Its seed.
+        seed: u64,
+        /// What went wrong.
+        source: ref_synth::SynthError,
+    },
 }
 
 impl CaptureError {

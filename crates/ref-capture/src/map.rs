@@ -258,12 +258,12 @@ fn round_length_m(target_m: f64) -> f64 {
 }
 
 fn text_width_px(text: &str) -> f32 {
-    crate::font::text_width_px(text, TEXT_SCALE_PX)
+    ref_figures::font::text_width_px(text, TEXT_SCALE_PX)
 }
 
 /// Draws `text` with the 5x7 font at the map's text scale, top-left corner at `(x, y)`.
 fn draw_text(pixmap: &mut Pixmap, x: f32, y: f32, text: &str, rgb: [u8; 3]) {
-    crate::font::draw_text(pixmap, x, y, text, TEXT_SCALE_PX, rgb);
+    ref_figures::font::draw_text(pixmap, x, y, text, TEXT_SCALE_PX, rgb);
 }
 
 #[cfg(test)]
@@ -376,7 +376,7 @@ mod tests {
         let dark = |d: &[u8]| d.chunks(4).filter(|p| p[0] == DARK[0]).count();
         assert!(dark(&zero) > 0 && dark(&one) > 0);
         assert_ne!(zero, one);
-        assert_eq!(crate::font::glyph('a'), crate::font::glyph('A'));
+        assert_eq!(ref_figures::font::glyph('a'), ref_figures::font::glyph('A'));
     }
 
     #[test]

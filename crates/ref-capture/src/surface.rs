@@ -50,7 +50,17 @@ pub struct SurfaceMap {
     pub ground_radius_m: f64,
 }
 
+/// Cell size of the height map capture and training use, metres.
+pub const SURFACE_CELL_M: f64 = 1.0;
+/// Radius of the ground filter capture and training use, metres (wider than the widest roof).
+pub const GROUND_RADIUS_M: f64 = 30.0;
+
 impl SurfaceMap {
+    /// The map every capture uses: [`SURFACE_CELL_M`] cells, [`GROUND_RADIUS_M`] ground filter.
+    pub fn for_scene(scene: &RasterScene, bounds: &Bounds) -> Result<SurfaceMap, CaptureError> {
+        SurfaceMap::new(scene, bounds, SURFACE_CELL_M, GROUND_RADIUS_M)
+    }
+
     /// Renders the map: cells of about `cell_m` metres (at most 4096 per side), ground
     /// filter radius `ground_radius_m`.
     pub fn new(

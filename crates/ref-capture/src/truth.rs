@@ -10,86 +10,20 @@
 
 use glam::DVec3;
 use rayon::prelude::*;
+use ref_dataset_format::depth::{DepthFormat, read_depth};
+use ref_dataset_format::layout::{self, depth_path};
+use ref_dataset_format::manifest::{MANIFEST, TrajectoryRecord, file_record};
+use ref_dataset_format::write_atomic;
 use ref_raster::Camera;
 use ref_rig::DronePose;
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+pub use ref_dataset_format::truth::{GroundTruth, OverlapConfig, QueryTruth};
+
 use crate::CaptureError;
-use crate::dataset::{depth_path, ground_distance, load_manifests, nearest_pose, sample_checked};
-use crate::depth::read_depth;
-use crate::manifest::{FileRecord, MANIFEST, write_atomic};
+use crate::dataset::{ground_distance, load_manifests, nearest_pose, sample_checked};
 use crate::surface::SurfaceMap;
-
-/// How overlaps are measured.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct OverlapConfig {
-    /// Grid step over the query image, pixels.
-    pub stride_px: u32,
-    /// Depth agreement, metres, added to the relative part.
-    pub abs_tolerance_m: f64,
-    /// Depth agreement as a fraction of the depth.
-    pub rel_tolerance: f64,
-    /// Overlaps below this fraction are not listed.
-    pub min_fraction: f64,
-    /// The +- index tolerance of the positive set.
-    pub index_tolerance: u32,
-}
-
-impl Default for OverlapConfig {
-    fn default() -> Self {
-        OverlapConfig {
-            stride_px: 8,
-            abs_tolerance_m: 0.25,
-            rel_tolerance: 0.005,
-            min_fraction: 0.01,
-            index_tolerance: 2,
-        }
-    }
-}
-
-/// One query's ground truth.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct QueryTruth {
-    /// The query's image_index.
-    pub image_index: u32,
-    /// Its pose index along the query trajectory.
-    pub pose_index: u32,
-    /// Index of the reference pose with the nearest camera centre.
-    pub true_reference: u32,
-    /// Distance to it in 3D, metres.
-    pub distance_m: f64,
-    /// Horizontal distance to it, metres.
-    pub ground_distance_m: f64,
-    /// Heading of the query minus heading of the true reference, degrees in (-180, 180].
-    pub heading_difference_deg: f64,
-    /// Reference indices within the index tolerance of the true one.
-    pub positives: Vec<u32>,
-    /// Per reference camera: `[reference image_index, overlap fraction]`, by index, only
-    /// overlaps of at least `min_fraction`.
-    pub overlap: BTreeMap<String, Vec<(u32, f32)>>,
-}
-
-/// The file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct GroundTruth {
-    /// Query trajectory.
-    pub query: String,
-    /// Reference trajectory.
-    pub reference: String,
-    /// Query camera whose images are the queries.
-    pub query_camera: String,
-    /// Reference poses.
-    pub reference_poses: u32,
-    /// How overlaps were measured (absent when the dataset has no depth).
-    pub overlap_config: Option<OverlapConfig>,
-    /// What the fields mean.
-    pub description: String,
-    /// Every query.
-    pub queries: Vec<QueryTruth>,
-}
 
 /// A view with its depth image.
 struct DepthView {
@@ -148,15 +82,32 @@ fn overlap_fraction(points: &[DVec3], reference: &DepthView, config: &OverlapCon
     seen as f64 / points.len() as f64
 }
 
-/// Computes and writes `<query>/ground_truth.json` for a dataset in which both trajectories
-/// are complete, and records it in the dataset's main manifest. Returns the file's path.
-pub fn write_ground_truth(
+/// Loads the depth view of camera `k` at one pose of a trajectory (`None` without depth).
+fn load_view(
     dir: &Path,
-    query_name: &str,
-    surface: &SurfaceMap,
-    config: &OverlapConfig,
-) -> Result<std::path::PathBuf, CaptureError> {
-    let mut manifest = load_manifests(dir)?
+    rec: &TrajectoryRecord,
+    pose: &DronePose,
+    idx: u32,
+    k: usize,
+) -> Result<Option<DepthView>, CaptureError> {
+    let cam_name = rec.rig.camera_name(k);
+    let Some(rel) = depth_path(&rec.trajectory.name, &cam_name, idx, rec.depth_format) else { return Ok(None) };
+    let path = dir.join(rel);
+    let (w, h, depth_m) = read_depth(&path, rec.depth_format, rec.depth_unit_m.unwrap_or(0.001))?;
+    let camera = rec.rig.cameras(pose.world_from_body())[k];
+    if (w, h) != (camera.width, camera.height) {
+        return Err(CaptureError::io(
+            &path,
+            format!("is {w}x{h}, the rig's camera is {}x{}", camera.width, camera.height),
+        ));
+    }
+    Ok(Some(DepthView { camera, depth_m }))
+}
+
+/// The query and reference records of a dataset whose query trajectory `query_name` and its
+/// reference are both completely rendered.
+fn complete_pair(dir: &Path, query_name: &str) -> Result<(TrajectoryRecord, TrajectoryRecord), CaptureError> {
+    let manifest = load_manifests(dir)?
         .ok_or_else(|| CaptureError::io(dir, "no dataset manifest here: render the trajectories first"))?;
     let q = manifest
         .trajectories
@@ -179,67 +130,52 @@ pub fn write_ground_truth(
             ));
         }
     }
-    let q_poses = sample_checked(&q.trajectory, surface)?;
-    let r_poses = sample_checked(&r.trajectory, surface)?;
-    let load = |rec: &crate::manifest::TrajectoryRecord,
-                pose: &DronePose,
-                idx: u32,
-                k: usize|
-     -> Result<Option<DepthView>, CaptureError> {
-        let cam_name = rec.rig.camera_name(k);
-        let Some(rel) = depth_path(&rec.trajectory.name, &cam_name, idx, rec.depth_format) else { return Ok(None) };
-        let path = dir.join(rel);
-        let (w, h, depth_m) = read_depth(&path, rec.depth_format, rec.depth_unit_m.unwrap_or(0.001))?;
-        let camera = rec.rig.cameras(pose.world_from_body())[k];
-        if (w, h) != (camera.width, camera.height) {
-            return Err(CaptureError::io(
-                &path,
-                format!("is {w}x{h}, the rig's camera is {}x{}", camera.width, camera.height),
-            ));
-        }
-        Ok(Some(DepthView { camera, depth_m }))
-    };
-    let with_depth =
-        q.depth_format != crate::depth::DepthFormat::None && r.depth_format != crate::depth::DepthFormat::None;
+    Ok((q, r))
+}
 
+/// Reach of a view on the ground: the image half-diagonal at the view's depth over the lowest
+/// ground, with 5% headroom; a pitched camera looks further out.
+fn reach(rec: &TrajectoryRecord, pose: &DronePose, lowest_y: f64) -> f64 {
+    let m = &rec.rig.model;
+    let half_diag = f64::from(m.width).hypot(f64::from(m.height)) / 2.0 / m.focal_px();
+    let pitch = rec.rig.cameras.iter().map(|c| c.pitch_deg.abs()).fold(0.0f64, f64::max).to_radians();
+    let drop = (pose.position.y - lowest_y).max(1.0);
+    drop * (half_diag + pitch.tan()) / pitch.cos() * 1.05
+}
+
+/// Per query: per reference camera, `[reference image_index, overlap]` by index.
+type Overlaps = Vec<BTreeMap<String, Vec<(u32, f32)>>>;
+
+/// The overlap of every query with every reference view that can see it.
+fn overlaps(
+    dir: &Path,
+    (q, r): (&TrajectoryRecord, &TrajectoryRecord),
+    (q_poses, r_poses): (&[DronePose], &[DronePose]),
+    lowest_y: f64,
+    config: &OverlapConfig,
+) -> Result<Overlaps, CaptureError> {
     // Lift every query (camera 0 of the query rig) to world points.
-    let query_points: Vec<Vec<DVec3>> = if with_depth {
-        q_poses
-            .par_iter()
-            .zip(&q.image_indices)
-            .map(|(p, &idx)| Ok(load(&q, p, idx, 0)?.map(|v| lift(&v, config.stride_px)).unwrap_or_default()))
-            .collect::<Result<_, CaptureError>>()?
-    } else {
-        vec![Vec::new(); q_poses.len()]
-    };
-    // Reach of a view on the ground: the image half-diagonal at the view's depth.
-    let lowest = surface.lowest_y();
-    let reach = |rec: &crate::manifest::TrajectoryRecord, pose: &DronePose| {
-        let m = &rec.rig.model;
-        let half_diag = f64::from(m.width).hypot(f64::from(m.height)) / 2.0 / m.focal_px();
-        let pitch = rec.rig.cameras.iter().map(|c| c.pitch_deg.abs()).fold(0.0f64, f64::max).to_radians();
-        let drop = (pose.position.y - lowest).max(1.0);
-        // Footprint radius on the lowest ground, with 5% headroom; a pitched camera looks
-        // further out.
-        drop * (half_diag + pitch.tan()) / pitch.cos() * 1.05
-    };
+    let query_points: Vec<Vec<DVec3>> = q_poses
+        .par_iter()
+        .zip(&q.image_indices)
+        .map(|(p, &idx)| Ok(load_view(dir, q, p, idx, 0)?.map(|v| lift(&v, config.stride_px)).unwrap_or_default()))
+        .collect::<Result<_, CaptureError>>()?;
+    let near =
+        |qp: &DronePose, rp: &DronePose| ground_distance(qp, rp) < reach(q, qp, lowest_y) + reach(r, rp, lowest_y);
     // Every (reference pose, camera) pair that can overlap some query.
     let cams = r.rig.cameras.len();
     let pairs: Vec<(usize, usize)> = (0..r_poses.len())
         .flat_map(|i| (0..cams).map(move |k| (i, k)))
-        .filter(|&(i, _)| {
-            with_depth
-                && q_poses.iter().any(|qp| ground_distance(qp, &r_poses[i]) < reach(&q, qp) + reach(&r, &r_poses[i]))
-        })
+        .filter(|&(i, _)| q_poses.iter().any(|qp| near(qp, &r_poses[i])))
         .collect();
-    let overlaps: Vec<Vec<(usize, u32, usize, f32)>> = pairs
+    let found: Vec<Vec<(usize, u32, usize, f32)>> = pairs
         .par_iter()
         .map(|&(i, k)| -> Result<Vec<(usize, u32, usize, f32)>, CaptureError> {
             let ridx = r.image_indices[i];
-            let Some(view) = load(&r, &r_poses[i], ridx, k)? else { return Ok(Vec::new()) };
+            let Some(view) = load_view(dir, r, &r_poses[i], ridx, k)? else { return Ok(Vec::new()) };
             let mut out = Vec::new();
             for (qi, qp) in q_poses.iter().enumerate() {
-                if ground_distance(qp, &r_poses[i]) >= reach(&q, qp) + reach(&r, &r_poses[i]) {
+                if !near(qp, &r_poses[i]) {
                     continue;
                 }
                 let f = overlap_fraction(&query_points[qi], &view, config);
@@ -250,8 +186,8 @@ pub fn write_ground_truth(
             Ok(out)
         })
         .collect::<Result<_, _>>()?;
-    let mut per_query: Vec<BTreeMap<String, Vec<(u32, f32)>>> = vec![BTreeMap::new(); q_poses.len()];
-    for (qi, ridx, k, f) in overlaps.into_iter().flatten() {
+    let mut per_query: Overlaps = vec![BTreeMap::new(); q_poses.len()];
+    for (qi, ridx, k, f) in found.into_iter().flatten() {
         per_query[qi].entry(r.rig.camera_name(k)).or_default().push((ridx, f));
     }
     for m in &mut per_query {
@@ -259,52 +195,78 @@ pub fn write_ground_truth(
             v.sort_by_key(|e| e.0);
         }
     }
+    Ok(per_query)
+}
+
+/// One query's truth by index: its nearest reference, the positive set and the distances.
+fn query_truth(
+    p: &DronePose,
+    idx: u32,
+    r: &TrajectoryRecord,
+    r_poses: &[DronePose],
+    overlap: BTreeMap<String, Vec<(u32, f32)>>,
+    tolerance: u32,
+) -> QueryTruth {
+    let t = nearest_pose(p, r_poses).unwrap_or(0);
+    let rp = &r_poses[t as usize];
+    let dh = (p.heading_rad - rp.heading_rad).to_degrees();
+    let dh = -((-dh + 180.0).rem_euclid(360.0) - 180.0);
     let n_ref = r_poses.len() as u32;
+    QueryTruth {
+        image_index: idx,
+        pose_index: p.index,
+        true_reference: r.image_indices[t as usize],
+        distance_m: p.position.distance(rp.position),
+        ground_distance_m: ground_distance(p, rp),
+        heading_difference_deg: dh,
+        positives: (t.saturating_sub(tolerance)..=(t + tolerance).min(n_ref - 1))
+            .map(|i| r.image_indices[i as usize])
+            .collect(),
+        overlap,
+    }
+}
+
+/// Computes and writes `<query>/ground_truth.json` for a dataset in which both trajectories
+/// are complete, and records it in the dataset's main manifest. Returns the file's path.
+pub fn write_ground_truth(
+    dir: &Path,
+    query_name: &str,
+    surface: &SurfaceMap,
+    config: &OverlapConfig,
+) -> Result<std::path::PathBuf, CaptureError> {
+    let (q, r) = complete_pair(dir, query_name)?;
+    let q_poses = sample_checked(&q.trajectory, surface)?;
+    let r_poses = sample_checked(&r.trajectory, surface)?;
+    let with_depth = q.depth_format != DepthFormat::None && r.depth_format != DepthFormat::None;
+    let per_query = if with_depth {
+        overlaps(dir, (&q, &r), (&q_poses, &r_poses), surface.lowest_y(), config)?
+    } else {
+        vec![BTreeMap::new(); q_poses.len()]
+    };
     let queries = q_poses
         .iter()
         .zip(&q.image_indices)
         .zip(per_query)
-        .map(|((p, &idx), overlap)| {
-            let t = nearest_pose(p, &r_poses).unwrap_or(0);
-            let rp = &r_poses[t as usize];
-            let dh = (p.heading_rad - rp.heading_rad).to_degrees();
-            let dh = -((-dh + 180.0).rem_euclid(360.0) - 180.0);
-            let tol = config.index_tolerance;
-            QueryTruth {
-                image_index: idx,
-                pose_index: p.index,
-                true_reference: r.image_indices[t as usize],
-                distance_m: p.position.distance(rp.position),
-                ground_distance_m: ground_distance(p, rp),
-                heading_difference_deg: dh,
-                positives: (t.saturating_sub(tol)..=(t + tol).min(n_ref - 1))
-                    .map(|i| r.image_indices[i as usize])
-                    .collect(),
-                overlap,
-            }
-        })
+        .map(|((p, &idx), overlap)| query_truth(p, idx, &r, &r_poses, overlap, config.index_tolerance))
         .collect();
     let truth = GroundTruth {
+        format: ref_dataset_format::truth::FORMAT.into(),
         query: query_name.to_owned(),
-        reference: ref_name.clone(),
+        reference: r.trajectory.name.clone(),
         query_camera: q.rig.camera_name(0),
-        reference_poses: n_ref,
+        reference_poses: r_poses.len() as u32,
         overlap_config: with_depth.then(|| config.clone()),
-        description: "true_reference: reference pose with the nearest camera centre; positives: true_reference +- \
-                      index_tolerance; overlap[camera]: [reference image_index, fraction of the query's non-sky \
-                      pixels (grid of stride_px) that the reference image sees, unoccluded within abs_tolerance_m + \
-                      rel_tolerance * depth], for fractions >= min_fraction"
-            .into(),
+        description: ref_dataset_format::truth::DESCRIPTION.into(),
         queries,
     };
-    let rel = format!("{query_name}/ground_truth.json");
-    let bytes = serde_json::to_vec_pretty(&truth).map_err(|e| CaptureError::invalid("ground truth", e.to_string()))?;
+    let rel = layout::ground_truth_json(query_name);
+    let bytes = truth.to_json()?;
     let path = dir.join(&rel);
     write_atomic(&path, &bytes)?;
-    manifest.files.insert(
-        rel,
-        FileRecord { sha256: crate::hash::sha256_hex(&bytes), bytes: bytes.len() as u64, sky_fraction: None },
-    );
+    // The merged manifest (shard manifests included) becomes the main one, listing the file.
+    let mut manifest = load_manifests(dir)?
+        .ok_or_else(|| CaptureError::io(dir, "no dataset manifest here: render the trajectories first"))?;
+    manifest.files.insert(rel, file_record(&bytes, None));
     manifest.write(&dir.join(MANIFEST))?;
     Ok(path)
 }

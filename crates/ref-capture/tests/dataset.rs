@@ -1,12 +1,10 @@
 //! End to end on a small textured scene: plan, render, resume, repair, shard and merge,
 //! refuse conflicts, determinism across thread counts, ground truth.
 
-mod fixture;
-
-use fixture::{fixture, job};
 use ref_capture::dataset::{Quiet, Shard, render_trajectory};
-use ref_capture::manifest::{MANIFEST, Manifest};
 use ref_capture::truth::{GroundTruth, OverlapConfig, write_ground_truth};
+use ref_dataset_format::manifest::{MANIFEST, Manifest};
+use ref_testkit::fixture::{fixture, job};
 use std::path::Path;
 
 fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {

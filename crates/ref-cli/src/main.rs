@@ -1,13 +1,13 @@
 //! `ref-dataset`: the command-line front end of the UrbanScenes3D-Air benchmark.
 //!
 //! One module per subcommand under `commands/`; each turns its arguments into the library
-//! crates' config structs and reports errors with context. Any error exits with code 2.
+//! crates' config structs, calls the libraries and prints what they return. Argument types
+//! several commands share are in `args`, the progress bar in `progress`; commands never import
+//! each other. Any error exits with code 2.
 
+mod args;
 mod commands;
-mod default_scene;
-mod output;
-mod prepared;
-mod trajectories;
+mod progress;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -47,6 +47,8 @@ enum Command {
     Extract(commands::extract::ExtractArgs),
     /// Train ReF or the RoRD-style baseline on rendered pairs (resumable).
     Train(commands::train::TrainArgs),
+    /// The method presets (extractors, weights, settings) `eval --method` takes.
+    Methods(commands::methods::MethodsArgs),
     /// Benchmarks (rasteriser throughput, feature extraction).
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
@@ -66,6 +68,7 @@ fn main() -> ExitCode {
         Command::Mma(a) => commands::eval::mma(&a),
         Command::Extract(a) => commands::extract::run(&a),
         Command::Train(a) => commands::train::run(&a),
+        Command::Methods(a) => commands::methods::run(&a),
         Command::Bench(c) => commands::bench::run(c),
     };
     match result {

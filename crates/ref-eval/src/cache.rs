@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
-use ref_features::{FeatureExtractor, Features, RgbImage, sha256_hex};
+use ref_features::{FeatureExtractor, Features, RgbImage, fingerprint_hash};
 
 use crate::protocol::Image;
 use crate::{EvalError, Progress};
@@ -32,7 +32,7 @@ pub struct CacheStats {
 /// Reads an image for extraction.
 pub fn read_image(path: &Path) -> Result<RgbImage, EvalError> {
     let bytes = std::fs::read(path).map_err(|e| EvalError::io(path, e))?;
-    let (w, h, data) = ref_import::png::decode_rgb8(&bytes).map_err(|e| EvalError::io(path, e))?;
+    let (w, h, data) = ref_dataset_format::image::decode_rgb8(&bytes).map_err(|e| EvalError::io(path, e))?;
     RgbImage::new(w, h, data).ok_or_else(|| EvalError::io(path, "inconsistent image size"))
 }
 
@@ -44,8 +44,8 @@ impl FeatureCache {
     /// The entry of an image (by content hash) for an extractor.
     pub fn entry(&self, extractor: &dyn FeatureExtractor, image_sha256: &str) -> PathBuf {
         let fp = extractor.fingerprint();
-        let key = sha256_hex(&[image_sha256.as_bytes(), fp.as_bytes()]);
-        let dir = sha256_hex(&[fp.as_bytes()]);
+        let key = fingerprint_hash(&[image_sha256.as_bytes(), fp.as_bytes()]);
+        let dir = fingerprint_hash(&[fp.as_bytes()]);
         self.root.join(extractor.method()).join(&dir[..16]).join(format!("{}.safetensors", &key[..32]))
     }
 

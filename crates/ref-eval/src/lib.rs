@@ -36,7 +36,7 @@ pub enum EvalError {
     #[error("{path}: {problem}")]
     Dataset { path: PathBuf, problem: String },
     #[error(transparent)]
-    Publish(#[from] ref_publish::PublishError),
+    Format(#[from] ref_dataset_format::FormatError),
     #[error(transparent)]
     Features(#[from] ref_features::Error),
     #[error(transparent)]

@@ -244,7 +244,7 @@ pub fn rendered_pairs(root: &Path, max_pairs: usize, yaw_deg: f64) -> Result<Vec
     let cfg =
         crate::EvalConfig { angles_deg: vec![yaw_deg], max_queries: Some(max_pairs), ..crate::EvalConfig::default() };
     let bench = crate::protocol::Benchmark::open(root, &cfg)?;
-    let ds = ref_publish::dataset::Dataset::open(root)?;
+    let ds = ref_dataset_format::Dataset::open(root)?;
     let (qt, rt) = (
         ds.trajectory(&bench.query_trajectory).ok_or_else(|| EvalError::io(root, "query trajectory vanished"))?,
         ds.trajectory(&bench.reference_trajectory)
@@ -266,8 +266,9 @@ pub fn rendered_pairs(root: &Path, max_pairs: usize, yaw_deg: f64) -> Result<Vec
         let depth_rel = qv.depth.clone().ok_or_else(|| {
             EvalError::io(&root.join(&qv.image), "the dataset has no depth (render with --depth png16 or npy)")
         })?;
-        let (dw, dh, depth) = ref_capture::depth::read_depth(&root.join(&depth_rel), qt.record.depth_format, unit)
-            .map_err(|e| EvalError::io(&root.join(&depth_rel), e))?;
+        let (dw, dh, depth) =
+            ref_dataset_format::depth::read_depth(&root.join(&depth_rel), qt.record.depth_format, unit)
+                .map_err(|e| EvalError::io(&root.join(&depth_rel), e))?;
         let (qc, rc) = (qt.camera(qv), rt.camera(rv));
         let truth: GroundTruth = Box::new(move |p| {
             let (x, y) = (p[0].round(), p[1].round());
@@ -292,6 +293,30 @@ pub fn rendered_pairs(root: &Path, max_pairs: usize, yaw_deg: f64) -> Result<Vec
         });
     }
     Ok(out)
+}
+
+/// `mma.csv`: `angle_deg,matches,inliers,mma_<t>px,mma_ransac_<t>px...`, one row per angle.
+pub fn csv(r: &MmaResult) -> String {
+    let mut csv = String::from("angle_deg,matches,inliers");
+    for t in &r.config.thresholds_px {
+        csv.push_str(&format!(",mma_{t}px,mma_ransac_{t}px"));
+    }
+    csv.push('\n');
+    for row in &r.rows {
+        csv.push_str(&format!("{},{:.1},{:.1}", row.angle_deg, row.matches, row.inliers));
+        for (m, mr) in row.mma.iter().zip(&row.mma_ransac) {
+            csv.push_str(&format!(",{m:.4},{mr:.4}"));
+        }
+        csv.push('\n');
+    }
+    csv
+}
+
+/// Writes `mma.json` and `mma.csv` into `dir`.
+pub fn write_results(dir: &Path, r: &MmaResult) -> Result<(), EvalError> {
+    let json = serde_json::to_string_pretty(r).map_err(|e| EvalError::io(dir, e))?;
+    crate::report::write_atomic(&dir.join("mma.json"), json.as_bytes())?;
+    crate::report::write_atomic(&dir.join("mma.csv"), csv(r).as_bytes())
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use ref_capture::font::{draw_text, text_width_px};
+use ref_figures::font::{draw_text, text_width_px};
 use tiny_skia::{Color, LineCap, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
 
 use crate::EvalError;
@@ -128,7 +128,7 @@ pub fn recall_plot(results: &[EvalResult], title: &str) -> Result<Vec<u8>, EvalE
         );
     }
     let rgb: Vec<u8> = pm.data().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-    ref_import::png::encode_rgb8(&rgb, W, H).map_err(EvalError::Config)
+    ref_dataset_format::image::encode_png_rgb8(&rgb, W, H).map_err(EvalError::Config)
 }
 
 /// Writes the plot of `results` to `path`.

@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use ref_capture::truth::{GroundTruth, QueryTruth};
-use ref_publish::dataset::Dataset;
+use ref_dataset_format::Dataset;
+use ref_dataset_format::truth::QueryTruth;
 
 use crate::{EvalConfig, EvalError};
 
@@ -88,20 +88,12 @@ impl Benchmark {
                 ));
             }
         }
-        let gt_path = root.join(&q.name).join("ground_truth.json");
-        let text = std::fs::read_to_string(&gt_path).map_err(|e| EvalError::io(&gt_path, e))?;
-        let gt: GroundTruth =
-            serde_json::from_str(&text).map_err(|e| damaged(&gt_path, format!("not a ground-truth file: {e}")))?;
+        let gt_path = root.join(ref_dataset_format::layout::ground_truth_json(&q.name));
+        let gt = ds.ground_truth(&q.name)?;
         if gt.reference != r.name {
             return Err(damaged(&gt_path, format!("is ground truth against `{}`, not `{}`", gt.reference, r.name)));
         }
-        let sha = |path: &str| -> Result<String, EvalError> {
-            ds.manifest
-                .files
-                .get(path)
-                .map(|f| f.sha256.clone())
-                .ok_or_else(|| damaged(root, format!("{path} is not in the manifest")))
-        };
+        let sha = |path: &str| -> Result<String, EvalError> { Ok(ds.sha256(path)?.to_owned()) };
         let mut queries = Vec::new();
         for truth in gt.queries.iter().take(cfg.max_queries.unwrap_or(usize::MAX)) {
             let v =

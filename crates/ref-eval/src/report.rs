@@ -7,9 +7,9 @@ use std::path::Path;
 use crate::EvalError;
 use crate::run::{EvalResult, RunInfo};
 
-/// Writes a file atomically (temporary sibling, then rename).
+/// Writes a file atomically (`ref_dataset_format::write_atomic`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
-    ref_capture::manifest::write_atomic(path, bytes).map_err(|e| EvalError::io(path, e))
+    Ok(ref_dataset_format::write_atomic(path, bytes)?)
 }
 
 /// `recall.csv`: `angle_deg,queries,recall@N...,overlap>=t...`.
@@ -82,7 +82,9 @@ pub fn markdown(r: &EvalResult) -> String {
         .extractors
         .iter()
         // The fingerprint's hash, as the feature cache names its folder (`<method>/<hash>/`).
-        .map(|e| format!("{} (fingerprint {})", e.method, &ref_features::sha256_hex(&[e.fingerprint.as_bytes()])[..16]))
+        .map(|e| {
+            format!("{} (fingerprint {})", e.method, &ref_features::fingerprint_hash(&[e.fingerprint.as_bytes()])[..16])
+        })
         .collect();
     let rc = &r.config.ransac;
     let _ = writeln!(
@@ -118,13 +120,42 @@ pub fn write_results(dir: &Path, r: &EvalResult, info: &RunInfo) -> Result<(), E
     write_atomic(&dir.join("run.json"), run.as_bytes())
 }
 
+/// The `format` of `recall.json` this build writes (version 2 records the method's
+/// configuration).
+pub const FORMAT: &str = "ref-eval/2";
+
+/// Redraws `<out>/recall_vs_angle.png` from every `<out>/*/recall.json` of the per-angle
+/// protocol; returns the plot's path, `None` when there is nothing to draw.
+pub fn plot_all(out: &Path) -> Result<Option<std::path::PathBuf>, EvalError> {
+    let mut results: Vec<EvalResult> = Vec::new();
+    let mut dirs: Vec<std::path::PathBuf> =
+        std::fs::read_dir(out).map_err(|e| EvalError::io(out, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    dirs.sort();
+    for d in dirs {
+        let p = d.join("recall.json");
+        if p.is_file() {
+            let r = read_results(&p)?;
+            if r.config.protocol == crate::Protocol::PerAngle {
+                results.push(r);
+            }
+        }
+    }
+    if results.is_empty() {
+        return Ok(None);
+    }
+    let title = format!("RECALL@1 ON {}", results[0].dataset);
+    let path = out.join("recall_vs_angle.png");
+    crate::plot::write_recall_plot(&path, &results, &title)?;
+    Ok(Some(path))
+}
+
 /// Reads a `recall.json`.
 pub fn read_results(path: &Path) -> Result<EvalResult, EvalError> {
     let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
     let r: EvalResult =
         serde_json::from_str(&text).map_err(|e| EvalError::io(path, format!("not a recall.json: {e}")))?;
-    if r.format != "ref-eval/1" {
-        return Err(EvalError::io(path, format!("format `{}`, this build reads ref-eval/1", r.format)));
+    if r.format != "ref-eval/1" && r.format != FORMAT {
+        return Err(EvalError::io(path, format!("format `{}`, this build reads ref-eval/1 and {FORMAT}", r.format)));
     }
     Ok(r)
 }

@@ -13,9 +13,21 @@ use crate::{EvalConfig, EvalError, Progress, Protocol};
 
 /// A method: one extractor, or several whose matches are pooled (the ensemble).
 pub struct MethodSpec<'a> {
-    /// Name used for the results folder and tables.
+    /// Name of the results folder.
     pub name: String,
+    /// The full name tables and `recall.json` carry (`ensemble(ref+rord-style)`).
+    pub label: String,
     pub extractors: Vec<&'a dyn FeatureExtractor>,
+    /// The method's resolved configuration, recorded in `recall.json`.
+    pub config: Option<serde_json::Value>,
+}
+
+impl<'a> MethodSpec<'a> {
+    /// A method named `name` (folder and label alike) with no recorded configuration.
+    pub fn new(name: impl Into<String>, extractors: Vec<&'a dyn FeatureExtractor>) -> MethodSpec<'a> {
+        let name = name.into();
+        MethodSpec { label: name.clone(), name, extractors, config: None }
+    }
 }
 
 impl std::fmt::Debug for MethodSpec<'_> {
@@ -37,7 +49,11 @@ pub struct ExtractorRecord {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EvalResult {
     pub format: String,
+    /// The method's full name.
     pub method: String,
+    /// Its resolved configuration (extractors, weights, matcher, verifier), when recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method_config: Option<serde_json::Value>,
     pub dataset: String,
     pub query_trajectory: String,
     pub reference_trajectory: String,
@@ -137,7 +153,7 @@ pub fn evaluate(
         .num_threads(jobs.max(1))
         .build()
         .map_err(|e| EvalError::Config(e.to_string()))?;
-    let mut info = RunInfo { tool: ref_capture::manifest::tool(), threads: jobs.max(1), ..RunInfo::default() };
+    let mut info = RunInfo { tool: ref_dataset_format::tool(), threads: jobs.max(1), ..RunInfo::default() };
     let t0 = Instant::now();
     let images = bench.all_images();
     for e in &spec.extractors {
@@ -194,8 +210,9 @@ pub fn evaluate(
         Protocol::Pooled => rows.push(recall_row("pooled", &retrievals.iter().collect::<Vec<_>>(), cfg)),
     }
     let result = EvalResult {
-        format: "ref-eval/1".into(),
-        method: spec.name.clone(),
+        format: crate::report::FORMAT.into(),
+        method: spec.label.clone(),
+        method_config: spec.config.clone(),
         dataset: bench.name.clone(),
         query_trajectory: bench.query_trajectory.clone(),
         reference_trajectory: bench.reference_trajectory.clone(),

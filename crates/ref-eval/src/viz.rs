@@ -1,8 +1,8 @@
 //! Pictures: matches between a pair of images (inliers green, rejected matches red) and a
 //! retrieval strip per query (the query, then its top-k candidates framed green when correct).
 
-use ref_capture::font::{draw_text, text_width_px};
 use ref_features::RgbImage;
+use ref_figures::font::{draw_text, text_width_px};
 use ref_match::Correspondence;
 use tiny_skia::{Color, IntSize, Paint, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke, Transform};
 
@@ -19,7 +19,7 @@ fn to_pixmap(img: &RgbImage) -> Result<Pixmap, EvalError> {
 
 fn encode(pm: &Pixmap) -> Result<Vec<u8>, EvalError> {
     let rgb: Vec<u8> = pm.data().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-    ref_import::png::encode_rgb8(&rgb, pm.width(), pm.height()).map_err(EvalError::Config)
+    ref_dataset_format::image::encode_png_rgb8(&rgb, pm.width(), pm.height()).map_err(EvalError::Config)
 }
 
 /// Box-downscales by an integer factor.
@@ -161,4 +161,84 @@ fn draw_label(pm: &mut Pixmap, x: f32, y: f32, text: &str, width: f32) {
     };
     draw_text(pm, x, y, &l1, TEXT, [20, 20, 20]);
     draw_text(pm, x, y + 7.0 * TEXT + 4.0, &l2, TEXT, [20, 20, 20]);
+}
+
+/// Match pictures and retrieval strips of the queries `queries` (image_index) for one
+/// method's results: `<dir>/strips/query<q>_<yaw>.png` (the top `strip_k` candidates, green
+/// when correct) and `<dir>/matches/query<q>_<camera>_<ref>.png` (the matches with the true
+/// reference and, when another was retrieved, with that one).
+#[allow(clippy::too_many_arguments)]
+pub fn draw_queries(
+    bench: &crate::protocol::Benchmark,
+    spec: &crate::MethodSpec<'_>,
+    cache: &crate::cache::FeatureCache,
+    cfg: &crate::EvalConfig,
+    result: &crate::EvalResult,
+    dir: &std::path::Path,
+    queries: &[u32],
+    strip_k: usize,
+) -> Result<(), EvalError> {
+    use crate::cache::read_image;
+    use crate::report::write_atomic;
+    for &qi in queries {
+        let q = bench
+            .queries
+            .iter()
+            .find(|q| q.image.image_index == qi)
+            .ok_or_else(|| EvalError::Config(format!("--viz: no query with image_index {qi}")))?;
+        let qimg = read_image(&bench.root.join(&q.image.path))?;
+        for r in result.retrievals.iter().filter(|r| r.query_index == qi) {
+            let yaw = r.yaw_deg.map_or("pooled".to_string(), |y| format!("yaw{y}"));
+            let mut items = Vec::new();
+            for (cam, idx, inl) in r.top.iter().take(strip_k) {
+                let img = bench
+                    .angles
+                    .iter()
+                    .flat_map(|a| a.references.iter())
+                    .find(|i| &i.camera == cam && i.image_index == *idx)
+                    .ok_or_else(|| EvalError::Config(format!("candidate image {cam} {idx} is not in the benchmark")))?;
+                items.push(StripItem {
+                    image: read_image(&bench.root.join(&img.path))?,
+                    label: format!("{idx} {inl} INL"),
+                    correct: idx.abs_diff(qi) <= cfg.index_tolerance,
+                });
+            }
+            let strip = retrieval_strip(&qimg, &format!("QUERY {qi} {yaw}"), &items, 4)?;
+            write_atomic(&dir.join("strips").join(format!("query{qi:05}_{yaw}.png")), &strip)?;
+            // Matches with the true reference and with the retrieved one.
+            let angle = r.yaw_deg.and_then(|y| bench.angles.iter().find(|a| a.yaw_deg == y));
+            let mut shown = vec![q.truth.true_reference];
+            if let Some(top) = r.top.first().map(|t| t.1)
+                && top != q.truth.true_reference
+            {
+                shown.push(top);
+            }
+            for idx in shown {
+                let Some(img) = angle.and_then(|a| a.references.iter().find(|i| i.image_index == idx)) else {
+                    continue;
+                };
+                let load = |image: &crate::protocol::Image| -> Result<Vec<ref_features::Features>, EvalError> {
+                    spec.extractors.iter().map(|e| cache.load_or_extract(*e, &bench.root, image).map(|f| f.0)).collect()
+                };
+                let (qf, rf) = (load(&q.image)?, load(img)?);
+                let parts: Vec<_> = qf.iter().zip(&rf).collect();
+                let pr = crate::score::score_pair(&parts, cfg, true)?;
+                let inl = pr.verification.as_ref().map(|v| v.inliers.clone()).unwrap_or_default();
+                let title = format!(
+                    "{} QUERY {qi} VS {} {idx}: {} INLIERS OF {} MATCHES",
+                    spec.name, img.camera, pr.inliers, pr.matches
+                );
+                let pic = match_picture(
+                    &qimg,
+                    &read_image(&bench.root.join(&img.path))?,
+                    &pr.correspondences,
+                    &inl,
+                    &title,
+                    300,
+                )?;
+                write_atomic(&dir.join("matches").join(format!("query{qi:05}_{}_{idx:05}.png", img.camera)), &pic)?;
+            }
+        }
+    }
+    Ok(())
 }

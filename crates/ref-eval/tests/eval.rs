@@ -2,9 +2,6 @@
 //! cameras x 30 poses, yellow: 4 queries, 64 x 48), with a simple patch extractor standing in
 //! for a real method: outputs, determinism, the cache, and the errors a user can cause.
 
-#[path = "../../ref-capture/tests/fixture/mod.rs"]
-mod fixture;
-
 use std::path::Path;
 
 use ref_capture::dataset::{Quiet, render_trajectory};
@@ -13,6 +10,7 @@ use ref_eval::cache::FeatureCache;
 use ref_eval::protocol::Benchmark;
 use ref_eval::{EvalConfig, MethodSpec, Protocol, Quiet as QuietEval, evaluate};
 use ref_features::{Error, FeatureExtractor, Features, Keypoint, RgbImage};
+use ref_testkit::fixture;
 
 /// Keypoints on a 4 px grid where the 5x5 patch has contrast, described by the patch itself
 /// (grey values minus their mean, unit length): not rotation invariant, but it matches
@@ -76,7 +74,7 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
     let cache = FeatureCache::new(tmp.path().join("cache"));
     let a = Patches("patch-a");
     let b = Patches("patch-b");
-    let single = MethodSpec { name: "patch-a".into(), extractors: vec![&a] };
+    let single = MethodSpec::new("patch-a", vec![&a]);
     let (r1, info1) = evaluate(&bench, &single, &cache, &cfg, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(info1.cache[0].extracted, 4 + 8 * 30);
     assert_eq!(r1.pairs_scored, 4 * 8 * 30);
@@ -103,7 +101,7 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
     let md = std::fs::read_to_string(out1.join("recall.md")).unwrap_or_default();
     assert!(md.contains("| Method | 0° | 15° | 30° | 45° | 60° | 75° | 90° | 180° | mean |"), "{md}");
     // The ensemble of two extractors and the pooled protocol run too.
-    let ens = MethodSpec { name: "patch-a+patch-b".into(), extractors: vec![&a, &b] };
+    let ens = MethodSpec::new("patch-a+patch-b", vec![&a, &b]);
     let (re, _) = evaluate(&bench, &ens, &cache, &cfg, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(re.extractors.len(), 2);
     let pooled = EvalConfig { protocol: Protocol::Pooled, ..cfg.clone() };
@@ -148,7 +146,7 @@ fn missing_parts_and_foreign_cache_files_are_clear_errors() {
         .unwrap_or_else(|e| panic!("{e}"));
     ref_features::write_features(&entry, "patch-b", &other.fingerprint(), &img.path, &feats)
         .unwrap_or_else(|e| panic!("{e}"));
-    let spec = MethodSpec { name: "patch-a".into(), extractors: vec![&a] };
+    let spec = MethodSpec::new("patch-a", vec![&a]);
     let e = evaluate(&bench, &spec, &cache, &cfg, 1, &QuietEval).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.contains("holds patch-b features") && e.contains(&entry.display().to_string()), "{e}");
     // Bad settings.
@@ -170,7 +168,8 @@ fn rotated_mma_on_rendered_and_homography_pairs() {
     let hp = tmp.path().join("v_same");
     std::fs::create_dir_all(&hp).unwrap_or_else(|e| panic!("{e}"));
     let img = &pairs[0].query;
-    let bytes = ref_import::png::encode_rgb8(&img.data, img.width, img.height).unwrap_or_else(|e| panic!("{e}"));
+    let bytes =
+        ref_dataset_format::image::encode_png_rgb8(&img.data, img.width, img.height).unwrap_or_else(|e| panic!("{e}"));
     std::fs::write(hp.join("1.png"), &bytes).unwrap_or_else(|e| panic!("{e}"));
     std::fs::write(hp.join("2.png"), &bytes).unwrap_or_else(|e| panic!("{e}"));
     std::fs::write(hp.join("H_1_2"), "1 0 0\n0 1 0\n0 0 1\n").unwrap_or_else(|e| panic!("{e}"));

@@ -137,8 +137,10 @@ pub enum Error {
     Extract(String),
 }
 
-/// Hex sha256 of some bytes (cache keys, fingerprints).
-pub fn sha256_hex(parts: &[&[u8]]) -> String {
+/// The identity hash of features: hex SHA-256 over `parts`, each preceded by its length as 8
+/// little-endian bytes (so `["ab", "c"]` and `["a", "bc"]` differ). Extractor fingerprints and
+/// feature-cache keys are made with it; file checksums are `ref_dataset_format::hash`'s.
+pub fn fingerprint_hash(parts: &[&[u8]]) -> String {
     use sha2::Digest;
     let mut h = sha2::Sha256::new();
     for p in parts {

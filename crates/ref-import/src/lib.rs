@@ -18,7 +18,6 @@ pub mod export;
 mod gltf;
 mod obj;
 mod obj_export;
-pub mod png;
 
 pub use decode::{MAX_IMAGE_BYTES, MAX_IMAGE_SIDE, decode_image};
 pub use error::ImportError;

@@ -9,8 +9,7 @@
 //!
 //! `cargo bench -p ref-match --bench match`; the OpenCV comparison is the `pair_bench` example.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
+use ref_testkit::matching as common;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use ref_match::{GeometricModel, MatchConfig, RansacConfig, mutual_nearest_neighbours, verify};

@@ -22,8 +22,7 @@
 //! `--keypoints 1000` gives about 500 correspondences. `examples/ransac_bench.rs` times our
 //! RANSAC alone on such data.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
+use ref_testkit::matching as common;
 
 use common::*;
 use rand::Rng;

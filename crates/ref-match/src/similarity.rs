@@ -1,6 +1,6 @@
 //! The similarity tile `dst = a · bᵀ`: one call of the `gemm` crate, whose only API is an
-//! `unsafe fn` over raw pointers and strides. This module is the crate's only unsafe code; it is
-//! tested against [`tile_reference`], a plain safe loop.
+//! `unsafe fn` over raw pointers and strides. It is tested against [`tile_reference`], a plain
+//! safe loop. (The crate's other unsafe code is the AVX-512 inlier count in `ransac::simd`.)
 #![allow(unsafe_code)]
 
 /// Writes `dst[r * cols + c] = a[r] · b[c]` for `rows` descriptors `a` and `cols` descriptors `b`

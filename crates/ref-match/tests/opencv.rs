@@ -9,7 +9,7 @@
 //! Skipped, with a message, when no Python with cv2 is found (`REF_PYTHON`, else `python3`);
 //! a failure when `REF_REQUIRE_PEERS=1`.
 
-mod common;
+use ref_testkit::matching as common;
 
 use common::*;
 use ref_match::{MatchConfig, RansacConfig, mutual_nearest_neighbours, verify};

@@ -1,6 +1,6 @@
 //! Property tests (proptest) and the thread-count determinism of matching.
 
-mod common;
+use ref_testkit::matching as common;
 
 use common::*;
 use proptest::prelude::*;

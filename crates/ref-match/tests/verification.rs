@@ -2,7 +2,7 @@
 //! many outliers, degenerate input, determinism, the two-view fundamental matrix, and the
 //! ensemble feeding RANSAC.
 
-mod common;
+use ref_testkit::matching as common;
 
 use common::*;
 use rand::Rng;

@@ -1,6 +1,5 @@
-//! The one place that talks to burn: the CPU device, conversions between [`Dense`] maps and
-//! burn tensors (the loaders hand over burn tensors, which the training code of issue 8 shares),
-//! and the layer types the networks are built from: convolution blocks with inference-mode
+//! burn at inference: the CPU device, conversions between [`Dense`] maps and burn tensors (the
+//! loaders hand over burn tensors, which `ref-train` shares), and the layer types the networks are built from: convolution blocks with inference-mode
 //! BatchNorm, ReLU and pooling (run by [`crate::conv`]) and 1x1 heads (run by
 //! [`crate::heads`]).
 

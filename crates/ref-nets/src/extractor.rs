@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use ref_features::{Error as FeatureError, FeatureExtractor, Features, RgbImage, sha256_hex};
+use ref_features::{Error as FeatureError, FeatureExtractor, Features, RgbImage, fingerprint_hash};
 use ref_weights::{Checkpoint, Value};
 
 use crate::Error;
@@ -121,7 +121,7 @@ impl NetExtractor {
         };
         let weights_hash = hash_path(weights)?;
         let cfg = serde_json::to_string(&config).map_err(|e| Error::Backend(e.to_string()))?;
-        let fingerprint = sha256_hex(&[
+        let fingerprint = fingerprint_hash(&[
             name.as_bytes(),
             weights_hash.as_bytes(),
             cfg.as_bytes(),
@@ -163,10 +163,10 @@ fn hash_path(path: &Path) -> Result<String, Error> {
             parts.push(hash_path(n)?);
         }
         let refs: Vec<&[u8]> = parts.iter().map(|s| s.as_bytes()).collect();
-        return Ok(sha256_hex(&refs));
+        return Ok(fingerprint_hash(&refs));
     }
     let bytes = std::fs::read(path).map_err(io)?;
-    Ok(sha256_hex(&[&bytes]))
+    Ok(fingerprint_hash(&[&bytes]))
 }
 
 impl FeatureExtractor for NetExtractor {

@@ -20,8 +20,7 @@ use ref_nets::detect::{ConfidenceNet, PyramidConfig, extract_multiscale};
 use ref_nets::r2d2::R2d2Net;
 use ref_nets::refnet::{RefArch, RefNet};
 
-#[path = "../../../tests/common/shared.rs"]
-mod common;
+use ref_testkit as common;
 
 fn shared() -> Option<PathBuf> {
     common::shared()
@@ -29,7 +28,7 @@ fn shared() -> Option<PathBuf> {
 
 fn image(path: &Path) -> RgbImage {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let (w, h, data) = ref_import::png::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    let (w, h, data) = ref_dataset_format::image::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{e}"));
     RgbImage::new(w, h, data).unwrap_or_else(|| panic!("bad image"))
 }
 

@@ -19,8 +19,7 @@ use std::path::{Path, PathBuf};
 
 use ref_nets::steerable::{Basis, FieldType, c8_block_basis, expand_regular_bias, regular_bias_expansion};
 
-#[path = "../../../tests/common/shared.rs"]
-mod common;
+use ref_testkit as common;
 
 /// ReF's layers: e2cnn module index of the `R2Conv`, input type, output fields, dilation.
 const LAYERS: [(usize, FieldType, usize, usize); 5] = [

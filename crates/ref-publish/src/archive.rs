@@ -6,13 +6,14 @@
 //! dataset folder has results, in sorted order. Entries carry mode 0644, mtime 0 and no owner,
 //! and zstd runs single-threaded at a fixed level, so the same dataset gives the same bytes.
 
-use sha2::{Digest, Sha256};
+use ref_dataset_format::hash::{Sha256Hasher, sha256_hex};
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use crate::dataset::Dataset;
-use crate::{PublishError, name_files};
+use crate::PublishError;
+use ref_dataset_format::Dataset;
+use ref_dataset_format::name_files;
 
 /// The checksum list's name in the archive.
 pub const SHA256SUMS: &str = "SHA256SUMS";
@@ -43,10 +44,6 @@ pub struct ArchiveSummary {
     pub bytes: u64,
 }
 
-fn sha_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
-}
-
 /// Folders of a results directory that are not results (the feature cache of `ref-dataset eval`).
 const NOT_RESULTS: [&str; 1] = ["cache"];
 
@@ -56,7 +53,7 @@ const NOT_RESULTS: [&str; 1] = ["cache"];
 /// cache (`cache/`) is left out.
 fn content_files(ds: &Dataset, results: Option<&Path>) -> Result<Vec<(String, PathBuf)>, PublishError> {
     let mut files: Vec<(String, PathBuf)> =
-        vec![(ref_capture::manifest::MANIFEST.to_owned(), ds.root.join(ref_capture::manifest::MANIFEST))];
+        vec![(ref_dataset_format::manifest::MANIFEST.to_owned(), ds.root.join(ref_dataset_format::manifest::MANIFEST))];
     files.extend(ds.manifest.files.keys().map(|k| (k.clone(), ds.root.join(k))));
     let own = ds.root.join("results");
     let results = match results {
@@ -118,17 +115,17 @@ pub fn write_archive(
     // The sums cover the card and every file. Files the manifest lists take its sha256, which
     // `Dataset::verify` has just checked; only the others (the manifest itself, results) are
     // hashed here. Every file is then streamed into the archive once, keeping memory flat.
-    sums.push_str(&format!("{}  {CARD}\n", sha_hex(card.as_bytes())));
+    sums.push_str(&format!("{}  {CARD}\n", sha256_hex(card.as_bytes())));
     for (rel, path) in &files {
         let sha = match ds.manifest.files.get(rel) {
             Some(record) => record.sha256.clone(),
-            None => ref_capture::hash::sha256_file(path)?.0,
+            None => ref_dataset_format::hash::sha256_file(path)?.0,
         };
         sums.push_str(&format!("{sha}  {rel}\n"));
     }
     card_and_files.push((SHA256SUMS.to_owned(), sums.into_bytes()));
 
-    let tmp = ref_capture::manifest::temporary_sibling(out)?;
+    let tmp = ref_dataset_format::temporary_sibling(out)?;
     let result = (|| -> Result<u64, PublishError> {
         let file = std::fs::File::create(&tmp).map_err(|e| PublishError::io(&tmp, e))?;
         let enc = zstd::stream::Encoder::new(std::io::BufWriter::new(file), zstd_level)
@@ -194,10 +191,10 @@ pub fn verify_archive(path: &Path) -> Result<ArchiveSummary, PublishError> {
             Some(r) if r != top => return Err(damaged(format!("entry '{name}' is outside the folder '{r}/'"))),
             Some(_) => {}
         }
-        let mut hasher = Sha256::new();
+        let mut hasher = Sha256Hasher::new();
         let mut buf = vec![0u8; 1 << 16];
         let mut size = 0u64;
-        let keep = rel == SHA256SUMS || rel == ref_capture::manifest::MANIFEST;
+        let keep = rel == SHA256SUMS || rel == ref_dataset_format::manifest::MANIFEST;
         let mut kept = Vec::new();
         loop {
             let n = entry.read(&mut buf).map_err(|e| damaged(format!("truncated or corrupt in {rel}: {e}")))?;
@@ -210,11 +207,11 @@ pub fn verify_archive(path: &Path) -> Result<ArchiveSummary, PublishError> {
             }
             size += n as u64;
         }
-        let sha: String = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        let sha: String = hasher.finish_hex();
         if rel == SHA256SUMS {
             sums_text = Some(String::from_utf8(kept).map_err(|_| damaged("SHA256SUMS is not text".into()))?);
         } else {
-            if rel == ref_capture::manifest::MANIFEST {
+            if rel == ref_dataset_format::manifest::MANIFEST {
                 manifest_bytes = Some(kept);
             }
             if hashes.insert(rel.to_owned(), (sha, size)).is_some() {
@@ -248,7 +245,7 @@ pub fn verify_archive(path: &Path) -> Result<ArchiveSummary, PublishError> {
     match manifest_bytes {
         None => problems.push("no manifest.json in the archive".into()),
         Some(bytes) => {
-            let manifest: ref_capture::manifest::Manifest = serde_json::from_slice(&bytes)
+            let manifest: ref_dataset_format::manifest::Manifest = serde_json::from_slice(&bytes)
                 .map_err(|e| damaged(format!("manifest.json is not a dataset manifest: {e}")))?;
             let disagree: Vec<String> = manifest
                 .files

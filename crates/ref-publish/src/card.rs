@@ -1,6 +1,6 @@
 //! `DATASET_CARD.md`: what the dataset is, how it was made, how to evaluate on it.
 
-use crate::dataset::Dataset;
+use ref_dataset_format::Dataset;
 
 /// Licence and attribution of the source scene, given by the publisher.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -88,7 +88,7 @@ pub fn dataset_card(ds: &Dataset, source: &SourceInfo, results: &[(String, Strin
             ref_rig::Altitude::Absolute { y_m } => format!("y = {y_m} m"),
         };
         let depth = match (r.depth_format, r.depth_unit_m) {
-            (ref_capture::depth::DepthFormat::Png16, Some(u)) => format!("16-bit PNG, {} mm units", u * 1000.0),
+            (ref_dataset_format::depth::DepthFormat::Png16, Some(u)) => format!("16-bit PNG, {} mm units", u * 1000.0),
             (f, _) => format!("{f:?}"),
         };
         push(

@@ -17,11 +17,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::PublishError;
-use crate::dataset::Dataset;
+use ref_dataset_format::Dataset;
 
 fn write(dir: &Path, name: &str, text: &str) -> Result<PathBuf, PublishError> {
     let path = dir.join(name);
-    ref_capture::manifest::write_atomic(&path, text.as_bytes())?;
+    ref_dataset_format::write_atomic(&path, text.as_bytes())?;
     Ok(path)
 }
 

@@ -1,7 +1,7 @@
 //! Publishing a rendered dataset so that anyone can verify and reuse it.
 //!
-//! - [`dataset`]: opens a dataset folder written by `ref-dataset render` (manifest, poses,
-//!   intrinsics) and checks every file against the manifest's sha256.
+//! The dataset is opened and checked against its manifest by `ref_dataset_format::Dataset`.
+//!
 //! - [`archive`]: a deterministic `.tar.zst` with the files, `SHA256SUMS` and a generated
 //!   `DATASET_CARD.md` ([`card`]); [`archive::verify_archive`] names any missing, extra or
 //!   altered file.
@@ -11,7 +11,6 @@
 
 pub mod archive;
 pub mod card;
-pub mod dataset;
 pub mod export;
 pub mod mcap;
 
@@ -44,22 +43,13 @@ pub enum PublishError {
         /// What is wrong.
         problem: String,
     },
-    /// A capture-side error (manifest reading).
+    /// A dataset file could not be read.
     #[error(transparent)]
-    Capture(#[from] ref_capture::CaptureError),
+    Format(#[from] ref_dataset_format::FormatError),
 }
 
 impl PublishError {
     pub(crate) fn io(path: impl Into<PathBuf>, e: impl std::fmt::Display) -> PublishError {
         PublishError::Io { path: path.into(), problem: e.to_string() }
     }
-}
-
-/// Names a list of files in an error message: all of them up to 20, then a count.
-pub(crate) fn name_files(files: &[String]) -> String {
-    let mut s = files.iter().take(20).cloned().collect::<Vec<_>>().join(", ");
-    if files.len() > 20 {
-        s.push_str(&format!(" and {} more", files.len() - 20));
-    }
-    s
 }

@@ -1,10 +1,10 @@
 //! Publishing a tiny rendered dataset: archive, exports, verification, damage.
 
-mod common;
-
+use ref_dataset_format::Dataset;
 use ref_publish::archive::{verify_archive, write_archive};
 use ref_publish::card::{SourceInfo, dataset_card};
-use ref_publish::dataset::Dataset;
+use ref_testkit::fixture as common;
+use ref_testkit::python::{python_with, run_helper};
 use std::path::Path;
 
 fn tmp() -> tempfile::TempDir {
@@ -18,7 +18,7 @@ fn dataset(dir: &Path) -> Dataset {
     ds
 }
 
-fn err<T>(r: Result<T, ref_publish::PublishError>) -> String {
+fn err<T, E: std::fmt::Display>(r: Result<T, E>) -> String {
     r.err().map(|e| e.to_string()).unwrap_or_else(|| panic!("expected an error"))
 }
 
@@ -124,8 +124,8 @@ fn colmap_and_pairs_exports() {
     assert!((centre - v.drone_position).length() < 1e-6, "{centre:?} vs {:?}", v.drone_position);
     assert!(data[0].ends_with("brown/cam0_yaw0/00000.png"), "{}", data[0]);
     // The reference client reads it and finds the same camera centres.
-    if let Some(python) = common::python_with(&["pycolmap", "numpy"]) {
-        let report = common::run_helper(&python, "check_colmap.py", &[&out, &dir.path().join("ds")]);
+    if let Some(python) = python_with(&["pycolmap", "numpy"]) {
+        let report = run_helper(&python, "check_colmap.py", &[&out, &dir.path().join("ds")]);
         assert!(report.contains("\"images\": 244"), "{report}");
     }
 
@@ -154,8 +154,8 @@ fn mcap_is_deterministic_verifies_and_reads_in_the_reference_client() {
     let s = ref_publish::mcap::verify_mcap(&a).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.images_checked, 8 * 30 + 4);
     assert_eq!((s.messages, s.channels), (r.messages, r.channels));
-    if let Some(python) = common::python_with(&["mcap"]) {
-        let report = common::run_helper(&python, "check_mcap.py", &[&a, &root]);
+    if let Some(python) = python_with(&["mcap"]) {
+        let report = run_helper(&python, "check_mcap.py", &[&a, &root]);
         assert!(report.contains("\"ok\": true"), "{report}");
     }
     // A flipped byte in the middle is found and named.

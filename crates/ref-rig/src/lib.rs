@@ -65,6 +65,14 @@ pub(crate) fn read_file<T: serde::de::DeserializeOwned>(path: &std::path::Path) 
     } else {
         serde_json::from_str(&text).map_err(|e| e.to_string())
     };
+    // A copy written into a dataset carries the dataset format's `format` tag
+    // (`ref-dataset.trajectory/1`, `ref-dataset.rig/1`): read it without the tag.
+    let parsed = match parsed {
+        Err(e) if !is_toml && e.contains("unknown field `format`") => {
+            untagged_json(&text).map_err(|inner| inner.unwrap_or(e))
+        }
+        other => other,
+    };
     parsed.map_err(|problem| RigError::Parse { path: path.to_owned(), problem })
 }
 
@@ -81,4 +89,15 @@ pub(crate) fn load_validated<T: serde::de::DeserializeOwned>(
         other => other,
     })?;
     Ok(value)
+}
+
+/// Parses JSON whose top-level object has a `format` tag of the dataset format, without it.
+/// `Err(None)` when the tag is absent (the caller's error stands).
+fn untagged_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Option<String>> {
+    let mut value: serde_json::Value = serde_json::from_str(text).map_err(|e| Some(e.to_string()))?;
+    let format = value.as_object_mut().and_then(|o| o.remove("format")).ok_or(None)?;
+    match format.as_str() {
+        Some(f) if f.starts_with("ref-dataset.") => serde_json::from_value(value).map_err(|e| Some(e.to_string())),
+        _ => Err(Some(format!("unknown format {format}"))),
+    }
 }

@@ -22,7 +22,8 @@ fn image() -> Option<RgbImage> {
         eprintln!("skipped: ../shared not found ({})", path.display());
         return None;
     };
-    let (w, h, data) = ref_import::png::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (w, h, data) =
+        ref_dataset_format::image::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let (x0, y0, cw, ch) = (200u32, 150u32, 640u32, 480u32);
     assert!(x0 + cw <= w && y0 + ch <= h);
     let mut crop = Vec::with_capacity((cw * ch * 3) as usize);

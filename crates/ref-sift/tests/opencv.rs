@@ -42,7 +42,7 @@ fn compare(name: &str, img: &RgbImage, source: Source) {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let cv = common::opencv(&python, source, dir.path(), name);
     let gray = GrayImage::from_rgb(img);
-    assert_eq!(cv.gray_sha256, ref_features::sha256_hex(&[&gray.data]), "{name}: different gray images");
+    assert_eq!(cv.gray_sha256, ref_features::fingerprint_hash(&[&gray.data]), "{name}: different gray images");
     let ours = common::ours(img);
     let a = agreement(&ours, &cv.features, 0.5, 0.05);
     let max = |v: &[f32]| v.iter().copied().fold(0.0f32, f32::max);

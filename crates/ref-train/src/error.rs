@@ -33,6 +33,9 @@ pub enum TrainError {
     /// The height map or a file helper failed.
     #[error(transparent)]
     Capture(#[from] ref_capture::CaptureError),
+    /// A file could not be written.
+    #[error(transparent)]
+    Format(#[from] ref_dataset_format::FormatError),
     /// No usable view was found (for example every sampled view showed only sky).
     #[error("pair {index}: {problem}")]
     Pair {

@@ -168,9 +168,17 @@ pub fn state_dir(out: &Path) -> PathBuf {
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(|e| TrainError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| TrainError::io(path, e))
+    Ok(ref_dataset_format::write_atomic(path, bytes)?)
+}
+
+/// Encodes and writes a safetensors file atomically.
+fn save_safetensors(
+    path: &Path,
+    entries: &[(String, ref_weights::Tensor)],
+    meta: std::collections::BTreeMap<String, String>,
+) -> Result<(), TrainError> {
+    let bytes = ref_weights::encode_safetensors(path, entries, Some(meta)).map_err(|e| TrainError::io(path, e))?;
+    write_atomic(path, &bytes)
 }
 
 impl Trainer {
@@ -395,11 +403,11 @@ impl Trainer {
         write_atomic(&self.dir.join("log.jsonl"), log.as_bytes())?;
         let title = format!("{} training loss ({} steps)", self.config.arch.name(), self.step);
         write_atomic(&self.dir.join("loss.svg"), crate::plot::loss_svg(&title, &self.log).as_bytes())?;
-        ref_weights::save_safetensors(&state, &entries, Some(meta)).map_err(|e| TrainError::io(&state, e))?;
+        save_safetensors(&state, &entries, meta)?;
         let (tensors, mut meta) = self.model.export()?;
         meta.insert("steps".into(), self.step.to_string());
         meta.insert("train_config".into(), String::from_utf8_lossy(&cfg).into_owned());
-        ref_weights::save_safetensors(&self.out, &tensors, Some(meta)).map_err(|e| TrainError::io(&self.out, e))?;
+        save_safetensors(&self.out, &tensors, meta)?;
         Ok(())
     }
 

@@ -58,7 +58,7 @@ fn warmed(arch: Arch, img: &RgbImage) -> Model {
 
 fn save(m: &Model, path: &Path) {
     let (tensors, meta) = m.export().unwrap_or_else(|e| panic!("{e}"));
-    ref_weights::save_safetensors(path, &tensors, Some(meta)).unwrap_or_else(|e| panic!("{e}"));
+    write_safetensors(path, &tensors, meta);
 }
 
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
@@ -119,12 +119,12 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
         meta.remove("reliability_thr");
         meta.remove("repeatability_thr");
         let bare = dir.path().join(format!("{}-bare.safetensors", arch.name()));
-        ref_weights::save_safetensors(&bare, &tensors, Some(meta.clone())).unwrap_or_else(|e| panic!("{e}"));
+        write_safetensors(&bare, &tensors, meta.clone());
         let e3 = NetExtractor::load(method, &bare, NetConfig::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(thr(e3.config()), (Some(0.7), Some(0.7)));
         meta.insert("reliability_thr".into(), "high".into());
         let bad = dir.path().join(format!("{}-bad.safetensors", arch.name()));
-        ref_weights::save_safetensors(&bad, &tensors, Some(meta)).unwrap_or_else(|e| panic!("{e}"));
+        write_safetensors(&bad, &tensors, meta);
         let err = match NetExtractor::load(method, &bad, NetConfig::default()) {
             Ok(_) => panic!("a malformed threshold loaded"),
             Err(e) => e.to_string(),
@@ -165,8 +165,7 @@ fn ref_stays_exactly_equivariant_to_90_degrees() {
     }
 }
 
-#[path = "../../../tests/common/shared.rs"]
-mod shared;
+use ref_testkit as shared;
 
 /// The 45-degree figures next to e2cnn's random-init network (`../shared/golden/ref_c8`), all
 /// on the same protocol: R2D2's test image (256x192), 128-pixel crops about its centre, a disc
@@ -176,7 +175,7 @@ mod shared;
 fn equivariance_against_the_e2cnn_reference() {
     let Some(s) = shared::shared() else { return };
     let bytes = std::fs::read(s.join("golden/r2d2/input.png")).unwrap_or_else(|e| panic!("{e}"));
-    let (w, h, data) = ref_import::png::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    let (w, h, data) = ref_dataset_format::image::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{e}"));
     let img = RgbImage::new(w, h, data).unwrap_or_else(|| panic!("bad image"));
     let ck = ref_weights::load(&s.join("golden/ref_c8/e2cnn_state_dict.pth")).unwrap_or_else(|e| panic!("{e}"));
     let golden = RefNet::from_checkpoint(&ck, RefArch::default(), &ref_nets::backend::device())
@@ -218,4 +217,14 @@ fn equivariance_against_the_e2cnn_reference() {
             }
         }
     }
+}
+
+/// Writes a safetensors file.
+fn write_safetensors(
+    path: &std::path::Path,
+    tensors: &[(String, ref_weights::Tensor)],
+    meta: std::collections::BTreeMap<String, String>,
+) {
+    let bytes = ref_weights::encode_safetensors(path, tensors, Some(meta)).unwrap_or_else(|e| panic!("{e}"));
+    ref_dataset_format::write_atomic(path, &bytes).unwrap_or_else(|e| panic!("{e}"));
 }

@@ -43,9 +43,9 @@ fn a_folder_holds_what_the_source_yields_and_resumes() {
     for i in 0..4u64 {
         let p = pair(&src, i);
         let [a, b, flow, info] = pair_file_names(i);
-        let (w, h, rgb) = ref_import::png::decode_rgb8(&written[&a]).unwrap_or_else(|e| panic!("{e}"));
+        let (w, h, rgb) = ref_dataset_format::image::decode_rgb8(&written[&a]).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((w, h, rgb), (p.a.width, p.a.height, p.a.data.clone()));
-        let (_, _, rgb) = ref_import::png::decode_rgb8(&written[&b]).unwrap_or_else(|e| panic!("{e}"));
+        let (_, _, rgb) = ref_dataset_format::image::decode_rgb8(&written[&b]).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(rgb, p.b.data);
         let (w, h, f) = decode_flow_npy(&written[&flow]).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((w, h), (96, 96));

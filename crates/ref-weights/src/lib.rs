@@ -24,7 +24,7 @@
 //! # }
 //! ```
 //!
-//! [`read_npy`], [`write_npy`] and [`save_safetensors`] write the formats the golden tests and
+//! [`read_npy`] reads, and [`encode_npy`] and [`encode_safetensors`] encode, the formats the golden tests and
 //! converters use; written files are deterministic and replaced atomically.
 
 mod checkpoint;
@@ -43,7 +43,7 @@ mod value;
 
 pub use checkpoint::{Checkpoint, Format, load};
 pub use error::Error;
-pub use npy::{read_npy, write_npy};
-pub use safetensors::save_safetensors;
+pub use npy::{encode_npy, read_npy};
+pub use safetensors::encode_safetensors;
 pub use tensor::{DType, Tensor};
 pub use value::Value;

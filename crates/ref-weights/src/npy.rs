@@ -20,9 +20,10 @@ pub fn read_npy(path: &Path) -> Result<Tensor, Error> {
     decode(path, &fsio::read(path)?)
 }
 
-/// Writes one `.npy` file (atomically). `bfloat16` has no NumPy dtype and is refused.
-pub fn write_npy(path: &Path, tensor: &Tensor) -> Result<(), Error> {
-    fsio::write_atomic(path, &encode(path, tensor)?)
+/// The bytes of one `.npy` file (`path` names it in errors). `bfloat16` has no NumPy dtype and
+/// is refused.
+pub fn encode_npy(path: &Path, tensor: &Tensor) -> Result<Vec<u8>, Error> {
+    encode(path, tensor)
 }
 
 pub(crate) fn looks_like(data: &[u8]) -> bool {

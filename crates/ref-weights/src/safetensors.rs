@@ -14,7 +14,6 @@ use safetensors::tensor::{Dtype, SafeTensors};
 
 use crate::checkpoint::{Checkpoint, Format};
 use crate::error::Error;
-use crate::fsio;
 use crate::tensor::{DType, Tensor};
 use crate::value::Value;
 
@@ -93,17 +92,18 @@ pub(crate) fn load(path: &Path, data: &[u8]) -> Result<Checkpoint, Error> {
     Checkpoint::new(path, Format::Safetensors, entries, extra)
 }
 
-/// Writes `entries` as a safetensors file, atomically, with the same bytes for the same input.
+/// The bytes of a safetensors file of `entries`, the same for the same input (write them with
+/// `ref_dataset_format::write_atomic`); `path` names the file in errors.
 ///
 /// Tensors are laid out like the `safetensors` crate does (by dtype alignment, then by name), so
 /// the order of `entries` does not matter; names must be unique. `metadata` goes to `__metadata__`
 /// with its keys sorted.
-pub fn save_safetensors(
+pub fn encode_safetensors(
     path: &Path,
     entries: &[(String, Tensor)],
     metadata: Option<BTreeMap<String, String>>,
-) -> Result<(), Error> {
-    fsio::write_atomic(path, &encode(path, entries, metadata.as_ref())?)
+) -> Result<Vec<u8>, Error> {
+    encode(path, entries, metadata.as_ref())
 }
 
 fn json_str(s: &str) -> String {

@@ -6,8 +6,9 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use common::{save_safetensors, write_npy};
 use proptest::prelude::*;
-use ref_weights::{DType, Format, Tensor, Value, load, read_npy, save_safetensors, write_npy};
+use ref_weights::{DType, Format, Tensor, Value, load, read_npy};
 
 const NPY_DTYPES: [DType; 9] =
     [DType::F16, DType::F32, DType::F64, DType::I64, DType::I32, DType::I16, DType::I8, DType::U8, DType::Bool];

@@ -1,8 +1,8 @@
 //! One module per subcommand.
 pub mod bench;
-pub mod bench_extract;
 pub mod eval;
 pub mod extract;
+pub mod methods;
 pub mod publish;
 pub mod render;
 pub mod scene;

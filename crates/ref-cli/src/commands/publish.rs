@@ -2,9 +2,9 @@
 
 use anyhow::{Context as _, bail};
 use clap::{Args, Subcommand};
+use ref_dataset_format::Dataset;
 use ref_publish::archive::{verify_archive, write_archive};
 use ref_publish::card::{SourceInfo, dataset_card};
-use ref_publish::dataset::Dataset;
 use ref_publish::export::{export_colmap, export_pairs};
 use ref_publish::mcap::{McapOptions, verify_mcap, write_mcap};
 use std::path::{Path, PathBuf};

@@ -5,30 +5,17 @@
 //! query/reference pair are complete, the query's ground truth is (re)computed.
 
 use anyhow::{Context as _, bail};
-use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
-use ref_capture::dataset::{Progress, RenderJob, Shard, load_manifests, render_trajectory};
-use ref_capture::depth::DepthFormat;
+use clap::Args;
+use ref_capture::dataset::{RenderJob, Shard, load_manifests, render_trajectory};
+use ref_capture::flights::Flights;
+use ref_capture::scene::DEFAULT_SCENE;
 use ref_capture::truth::{OverlapConfig, write_ground_truth};
 use ref_raster::RasterConfig;
 use ref_rig::Rig;
 use std::path::PathBuf;
 
-use super::bench::{AaArg, parse_size};
-use super::scene::ImportArgs;
-use crate::default_scene::DEFAULT_SCENE;
-use crate::prepared::prepare;
-use crate::trajectories::{resolve, resolve_reference};
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum DepthArg {
-    /// 16-bit PNG in fixed units (recorded in intrinsics.json).
-    Png16,
-    /// NumPy float32 metres.
-    Npy,
-    /// No depth (no overlap ground truth).
-    None,
-}
+use crate::args::{AaArg, DepthArg, ImportArgs, parse_size, prepare_scene};
+use crate::progress::Bar;
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
@@ -77,23 +64,6 @@ pub struct RenderArgs {
     pub import: ImportArgs,
 }
 
-struct Bar(ProgressBar);
-
-impl Progress for Bar {
-    fn start(&self, total: u64, skipped: u64, message: &str) {
-        self.0.set_length(total);
-        self.0.set_position(skipped);
-        self.0.reset_eta();
-        self.0.set_message(message.to_owned());
-    }
-    fn advance(&self, n: u64) {
-        self.0.inc(n);
-    }
-    fn finish(&self) {
-        self.0.finish_and_clear();
-    }
-}
-
 fn rig_for(args: &RenderArgs, is_query: bool) -> anyhow::Result<Rig> {
     let mut rig = match &args.rig {
         Some(path) => Rig::load(path)?,
@@ -110,7 +80,7 @@ fn rig_for(args: &RenderArgs, is_query: bool) -> anyhow::Result<Rig> {
     }
     rig.cameras.truncate(cams);
     if let Some(size) = &args.size {
-        let (w, h) = parse_size(size)?;
+        let (w, h) = parse_size("--size", size)?;
         rig.model.width = w;
         rig.model.height = h;
     }
@@ -126,18 +96,12 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     if args.limit == Some(0) {
         bail!("--limit must be at least 1");
     }
-    let raster = RasterConfig {
-        samples: args.samples,
-        antialiasing: match args.aa {
-            AaArg::Msaa => ref_raster::AntiAliasing::Msaa,
-            AaArg::Ssaa => ref_raster::AntiAliasing::Ssaa,
-        },
-        ..RasterConfig::default()
-    };
+    let raster = RasterConfig { samples: args.samples, antialiasing: args.aa.into(), ..RasterConfig::default() };
     raster.validate().context("render")?;
-    let scene = prepare(&args.scene, &args.import.options())?;
-    let (trajectory, source) = resolve(&args.traj, &scene)?;
-    let reference = resolve_reference(&trajectory, &source, &scene)?;
+    let scene = prepare_scene(&args.scene, &args.import)?;
+    let flights = Flights::new(&scene);
+    let (trajectory, source) = flights.resolve(&args.traj)?;
+    let reference = flights.reference_of(&trajectory, &source)?;
     let rig = rig_for(args, trajectory.index_from.is_some())?;
     let job = RenderJob {
         out_dir: args.out.clone(),
@@ -148,25 +112,15 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
         reference,
         rig,
         raster,
-        depth: match args.depth {
-            DepthArg::Png16 => DepthFormat::Png16,
-            DepthArg::Npy => DepthFormat::Npy,
-            DepthArg::None => DepthFormat::None,
-        },
+        depth: args.depth.into(),
         limit: args.limit,
         shard,
         force: args.force,
         batch_poses: 2,
     };
-    let bar = ProgressBar::new(0).with_style(
-        ProgressStyle::with_template(
-            "{msg:>8} [{bar:30}] {pos}/{len} images  {per_sec}  elapsed {elapsed_precise}  ETA {eta_precise}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    let report =
-        render_trajectory(&job, &Bar(bar)).with_context(|| format!("rendering into {}", args.out.display()))?;
+    let bar =
+        Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {per_sec}  elapsed {elapsed_precise}  ETA {eta_precise}");
+    let report = render_trajectory(&job, &bar).with_context(|| format!("rendering into {}", args.out.display()))?;
 
     // Ground truth for every query whose reference is complete (not in sharded runs: the
     // unsharded merge run does it).

@@ -1,10 +1,10 @@
 //! `ref-dataset scene info|synth`.
 
-use crate::default_scene::{DEFAULT_SCENE, SceneSpec};
-use crate::output::write_atomic;
+use crate::args::{ImportArgs, UpArg};
 use anyhow::Context as _;
 use clap::{Args, Subcommand, ValueEnum};
-use ref_import::{ImportOptions, ObjMaterialMode, UpAxis};
+use ref_capture::scene::{DEFAULT_SCENE, SceneSpec};
+use ref_dataset_format::write_atomic;
 use ref_scene::{Bounds, Scene, Warning};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -16,59 +16,6 @@ pub enum SceneCommand {
     Info(InfoArgs),
     /// Generate the procedural city (or a benchmark tile) and write it as GLB or OBJ.
     Synth(SynthArgs),
-}
-
-/// Up axis of OBJ files (glTF is always Y-up).
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum UpArg {
-    /// +Y up (OBJ convention).
-    Y,
-    /// +Z up (photogrammetry and GIS exports, e.g. Helsinki, UrbanScene3D).
-    Z,
-}
-
-impl From<UpArg> for UpAxis {
-    fn from(up: UpArg) -> UpAxis {
-        match up {
-            UpArg::Y => UpAxis::Y,
-            UpArg::Z => UpAxis::Z,
-        }
-    }
-}
-
-/// Shading of OBJ materials.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum ObjMaterialsArg {
-    /// Textured materials unlit (photo textures), others lit.
-    Auto,
-    /// All lit.
-    Lit,
-    /// All unlit.
-    Unlit,
-}
-
-/// Options shared by every command that loads a scene.
-#[derive(Debug, Args)]
-pub struct ImportArgs {
-    /// Up axis of OBJ files.
-    #[arg(long, value_enum, default_value = "y")]
-    pub up: UpArg,
-    /// Shading of OBJ materials.
-    #[arg(long, value_enum, default_value = "auto")]
-    pub obj_materials: ObjMaterialsArg,
-}
-
-impl ImportArgs {
-    pub fn options(&self) -> ImportOptions {
-        ImportOptions {
-            up: self.up.into(),
-            obj_materials: match self.obj_materials {
-                ObjMaterialsArg::Auto => ObjMaterialMode::Auto,
-                ObjMaterialsArg::Lit => ObjMaterialMode::Lit,
-                ObjMaterialsArg::Unlit => ObjMaterialMode::Unlit,
-            },
-        }
-    }
 }
 
 #[derive(Debug, Args)]
@@ -371,7 +318,7 @@ fn write_obj_atomic(
     };
     std::fs::create_dir_all(&dir).with_context(|| format!("{}: cannot create folder", dir.display()))?;
     let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let tmp = ref_dataset_format::temporary_sibling(out)?;
     let result = (|| {
         std::fs::create_dir_all(&tmp).with_context(|| format!("{}: cannot create folder", tmp.display()))?;
         ref_import::write_obj(scene, &tmp.join(&name), options)?;

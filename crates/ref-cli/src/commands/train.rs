@@ -87,7 +87,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         config.data.view.crop_height = c;
     }
     if let Some(s) = &args.render_size {
-        let (w, h) = super::bench::parse_size(s)?;
+        let (w, h) = crate::args::parse_size("--render-size", s)?;
         config.data.view.render_width = w;
         config.data.view.render_height = h;
     }

@@ -7,11 +7,11 @@ use ref_capture::map::{MapConfig, MapTrack, draw_map};
 use ref_capture::plan::{PlanConfig, plan};
 use std::path::PathBuf;
 
-use super::scene::ImportArgs;
-use crate::default_scene::DEFAULT_SCENE;
-use crate::output::write_atomic;
-use crate::prepared::prepare;
-use crate::trajectories::{resolve, resolve_reference};
+use ref_capture::flights::Flights;
+use ref_capture::scene::DEFAULT_SCENE;
+use ref_dataset_format::write_atomic;
+
+use crate::args::{ImportArgs, prepare_scene};
 
 #[derive(Debug, Subcommand)]
 pub enum TrajCommand {
@@ -77,7 +77,7 @@ pub fn run(command: TrajCommand) -> anyhow::Result<()> {
 }
 
 fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
-    let scene = prepare(&args.scene, &args.import.options())?;
+    let scene = prepare_scene(&args.scene, &args.import)?;
     let config = PlanConfig {
         altitude_m: args.altitude_m,
         reference_positions: args.reference_positions,
@@ -120,13 +120,14 @@ fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
 }
 
 fn show(args: &ShowArgs) -> anyhow::Result<()> {
-    let scene = prepare(&args.scene, &args.import.options())?;
+    let scene = prepare_scene(&args.scene, &args.import)?;
     let names = if args.trajs.is_empty() { vec!["brown".to_owned(), "yellow".to_owned()] } else { args.trajs.clone() };
+    let flights = Flights::new(&scene);
     let mut loaded = Vec::new();
     for arg in &names {
-        let (t, source) = resolve(arg, &scene)?;
+        let (t, source) = flights.resolve(arg)?;
         let poses = sample_checked(&t, &scene.surface)?;
-        let reference = resolve_reference(&t, &source, &scene)?;
+        let reference = flights.reference_of(&t, &source)?;
         let indices = match &reference {
             Some(r) => image_indices(&t, &poses, Some(&sample_checked(r, &scene.surface)?))?,
             None => image_indices(&t, &poses, None)?,

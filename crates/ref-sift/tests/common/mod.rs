@@ -8,9 +8,7 @@ use ref_sift::{GrayImage, Sift, SiftConfig, SiftFeatures, SiftKeypoint};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-#[path = "../../../../tests/common/shared.rs"]
-mod shared_dir;
-pub use shared_dir::shared;
+pub use ref_testkit::shared;
 
 /// A Python with cv2 and numpy (`REF_PYTHON`, else `python3`), or `None` after printing
 /// "skipped: no Python with cv2 (set REF_PYTHON)"; a failure instead with `REF_REQUIRE_PEERS=1`.
@@ -33,7 +31,8 @@ pub fn python_with_cv2() -> Option<PathBuf> {
 /// Decodes a PNG into RGB (alpha dropped, as cv2.imread(IMREAD_COLOR) drops it).
 pub fn load_png(path: &Path) -> RgbImage {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let (w, h, data) = ref_import::png::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let (w, h, data) =
+        ref_dataset_format::image::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     RgbImage::new(w, h, data).unwrap_or_else(|| panic!("{}: bad size", path.display()))
 }
 

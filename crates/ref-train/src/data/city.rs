@@ -86,10 +86,6 @@ pub(crate) struct City {
     pub(crate) half_m: f64,
 }
 
-/// Height-map cell and ground filter radius, metres (as the CLI's capture uses).
-const SURFACE_CELL_M: f64 = 1.0;
-const GROUND_RADIUS_M: f64 = 30.0;
-
 impl City {
     fn build(config: &ref_synth::CityConfig) -> Result<City, TrainError> {
         if config.seed == EVALUATION_SEED {
@@ -101,7 +97,7 @@ impl City {
         })?;
         let raster = RasterScene::new(&scene)?;
         drop(scene);
-        let surface = SurfaceMap::new(&raster, &bounds, SURFACE_CELL_M, GROUND_RADIUS_M)?;
+        let surface = SurfaceMap::for_scene(&raster, &bounds)?;
         Ok(City { raster, surface, half_m: f64::from(config.size_m) / 2.0 })
     }
 }

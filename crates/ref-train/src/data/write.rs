@@ -17,8 +17,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use rayon::prelude::*;
-use ref_capture::hash::{sha256_file, sha256_hex};
-use ref_capture::manifest::write_atomic;
+use ref_dataset_format::hash::{sha256_file, sha256_hex};
+use ref_dataset_format::write_atomic;
 use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
@@ -171,7 +171,7 @@ fn write_one(dir: &Path, source: &PairSource, index: u64) -> Result<PairRecord, 
     let pair = source.pair(index)?;
     let [name_a, name_b, name_flow, name_info] = pair_file_names(index);
     let png = |img: &ref_features::RgbImage, name: &str| {
-        ref_import::png::encode_rgb8(&img.data, img.width, img.height)
+        ref_dataset_format::image::encode_png_rgb8(&img.data, img.width, img.height)
             .map_err(|e| TrainError::io(dir.join(name), format!("cannot encode PNG: {e}")))
     };
     let mut info = serde_json::to_string_pretty(&pair.info)

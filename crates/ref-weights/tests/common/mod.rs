@@ -4,20 +4,24 @@
 #![allow(dead_code)] // each test binary uses a different part
 
 use std::io::Write;
-use std::path::PathBuf;
 
-/// `<workspace root>/../shared`, or `None` (after saying so) when it is absent. With
-/// `REF_REQUIRE_SHARED=1` its absence is a failure instead.
-pub fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared"));
-    if p.is_dir() {
-        return Some(p);
-    }
-    if std::env::var("REF_REQUIRE_SHARED").as_deref() == Ok("1") {
-        panic!("../shared not found at {} and REF_REQUIRE_SHARED=1", p.display());
-    }
-    println!("skipped: ../shared not found");
-    None
+#[allow(unused_imports)]
+pub use ref_testkit::shared;
+
+/// Encodes and writes a safetensors file (the tests' files need no atomic write).
+pub fn save_safetensors(
+    path: &std::path::Path,
+    entries: &[(String, ref_weights::Tensor)],
+    metadata: Option<std::collections::BTreeMap<String, String>>,
+) -> Result<(), ref_weights::Error> {
+    let bytes = ref_weights::encode_safetensors(path, entries, metadata)?;
+    std::fs::write(path, bytes).map_err(|e| ref_weights::Error::Io { path: path.to_owned(), source: e })
+}
+
+/// Encodes and writes a `.npy` file.
+pub fn write_npy(path: &std::path::Path, tensor: &ref_weights::Tensor) -> Result<(), ref_weights::Error> {
+    let bytes = ref_weights::encode_npy(path, tensor)?;
+    std::fs::write(path, bytes).map_err(|e| ref_weights::Error::Io { path: path.to_owned(), source: e })
 }
 
 /// A protocol 2 pickle written opcode by opcode, like `torch.save` writes it.

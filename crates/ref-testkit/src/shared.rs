@@ -1,13 +1,9 @@
-//! The shared third-party test data folder. A module of its own (no dependencies beyond std)
-//! so that test targets whose package lacks the dev-dependencies of the rest of `common`
-//! (`bad_cases` needs base64 and serde_json) can include just this file:
-//! `#[path = "common/shared.rs"] mod common;`.
-#![allow(dead_code)]
+//! The shared third-party test data folder.
 
 use std::path::{Path, PathBuf};
 
 /// The `../shared` folder beside the project root (third-party test data), or `None` after
-/// printing "skipped: ../shared not found". With `REF_REQUIRE_SHARED=1` (as CI sets it) a
+/// reporting "SKIPPED ...: ../shared not found" (see [`crate::skip`]). With `REF_REQUIRE_SHARED=1` (as CI sets it) a
 /// missing folder fails the test instead. `REF_SHARED_DIR` overrides the location.
 pub fn shared() -> Option<PathBuf> {
     let dir = match std::env::var_os("REF_SHARED_DIR") {
@@ -20,7 +16,7 @@ pub fn shared() -> Option<PathBuf> {
     if std::env::var("REF_REQUIRE_SHARED").as_deref() == Ok("1") {
         panic!("../shared not found at {} but REF_REQUIRE_SHARED=1", dir.display());
     }
-    eprintln!("skipped: ../shared not found (looked at {})", dir.display());
+    crate::skip(&format!("../shared not found (looked at {})", dir.display()));
     None
 }
 

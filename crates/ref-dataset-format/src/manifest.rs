@@ -11,19 +11,21 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::CaptureError;
+use crate::FormatError;
+use crate::atomic::write_atomic;
 use crate::depth::DepthFormat;
+use crate::hash::sha256_file;
 
-/// Version tag of the manifest layout.
-pub const FORMAT: &str = "ref-dataset/1";
+/// Version tag of the dataset layout, written into every manifest. Version 2 states units and
+/// frames in the `poses.csv` header and gives every JSON file a `format` field; version 1
+/// datasets are still read.
+pub const FORMAT: &str = "ref-dataset/2";
+
+/// Layout versions this build reads.
+pub const READABLE_FORMATS: [&str; 2] = ["ref-dataset/1", FORMAT];
 
 /// The manifest's file name.
 pub const MANIFEST: &str = "manifest.json";
-
-/// The tool that writes datasets (checked on resume: another version may render differently).
-pub fn tool() -> String {
-    format!("ref-dataset {}", env!("CARGO_PKG_VERSION"))
-}
 
 /// The scene a dataset was rendered from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -92,7 +94,7 @@ pub struct FileRecord {
 pub struct Manifest {
     /// [`FORMAT`].
     pub format: String,
-    /// [`tool`].
+    /// [`crate::tool`].
     pub tool: String,
     /// The scene.
     pub scene: SceneRecord,
@@ -129,15 +131,23 @@ impl Manifest {
     }
 
     /// Writes the manifest atomically.
-    pub fn write(&self, path: &Path) -> Result<(), CaptureError> {
-        let json = serde_json::to_vec_pretty(self).map_err(|e| CaptureError::io(path, e))?;
+    pub fn write(&self, path: &Path) -> Result<(), FormatError> {
+        let json = serde_json::to_vec_pretty(self).map_err(|e| FormatError::io(path, e))?;
         write_atomic(path, &json)
     }
 
     /// Reads a manifest.
-    pub fn read(path: &Path) -> Result<Manifest, CaptureError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CaptureError::io(path, e))?;
-        serde_json::from_str(&text).map_err(|e| CaptureError::io(path, format!("not a dataset manifest: {e}")))
+    pub fn read(path: &Path) -> Result<Manifest, FormatError> {
+        let text = std::fs::read_to_string(path).map_err(|e| FormatError::io(path, e))?;
+        let m: Manifest =
+            serde_json::from_str(&text).map_err(|e| FormatError::io(path, format!("not a dataset manifest: {e}")))?;
+        if !READABLE_FORMATS.contains(&m.format.as_str()) {
+            return Err(FormatError::damaged(
+                path,
+                format!("dataset format `{}`; this build reads {}", m.format, READABLE_FORMATS.join(" and ")),
+            ));
+        }
+        Ok(m)
     }
 }
 
@@ -147,11 +157,11 @@ pub fn shard_manifest_name(traj: &str, index: u32, count: u32) -> String {
 }
 
 /// The shard manifests in a dataset folder, sorted by name.
-pub fn shard_manifests(dir: &Path) -> Result<Vec<PathBuf>, CaptureError> {
+pub fn shard_manifests(dir: &Path) -> Result<Vec<PathBuf>, FormatError> {
     let Ok(entries) = std::fs::read_dir(dir) else { return Ok(Vec::new()) };
     let mut out = Vec::new();
     for e in entries {
-        let e = e.map_err(|e| CaptureError::io(dir, e))?;
+        let e = e.map_err(|e| FormatError::io(dir, e))?;
         let name = e.file_name().to_string_lossy().into_owned();
         if name.starts_with("manifest.") && name.contains(".shard") && name.ends_with(".json") {
             out.push(e.path());
@@ -161,57 +171,53 @@ pub fn shard_manifests(dir: &Path) -> Result<Vec<PathBuf>, CaptureError> {
     Ok(out)
 }
 
-/// A fresh temporary name beside `path` (`.<name>.<pid>.<nanos>.<n>.tmp`, ignored by
-/// dataset listings), its folder created. Unique per process, call and moment, so shards on
-/// machines sharing a folder (where process ids can repeat) never write the same temporary
-/// file. Write there, then rename onto `path`.
-pub fn temporary_sibling(path: &Path) -> Result<PathBuf, CaptureError> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    std::fs::create_dir_all(dir).map_err(|e| CaptureError::io(dir, format!("cannot create folder: {e}")))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".to_owned());
-    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
-    Ok(dir.join(format!(".{name}.{}.{nanos}.{n}.tmp", std::process::id())))
+/// Loads a dataset's manifests (the main one and any shard manifests), merged; `None` when the
+/// folder holds none.
+pub fn load_merged(dir: &Path) -> Result<Option<Manifest>, FormatError> {
+    let main = dir.join(MANIFEST);
+    let mut merged = if main.exists() { Some(Manifest::read(&main)?) } else { None };
+    for path in shard_manifests(dir)? {
+        let shard = Manifest::read(&path)?;
+        match &mut merged {
+            None => merged = Some(shard),
+            Some(m) => {
+                if let Some(problem) = m.same_dataset(&shard) {
+                    return Err(FormatError::Conflict { path, problem });
+                }
+                for (name, rec) in shard.trajectories {
+                    match m.trajectories.get(&name) {
+                        Some(existing) if !existing.same_config(&rec) => {
+                            return Err(FormatError::Conflict {
+                                path,
+                                problem: format!("trajectory '{name}' was rendered with another configuration"),
+                            });
+                        }
+                        Some(_) => {}
+                        None => {
+                            m.trajectories.insert(name, rec);
+                        }
+                    }
+                }
+                m.files.extend(shard.files);
+            }
+        }
+    }
+    Ok(merged)
 }
 
-/// Writes `bytes` to `path` through a temporary sibling renamed into place, so `path` is
-/// either absent, the old file or the complete new one. The folder is created if needed.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CaptureError> {
-    let tmp = temporary_sibling(path)?;
-    let result =
-        std::fs::write(&tmp, bytes).map_err(|e| CaptureError::io(&tmp, format!("cannot write: {e}"))).and_then(|()| {
-            std::fs::rename(&tmp, path).map_err(|e| CaptureError::io(path, format!("cannot rename into place: {e}")))
-        });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+/// Whether `dir/rel` is present with the size and sha256 `record` lists.
+pub fn verified(dir: &Path, rel: &str, record: Option<&FileRecord>) -> bool {
+    let Some(record) = record else { return false };
+    let path = dir.join(rel);
+    match std::fs::metadata(&path) {
+        Ok(m) if m.len() == record.bytes => {
+            sha256_file(&path).is_ok_and(|(sha, bytes)| bytes == record.bytes && sha == record.sha256)
+        }
+        _ => false,
     }
-    result
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_failed_write_names_the_file_and_leaves_nothing_behind() {
-        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-        // The destination is a folder, so the final rename fails after the data was written.
-        let target = dir.path().join("taken");
-        std::fs::create_dir(&target).unwrap_or_else(|e| panic!("{e}"));
-        std::fs::write(target.join("inside"), b"x").unwrap_or_else(|e| panic!("{e}"));
-        let e = write_atomic(&target, b"data").err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(e.contains("taken") && e.contains("cannot rename"), "{e}");
-        let left: Vec<_> =
-            std::fs::read_dir(dir.path()).into_iter().flatten().flatten().map(|e| e.file_name()).collect();
-        assert_eq!(left.len(), 1, "temporary file left behind: {left:?}");
-        // A complete write replaces the old file in one step.
-        let file = dir.path().join("f.json");
-        write_atomic(&file, b"old").unwrap_or_else(|e| panic!("{e}"));
-        write_atomic(&file, b"new").unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(std::fs::read(&file).unwrap_or_default(), b"new");
-    }
+/// The record of bytes about to be written as a dataset file.
+pub fn file_record(bytes: &[u8], sky_fraction: Option<f32>) -> FileRecord {
+    FileRecord { sha256: crate::hash::sha256_hex(bytes), bytes: bytes.len() as u64, sky_fraction }
 }

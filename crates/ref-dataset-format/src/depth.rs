@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::CaptureError;
+use crate::FormatError;
 
 /// How depth is stored.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -49,7 +49,7 @@ pub fn png16_unit_for(max_depth_m: f64) -> f64 {
 }
 
 /// Encodes depth as a 16-bit greyscale PNG; also returns the number of pixels beyond range.
-pub fn encode_png16(depth_m: &[f32], width: u32, height: u32, unit_m: f64) -> Result<(Vec<u8>, u64), CaptureError> {
+pub fn encode_png16(depth_m: &[f32], width: u32, height: u32, unit_m: f64) -> Result<(Vec<u8>, u64), FormatError> {
     let mut beyond = 0u64;
     let values: Vec<u16> = depth_m
         .iter()
@@ -67,7 +67,7 @@ pub fn encode_png16(depth_m: &[f32], width: u32, height: u32, unit_m: f64) -> Re
         })
         .collect();
     let png =
-        ref_import::png::encode_gray16(&values, width, height).map_err(|e| CaptureError::invalid("depth image", e))?;
+        crate::image::encode_png_gray16(&values, width, height).map_err(|e| FormatError::invalid("depth image", e))?;
     Ok((png, beyond))
 }
 
@@ -90,11 +90,11 @@ pub fn encode_npy(depth_m: &[f32], width: u32, height: u32) -> Vec<u8> {
 
 /// Reads a depth file written by this module back into metres (`0` = sky; beyond-range PNG
 /// pixels become `f32::INFINITY`). Returns `(width, height, depth_m)`.
-pub fn read_depth(path: &Path, format: DepthFormat, unit_m: f64) -> Result<(u32, u32, Vec<f32>), CaptureError> {
-    let bytes = std::fs::read(path).map_err(|e| CaptureError::io(path, e))?;
+pub fn read_depth(path: &Path, format: DepthFormat, unit_m: f64) -> Result<(u32, u32, Vec<f32>), FormatError> {
+    let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
     match format {
         DepthFormat::Png16 => {
-            let (w, h, values) = ref_import::png::decode_gray16(&bytes).map_err(|e| CaptureError::io(path, e))?;
+            let (w, h, values) = crate::image::decode_png_gray16(&bytes).map_err(|e| FormatError::io(path, e))?;
             let depth = values
                 .into_iter()
                 .map(|v| match v {
@@ -105,8 +105,8 @@ pub fn read_depth(path: &Path, format: DepthFormat, unit_m: f64) -> Result<(u32,
                 .collect();
             Ok((w, h, depth))
         }
-        DepthFormat::Npy => decode_npy(&bytes).ok_or_else(|| CaptureError::io(path, "not a float32 (H, W) .npy file")),
-        DepthFormat::None => Err(CaptureError::io(path, "the dataset stores no depth")),
+        DepthFormat::Npy => decode_npy(&bytes).ok_or_else(|| FormatError::io(path, "not a float32 (H, W) .npy file")),
+        DepthFormat::None => Err(FormatError::io(path, "the dataset stores no depth")),
     }
 }
 

@@ -1,7 +1,6 @@
 //! Synthetic data for the matching and verification tests: homography scenes with known
 //! inliers, two-view scenes, descriptors with planted matches, and the file format the
 //! Python peer (`tests/helpers/opencv_match.py`) reads.
-#![allow(dead_code)]
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;

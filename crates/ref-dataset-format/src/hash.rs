@@ -1,10 +1,11 @@
-//! SHA-256 of files and of scene content.
+//! SHA-256 of bytes, of files (streamed) and of scene content: the manifest's checksums and the
+//! scene hash a dataset records.
 
 use sha2::{Digest, Sha256};
 use std::io::Read as _;
 use std::path::Path;
 
-use crate::CaptureError;
+use crate::FormatError;
 
 /// Lower-case hex SHA-256 of bytes.
 pub fn sha256_hex(bytes: &[u8]) -> String {
@@ -12,13 +13,13 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 /// Lower-case hex SHA-256 of a file and its length in bytes.
-pub fn sha256_file(path: &Path) -> Result<(String, u64), CaptureError> {
-    let mut file = std::fs::File::open(path).map_err(|e| CaptureError::io(path, e))?;
+pub fn sha256_file(path: &Path) -> Result<(String, u64), FormatError> {
+    let mut file = std::fs::File::open(path).map_err(|e| FormatError::io(path, e))?;
     let mut hasher = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     let mut total = 0u64;
     loop {
-        let n = file.read(&mut buf).map_err(|e| CaptureError::io(path, e))?;
+        let n = file.read(&mut buf).map_err(|e| FormatError::io(path, e))?;
         if n == 0 {
             break;
         }
@@ -26,6 +27,27 @@ pub fn sha256_file(path: &Path) -> Result<(String, u64), CaptureError> {
         total += n as u64;
     }
     Ok((hex(&hasher.finalize()), total))
+}
+
+/// A SHA-256 computed over data arriving in pieces.
+#[derive(Clone, Debug, Default)]
+pub struct Sha256Hasher(Sha256);
+
+impl Sha256Hasher {
+    /// An empty hash.
+    pub fn new() -> Sha256Hasher {
+        Sha256Hasher(Sha256::new())
+    }
+
+    /// Adds bytes.
+    pub fn update(&mut self, bytes: &[u8]) {
+        self.0.update(bytes);
+    }
+
+    /// The lower-case hex digest.
+    pub fn finish_hex(self) -> String {
+        hex(&self.0.finalize())
+    }
 }
 
 fn hex(bytes: &[u8]) -> String {

@@ -7,7 +7,8 @@ use std::time::Instant;
 use clap::Args;
 use serde::Serialize;
 
-use super::extract::{ExtractorArgs, build_extractor, read_image};
+use crate::args::ExtractorArgs;
+use ref_eval::cache::read_image;
 
 #[derive(Debug, Args)]
 pub struct ExtractBenchArgs {
@@ -41,9 +42,9 @@ struct Report {
 
 pub fn run(a: &ExtractBenchArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let extractor = build_extractor(&a.extractor)?;
+    let extractor = a.extractor.build()?;
     let load_s = t0.elapsed().as_secs_f64();
-    let images = a.images.iter().map(|p| read_image(p)).collect::<anyhow::Result<Vec<_>>>()?;
+    let images = a.images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
     let mut keypoints = 0usize;
     for img in &images {
         keypoints += extractor.extract(img)?.len();

@@ -1,4 +1,5 @@
-//! PNG encoding and decoding of rendered outputs: 8-bit RGB colour and 16-bit greyscale depth.
+//! Image codecs of dataset files: 8-bit sRGB colour PNGs and 16-bit greyscale depth PNGs
+//! written, and PNG or JPEG read as 8-bit RGB (how feature extractors read images).
 //!
 //! Encoding uses fast deflate with a fixed filter choice, so the same pixels always give the
 //! same bytes.
@@ -7,7 +8,7 @@ use image::ImageEncoder as _;
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 
 /// Encodes 8-bit sRGB pixels (3 bytes each, rows top first) as PNG.
-pub fn encode_rgb8(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
+pub fn encode_png_rgb8(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
     let mut out = Vec::new();
     PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive)
         .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
@@ -16,7 +17,7 @@ pub fn encode_rgb8(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, Strin
 }
 
 /// Encodes 16-bit greyscale samples (rows top first) as PNG.
-pub fn encode_gray16(values: &[u16], width: u32, height: u32) -> Result<Vec<u8>, String> {
+pub fn encode_png_gray16(values: &[u16], width: u32, height: u32) -> Result<Vec<u8>, String> {
     let native: Vec<u8> = values.iter().flat_map(|v| v.to_ne_bytes()).collect();
     let mut out = Vec::new();
     PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Paeth)
@@ -26,7 +27,7 @@ pub fn encode_gray16(values: &[u16], width: u32, height: u32) -> Result<Vec<u8>,
 }
 
 /// Decodes a 16-bit greyscale PNG into `(width, height, samples)`.
-pub fn decode_gray16(bytes: &[u8]) -> Result<(u32, u32, Vec<u16>), String> {
+pub fn decode_png_gray16(bytes: &[u8]) -> Result<(u32, u32, Vec<u16>), String> {
     let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
         .map_err(|e| format!("not a readable PNG: {e}"))?;
     let (w, h) = (img.width(), img.height());
@@ -51,12 +52,12 @@ mod tests {
     #[test]
     fn gray16_round_trips_and_rgb8_decodes() {
         let v: Vec<u16> = (0..12u16).map(|k| k.wrapping_mul(6007)).collect();
-        let png = encode_gray16(&v, 4, 3).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(decode_gray16(&png), Ok((4, 3, v)));
+        let png = encode_png_gray16(&v, 4, 3).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(decode_png_gray16(&png), Ok((4, 3, v)));
         let rgb: Vec<u8> = (0..36u8).collect();
-        let png = encode_rgb8(&rgb, 4, 3).unwrap_or_else(|e| panic!("{e}"));
+        let png = encode_png_rgb8(&rgb, 4, 3).unwrap_or_else(|e| panic!("{e}"));
         let back = image::load_from_memory(&png).unwrap_or_else(|e| panic!("{e}")).to_rgb8();
         assert_eq!(back.into_raw(), rgb);
-        assert!(decode_gray16(&png).is_err(), "an RGB PNG is not depth");
+        assert!(decode_png_gray16(&png).is_err(), "an RGB PNG is not depth");
     }
 }

@@ -6,32 +6,25 @@
 //! `--write-views` writes the same cameras in the views format of `bench/llvmpipe_render.py`,
 //! so a peer renderer can draw exactly the same frames.
 
-use crate::default_scene::{DEFAULT_SCENE, SceneSpec};
-use crate::output::write_atomic;
+mod extract;
+
+use crate::args::{AaArg, ImportArgs, parse_size};
 use anyhow::{Context as _, bail};
-use clap::{Args, Subcommand, ValueEnum};
+use clap::{Args, Subcommand};
 use glam::DVec3;
-use ref_raster::{AntiAliasing, Camera, RasterConfig, RasterScene, render_views};
+use ref_capture::scene::{DEFAULT_SCENE, SceneSpec};
+use ref_dataset_format::write_atomic;
+use ref_raster::{Camera, RasterConfig, RasterScene, render_views};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-use super::scene::ImportArgs;
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// Rasteriser throughput for the 8-camera rig over a scene.
     Render(RenderArgs),
     /// Feature-extraction time per image for one method.
-    Extract(super::bench_extract::ExtractBenchArgs),
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum AaArg {
-    /// Multisampling (shade once per pixel).
-    Msaa,
-    /// Supersampling (shade every sample).
-    Ssaa,
+    Extract(extract::ExtractBenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -126,18 +119,7 @@ struct ViewEntry {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Render(args) => render(&args),
-        BenchCommand::Extract(args) => super::bench_extract::run(&args),
-    }
-}
-
-pub fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
-    let parse = || -> Option<(u32, u32)> {
-        let (w, h) = s.split_once(['x', 'X'])?;
-        Some((w.trim().parse().ok()?, h.trim().parse().ok()?))
-    };
-    match parse() {
-        Some((w, h)) if w > 0 && h > 0 => Ok((w, h)),
-        _ => bail!("--size '{s}': expected WIDTHxHEIGHT, e.g. 640x480"),
+        BenchCommand::Extract(args) => extract::run(&args),
     }
 }
 
@@ -163,7 +145,7 @@ fn rig_cameras(bounds: &ref_scene::Bounds, width: u32, height: u32, fov_x_deg: f
 }
 
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
-    let (width, height) = parse_size(&args.size)?;
+    let (width, height) = parse_size("--size", &args.size)?;
     if args.repeats == 0 {
         bail!("--repeats must be at least 1");
     }
@@ -180,14 +162,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         Some((file, _)) => (file.width, file.height, file.samples),
         None => (width, height, args.samples),
     };
-    let config = RasterConfig {
-        samples,
-        antialiasing: match args.aa {
-            AaArg::Msaa => AntiAliasing::Msaa,
-            AaArg::Ssaa => AntiAliasing::Ssaa,
-        },
-        ..RasterConfig::default()
-    };
+    let config = RasterConfig { samples, antialiasing: args.aa.into(), ..RasterConfig::default() };
     config.validate().context("bench render")?;
     let spec = SceneSpec::parse(&scene_arg)?;
     let scene = spec.load(&args.import.options()).with_context(|| format!("loading {}", spec.label()))?;
@@ -373,5 +348,5 @@ fn write_views(
         repeats: args.repeats,
         views,
     };
-    write_atomic(path, serde_json::to_string_pretty(&file)?.as_bytes())
+    Ok(write_atomic(path, serde_json::to_string_pretty(&file)?.as_bytes())?)
 }

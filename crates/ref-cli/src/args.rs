@@ -1,0 +1,250 @@
+//! Argument types shared by several commands, and the conversions from them to the
+//! libraries' settings. Commands import these, never each other.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, bail};
+use clap::{Args, ValueEnum};
+use ref_capture::scene::{PrepareStage, PreparedScene};
+use ref_import::{ImportOptions, ObjMaterialMode, UpAxis};
+use ref_methods::{Descriptors, ExtractorConfig, Kind, Scales};
+
+/// Up axis of OBJ files (glTF is always Y-up).
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum UpArg {
+    /// +Y up (OBJ convention).
+    Y,
+    /// +Z up (photogrammetry and GIS exports, e.g. Helsinki, UrbanScene3D).
+    Z,
+}
+
+impl From<UpArg> for UpAxis {
+    fn from(up: UpArg) -> UpAxis {
+        match up {
+            UpArg::Y => UpAxis::Y,
+            UpArg::Z => UpAxis::Z,
+        }
+    }
+}
+
+/// Shading of OBJ materials.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ObjMaterialsArg {
+    /// Textured materials unlit (photo textures), others lit.
+    Auto,
+    /// All lit.
+    Lit,
+    /// All unlit.
+    Unlit,
+}
+
+/// Options shared by every command that loads a scene.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// Up axis of OBJ files.
+    #[arg(long, value_enum, default_value = "y")]
+    pub up: UpArg,
+    /// Shading of OBJ materials.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub obj_materials: ObjMaterialsArg,
+}
+
+impl ImportArgs {
+    pub fn options(&self) -> ImportOptions {
+        ImportOptions {
+            up: self.up.into(),
+            obj_materials: match self.obj_materials {
+                ObjMaterialsArg::Auto => ObjMaterialMode::Auto,
+                ObjMaterialsArg::Lit => ObjMaterialMode::Lit,
+                ObjMaterialsArg::Unlit => ObjMaterialMode::Unlit,
+            },
+        }
+    }
+}
+
+/// Anti-aliasing mode.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum AaArg {
+    /// Multisampling (shade once per pixel).
+    Msaa,
+    /// Supersampling (shade every sample).
+    Ssaa,
+}
+
+impl From<AaArg> for ref_raster::AntiAliasing {
+    fn from(aa: AaArg) -> ref_raster::AntiAliasing {
+        match aa {
+            AaArg::Msaa => ref_raster::AntiAliasing::Msaa,
+            AaArg::Ssaa => ref_raster::AntiAliasing::Ssaa,
+        }
+    }
+}
+
+/// Depth storage.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum DepthArg {
+    /// 16-bit PNG in fixed units (recorded in intrinsics.json).
+    Png16,
+    /// NumPy float32 metres.
+    Npy,
+    /// No depth (no overlap ground truth).
+    None,
+}
+
+impl From<DepthArg> for ref_dataset_format::depth::DepthFormat {
+    fn from(d: DepthArg) -> Self {
+        use ref_dataset_format::depth::DepthFormat;
+        match d {
+            DepthArg::Png16 => DepthFormat::Png16,
+            DepthArg::Npy => DepthFormat::Npy,
+            DepthArg::None => DepthFormat::None,
+        }
+    }
+}
+
+/// Parses `WIDTHxHEIGHT`; `flag` names the option in the error.
+pub fn parse_size(flag: &str, s: &str) -> anyhow::Result<(u32, u32)> {
+    let parse = || -> Option<(u32, u32)> {
+        let (w, h) = s.split_once(['x', 'X'])?;
+        Some((w.trim().parse().ok()?, h.trim().parse().ok()?))
+    };
+    match parse() {
+        Some((w, h)) if w > 0 && h > 0 => Ok((w, h)),
+        _ => bail!("{flag} '{s}': expected WIDTHxHEIGHT, e.g. 640x480"),
+    }
+}
+
+/// A JSON settings file, or the defaults without one.
+pub fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> anyhow::Result<T> {
+    Ok(ref_methods::read_settings(path)?)
+}
+
+/// Loads and prepares a scene argument for capture, printing the loader's warnings; errors say
+/// which stage failed.
+pub fn prepare_scene(scene_arg: &str, import: &ImportArgs) -> anyhow::Result<PreparedScene> {
+    let label = ref_capture::scene::SceneSpec::parse(scene_arg).map(|s| s.label()).unwrap_or_else(|_| scene_arg.into());
+    let prepared = PreparedScene::prepare(scene_arg, &import.options()).map_err(|(stage, e)| {
+        let what = match stage {
+            PrepareStage::Load => format!("loading {label}"),
+            PrepareStage::Empty => return anyhow::anyhow!("{label}: the scene has no geometry"),
+            PrepareStage::Raster => format!("preparing {label}"),
+            PrepareStage::Surface => format!("height map of {label}"),
+        };
+        anyhow::Error::new(e).context(what)
+    })?;
+    for w in &prepared.warnings {
+        eprintln!("warning: {label}: {w}");
+    }
+    Ok(prepared)
+}
+
+/// Extractor kinds on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum KindArg {
+    /// R2D2 (naver/r2d2 checkpoints, e.g. r2d2_WASF_N16.pt).
+    R2d2,
+    /// ReF, the C8-steerable network (e2cnn state dict, exported filters or safetensors).
+    Ref,
+    /// RoRD / D2-Net (`{'model': state_dict}` checkpoints such as rord.pth or d2_tf.pth), or
+    /// the shipped RoRD-style network (R2D2 architecture, reported as `rord-style`).
+    Rord,
+    /// SIFT, as OpenCV computes it (no weights).
+    Sift,
+}
+
+impl From<KindArg> for Kind {
+    fn from(k: KindArg) -> Kind {
+        match k {
+            KindArg::R2d2 => Kind::R2d2,
+            KindArg::Ref => Kind::Ref,
+            KindArg::Rord => Kind::Rord,
+            KindArg::Sift => Kind::Sift,
+        }
+    }
+}
+
+/// One extractor (`extract`, `bench extract`).
+#[derive(Debug, Args, Clone)]
+pub struct ExtractorArgs {
+    /// Feature method.
+    #[arg(long, value_enum)]
+    pub method: KindArg,
+    /// Network weights (required for r2d2; ref and rord default to the shipped
+    /// weights/ref.safetensors and weights/rord-style.safetensors).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Keep at most this many keypoints per image (best scores).
+    #[arg(long)]
+    pub top_k: Option<usize>,
+    /// R2D2 / ReF: one full-resolution level instead of the official pyramid.
+    #[arg(long)]
+    pub single_scale: bool,
+    /// ReF: unpooled descriptors (8 orientation channels per field, 512-D for the published
+    /// architecture) instead of the rotation-invariant pooled ones.
+    #[arg(long)]
+    pub unpooled: bool,
+    /// A JSON file with the method's full settings (`NetConfig` or `SiftConfig`); the flags
+    /// above override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+impl ExtractorArgs {
+    /// The extractor's configuration.
+    pub fn config(&self) -> ExtractorConfig {
+        ExtractorConfig {
+            kind: self.method.into(),
+            weights: self.weights.clone(),
+            top_k: self.top_k,
+            scales: if self.single_scale { Scales::Single } else { Scales::Pyramid },
+            descriptors: if self.unpooled { Descriptors::Unpooled } else { Descriptors::Pooled },
+            settings: self.config.clone(),
+        }
+    }
+
+    /// Builds the extractor.
+    pub fn build(&self) -> anyhow::Result<Box<dyn ref_features::FeatureExtractor>> {
+        Ok(self.config().build()?)
+    }
+}
+
+/// Methods and the settings they share (`eval`, `match`, `mma`).
+#[derive(Debug, Args, Clone)]
+pub struct MethodArgs {
+    /// Methods, comma-separated: presets (`ref`, `rord-style` or `rord`, `r2d2`, `sift`,
+    /// `ensemble` = ReF + RoRD-style), `a+b` for the ensemble of any extractors, or method files
+    /// (.toml, .json); `ref-dataset methods` lists the presets.
+    #[arg(long, default_value = "ensemble")]
+    pub method: String,
+    /// Weights per network, `NAME=PATH` (repeatable), or one PATH when one network is used
+    /// [default: ref and rord use the shipped weights/ref.safetensors and
+    /// weights/rord-style.safetensors; r2d2 has none].
+    #[arg(long)]
+    pub weights: Vec<String>,
+    /// Keypoints per image (best scores).
+    #[arg(long, default_value_t = 2048)]
+    pub top_k: usize,
+    /// R2D2 / ReF: one full-resolution level instead of the official pyramid.
+    #[arg(long)]
+    pub single_scale: bool,
+    /// Threads for extraction and matching.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+impl MethodArgs {
+    /// Resolves the methods and builds their extractors.
+    pub fn build(&self) -> anyhow::Result<ref_methods::MethodSet> {
+        let configs = self
+            .method
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(ref_methods::parse_method)
+            .collect::<Result<Vec<_>, _>>()?;
+        let overrides =
+            ref_methods::Overrides { top_k: Some(self.top_k), single_scale: self.single_scale, ..Default::default() }
+                .with_weights(&self.weights);
+        ref_methods::MethodSet::build(&configs, &overrides).context("building the methods")
+    }
+}
