@@ -579,3 +579,34 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     assert_eq!(o4.status.code(), Some(2));
     assert!(stderr(&o4).contains("x.bin"), "{}", stderr(&o4));
 }
+
+#[test]
+fn names_that_leave_the_dataset_and_inputs_a_command_cannot_use_exit_2() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    // A trajectory named ".." would write beside the dataset: refused before anything is made.
+    let traj = tmp.path().join("t.json");
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../trajectories/brown.json"))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .replacen("\"name\": \"brown\"", "\"name\": \"..\"", 1);
+    std::fs::write(&traj, text).unwrap_or_else(|e| panic!("{e}"));
+    let out = tmp.path().join("ds");
+    let o = run(&["render", "--traj", &traj.to_string_lossy(), "--out", &out.to_string_lossy(), "--limit", "1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("'..'") && stderr(&o).contains("folder"), "{}", stderr(&o));
+    assert!(!out.exists() && std::fs::read_dir(tmp.path()).map(|d| d.count()).unwrap_or(0) == 1);
+    // scene synth writes GLB or OBJ only, so an .fbx name would hold GLB bytes.
+    let fbx = tmp.path().join("x.fbx");
+    let o = run(&["scene", "synth", "--out", &fbx.to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("x.fbx") && stderr(&o).contains(".glb or .obj"), "{}", stderr(&o));
+    assert!(!fbx.exists());
+    // --resume with no run to resume is an error, not a fresh start.
+    let w = tmp.path().join("w.safetensors");
+    let o = run(&["train", "--arch", "ref", "--out", &w.to_string_lossy(), "--steps", "1", "--resume", "--quiet"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no training state to resume"), "{}", stderr(&o));
+    // Weights for a network no method uses are not ignored.
+    let o = run(&["match", "a.png", "b.png", "--method", "sift", "--weights", "ref=x.safetensors", "--out", "p.png"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--weights ref=") && stderr(&o).contains("no network"), "{}", stderr(&o));
+}

@@ -130,6 +130,40 @@ impl Manifest {
         None
     }
 
+    /// Why the manifest cannot be trusted to stay inside its dataset folder, or `None`: every
+    /// file must be a relative `/`-separated path of plain names (no empty, `.` or `..` part, no
+    /// backslash or NUL, not absolute), every trajectory name one such name.
+    pub fn unsafe_entry(&self) -> Option<String> {
+        for rel in self.files.keys() {
+            if let Some(problem) = unsafe_relative_path(rel) {
+                return Some(format!("file entry '{rel}' {problem}"));
+            }
+        }
+        for name in self.trajectories.keys() {
+            if name.is_empty() || name.starts_with('.') || name.contains(['/', '\\', '\0']) {
+                return Some(format!("trajectory '{name}' is not a folder name"));
+            }
+        }
+        None
+    }
+
+    /// Parses manifest bytes (`path` names them in errors): the JSON, the layout version and
+    /// that every entry stays inside the dataset folder.
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Manifest, FormatError> {
+        let m: Manifest =
+            serde_json::from_slice(bytes).map_err(|e| FormatError::io(path, format!("not a dataset manifest: {e}")))?;
+        if !READABLE_FORMATS.contains(&m.format.as_str()) {
+            return Err(FormatError::damaged(
+                path,
+                format!("dataset format `{}`; this build reads {}", m.format, READABLE_FORMATS.join(" and ")),
+            ));
+        }
+        if let Some(problem) = m.unsafe_entry() {
+            return Err(FormatError::damaged(path, format!("{problem}: the manifest points outside its dataset")));
+        }
+        Ok(m)
+    }
+
     /// Writes the manifest atomically.
     pub fn write(&self, path: &Path) -> Result<(), FormatError> {
         let json = serde_json::to_vec_pretty(self).map_err(|e| FormatError::io(path, e))?;
@@ -138,16 +172,8 @@ impl Manifest {
 
     /// Reads a manifest.
     pub fn read(path: &Path) -> Result<Manifest, FormatError> {
-        let text = std::fs::read_to_string(path).map_err(|e| FormatError::io(path, e))?;
-        let m: Manifest =
-            serde_json::from_str(&text).map_err(|e| FormatError::io(path, format!("not a dataset manifest: {e}")))?;
-        if !READABLE_FORMATS.contains(&m.format.as_str()) {
-            return Err(FormatError::damaged(
-                path,
-                format!("dataset format `{}`; this build reads {}", m.format, READABLE_FORMATS.join(" and ")),
-            ));
-        }
-        Ok(m)
+        let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
+        Manifest::parse(&bytes, path)
     }
 }
 
@@ -169,6 +195,20 @@ pub fn shard_manifests(dir: &Path) -> Result<Vec<PathBuf>, FormatError> {
     }
     out.sort();
     Ok(out)
+}
+
+/// Why `rel` is not a safe relative path inside a dataset, or `None`.
+pub fn unsafe_relative_path(rel: &str) -> Option<&'static str> {
+    if rel.is_empty() || rel.starts_with('/') {
+        return Some("is empty or absolute");
+    }
+    if rel.contains(['\\', '\0']) {
+        return Some("contains a backslash or NUL");
+    }
+    if rel.split('/').any(|part| part.is_empty() || part == "." || part == "..") {
+        return Some("has an empty, '.' or '..' component");
+    }
+    None
 }
 
 /// Loads a dataset's manifests (the main one and any shard manifests), merged; `None` when the
@@ -220,4 +260,31 @@ pub fn verified(dir: &Path, rel: &str, record: Option<&FileRecord>) -> bool {
 /// The record of bytes about to be written as a dataset file.
 pub fn file_record(bytes: &[u8], sky_fraction: Option<f32>) -> FileRecord {
     FileRecord { sha256: crate::hash::sha256_hex(bytes), bytes: bytes.len() as u64, sky_fraction }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn entries_outside_the_dataset_are_refused() {
+        for ok in ["brown/cam0_yaw0/00000.png", "yellow/ground_truth.json", "a.b/c"] {
+            assert_eq!(unsafe_relative_path(ok), None, "{ok}");
+        }
+        for bad in ["", "/etc/passwd", "../x", "a/../../x", "a//b", "./a", "a\\..\\b", "a/."] {
+            assert!(unsafe_relative_path(bad).is_some(), "{bad:?} accepted");
+        }
+        let manifest = |rel: &str| {
+            let text = format!(
+                r#"{{"format": "ref-dataset/2", "tool": "ref-dataset 0", "scene": {{"source": "x", "hash": "h", "seed": null,
+                "triangles": 0}}, "raster": {raster}, "trajectories": {{}}, "files": {{"{rel}": {{"sha256": "00", "bytes": 1}}}}}}"#,
+                raster = serde_json::to_string(&RasterConfig::default()).unwrap_or_default()
+            );
+            Manifest::parse(text.as_bytes(), Path::new("m.json"))
+        };
+        assert!(manifest("brown/a.png").is_ok());
+        let e = manifest("../../outside.png").err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("m.json") && e.contains("../../outside.png") && e.contains("outside its dataset"), "{e}");
+        assert!(manifest("/abs/file").is_err());
+    }
 }

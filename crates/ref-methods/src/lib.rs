@@ -214,6 +214,16 @@ impl MethodSet {
                 "needs exactly one network among the methods; use --weights NAME=PATH",
             ));
         }
+        for name in overrides.weights.keys() {
+            let used =
+                methods.iter().flat_map(|m| &m.extractors).any(|e| e.kind.name() == name && e.kind != Kind::Sift);
+            if !used {
+                return Err(MethodError::invalid(
+                    format!("--weights {name}=..."),
+                    format!("no network of the methods is `{name}` (give ref, rord or r2d2 of the methods evaluated)"),
+                ));
+            }
+        }
         for m in &mut methods {
             for e in &mut m.extractors {
                 if let Some(w) = overrides.weights.get(e.kind.name()) {

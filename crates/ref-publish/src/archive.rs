@@ -245,8 +245,8 @@ pub fn verify_archive(path: &Path) -> Result<ArchiveSummary, PublishError> {
     match manifest_bytes {
         None => problems.push("no manifest.json in the archive".into()),
         Some(bytes) => {
-            let manifest: ref_dataset_format::manifest::Manifest = serde_json::from_slice(&bytes)
-                .map_err(|e| damaged(format!("manifest.json is not a dataset manifest: {e}")))?;
+            let manifest = ref_dataset_format::manifest::Manifest::parse(&bytes, Path::new("manifest.json"))
+                .map_err(|e| damaged(format!("{e}")))?;
             let disagree: Vec<String> = manifest
                 .files
                 .iter()

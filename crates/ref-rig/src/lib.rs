@@ -55,6 +55,26 @@ pub enum RigError {
     },
 }
 
+/// Why `name` cannot be one folder name inside a dataset, or `None` when it can: 1 to 128
+/// characters of `A-Z a-z 0-9 . _ -`, not starting with a dot (so never `.`, `..` or a
+/// hidden temporary name), and none of `reserved`. Trajectory and camera names become folders,
+/// so this keeps every file a dataset writes inside its folder.
+pub fn unsafe_name(name: &str, reserved: &[&str]) -> Option<String> {
+    if name.is_empty() || name.len() > 128 {
+        return Some(format!("'{name}' must be 1 to 128 characters long"));
+    }
+    if let Some(c) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))) {
+        return Some(format!("'{name}' contains {c:?}: use only letters, digits, '.', '_' and '-'"));
+    }
+    if name.starts_with('.') {
+        return Some(format!("'{name}' must not start with '.'"));
+    }
+    if reserved.contains(&name) {
+        return Some(format!("'{name}' is reserved (the dataset layout uses it)"));
+    }
+    None
+}
+
 /// Reads a JSON file, or TOML when the name ends in `.toml`, into `T` (unknown fields
 /// rejected by `T`'s serde attributes).
 pub(crate) fn read_file<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RigError> {

@@ -145,6 +145,12 @@ impl Rig {
                     problem: format!("pitch_deg = {} would look at or above the horizon", c.pitch_deg),
                 });
             }
+            if let Some(problem) = crate::unsafe_name(&self.camera_name(k), &["depth"]) {
+                return Err(RigError::Invalid {
+                    what: format!("camera {k}"),
+                    problem: format!("name {problem} (it names the camera's folder)"),
+                });
+            }
             if !names.insert(self.camera_name(k)) {
                 return Err(RigError::Invalid {
                     what: format!("camera {k}"),

@@ -114,8 +114,8 @@ impl Trajectory {
         let bad = |what: &str, problem: String| {
             Err(RigError::Invalid { what: format!("trajectory '{}': {what}", self.name), problem })
         };
-        if self.name.is_empty() || self.name.contains(['/', '\\']) {
-            return bad("name", format!("'{}' must be a non-empty folder name", self.name));
+        if let Some(problem) = crate::unsafe_name(&self.name, &["results"]) {
+            return bad("name", format!("{problem} (it names the trajectory's folder)"));
         }
         if self.waypoints_m.len() < 2 {
             return bad("waypoints_m", format!("{} waypoints, need at least 2", self.waypoints_m.len()));

@@ -207,6 +207,12 @@ impl Trainer {
             device,
             seconds_before: 0.0,
         };
+        if resume && !state.exists() {
+            return Err(TrainError::Conflict {
+                path: dir,
+                problem: "no training state to resume here; run without --resume to start a new run".into(),
+            });
+        }
         if state.exists() {
             if !resume {
                 return Err(TrainError::Conflict {

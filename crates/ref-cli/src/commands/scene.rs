@@ -253,6 +253,13 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
 }
 
 fn synth(args: &SynthArgs) -> anyhow::Result<()> {
+    let ext = args.out.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    if ext != "glb" && ext != "obj" {
+        anyhow::bail!(
+            "--out {}: give a name ending in .glb or .obj (the formats scene synth writes)",
+            args.out.display()
+        );
+    }
     let scene = match args.kind {
         SynthKind::City => {
             let d = ref_synth::CityConfig::default();
@@ -276,7 +283,7 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
             ref_synth::tile(&config).context("generating the benchmark tile")?
         }
     };
-    let is_obj = args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+    let is_obj = ext == "obj";
     let size = if is_obj {
         write_obj_atomic(
             &scene,

@@ -118,8 +118,8 @@ pub struct McapSummary {
 mod tests {
     use super::*;
     use ref_dataset_format::dataset::Dataset;
-    use ref_dataset_format::depth::DepthFormat;
     use ref_dataset_format::dataset::{TrajectoryData, View};
+    use ref_dataset_format::depth::DepthFormat;
     use ref_dataset_format::manifest::{FileRecord, Manifest, SceneRecord, TrajectoryRecord};
     use ref_rig::{CameraModel, Rig, RigCamera, Trajectory};
 

@@ -365,10 +365,10 @@ pub(super) fn check_message(scan: &mut Scan, header: &mcap::records::MessageHead
 
 /// Images and attachments against the attached manifest; returns the images that match.
 pub(super) fn check_against_manifest(scan: &Scan, bytes: &[u8], problems: &mut Vec<String>) -> u64 {
-    let manifest: ref_dataset_format::manifest::Manifest = match serde_json::from_slice(bytes) {
+    let manifest = match ref_dataset_format::manifest::Manifest::parse(bytes, Path::new("attached manifest.json")) {
         Ok(m) => m,
         Err(e) => {
-            problems.push(format!("attached manifest.json is not a dataset manifest: {e}"));
+            problems.push(e.to_string());
             return 0;
         }
     };
