@@ -88,6 +88,7 @@ impl NetExtractor {
     /// what [`NetExtractor::config`] returns and what the fingerprint covers.
     pub fn load(method: Method, weights: &Path, mut config: NetConfig) -> Result<Self, Error> {
         let ck = ref_weights::load(weights)?;
+        refuse_non_finite(&ck, weights, method)?;
         let dev = device();
         let mut name = method.name();
         // Thresholds the settings leave unset come from the checkpoint, else R2D2's.
@@ -133,6 +134,25 @@ impl NetExtractor {
     pub fn config(&self) -> &NetConfig {
         &self.config
     }
+}
+
+/// Refuses a checkpoint with a NaN or infinite weight: such a network detects nothing, and
+/// silently giving zero keypoints would read as a method failing the benchmark.
+fn refuse_non_finite(ck: &Checkpoint, path: &Path, method: Method) -> Result<(), Error> {
+    for (name, t) in ck.entries() {
+        if !t.dtype.is_float() {
+            continue;
+        }
+        let values = t.to_f32()?;
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(Error::WrongCheckpoint {
+                path: path.to_path_buf(),
+                method: method.name().into(),
+                reason: format!("tensor `{name}` holds {} at index {i}: the weights are not finite", values[i]),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// A detection threshold recorded in a checkpoint's metadata (`ref-dataset train` records the

@@ -220,6 +220,16 @@ pub fn verify_archive(path: &Path) -> Result<ArchiveSummary, PublishError> {
         }
         last = rel.to_owned();
     }
+    // Nothing may follow the tar's end: not inside the zstd stream (beyond zero padding), not
+    // after it (appended bytes do not decode as another frame).
+    let mut rest = Vec::new();
+    match std::io::Read::read_to_end(&mut tar.into_inner(), &mut rest) {
+        Err(e) => return Err(damaged(format!("bytes after the end of the archive ({e})"))),
+        Ok(_) if rest.iter().any(|&b| b != 0) => {
+            return Err(damaged(format!("{} bytes of data after the end of the archive", rest.len())));
+        }
+        Ok(_) => {}
+    }
     let sums_text = sums_text.ok_or_else(|| damaged("no SHA256SUMS in the archive".into()))?;
     let mut listed: BTreeMap<String, String> = BTreeMap::new();
     for (n, line) in sums_text.lines().enumerate() {

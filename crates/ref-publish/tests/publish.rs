@@ -64,6 +64,19 @@ fn archive_is_deterministic_verifies_and_names_damage() {
     let e = err(verify_archive(&cut));
     assert!(e.contains("truncated or corrupt") || e.contains("missing"), "{e}");
 
+    // Bytes appended after the zstd stream, or data after the tar's end inside it.
+    let appended = dir.path().join("appended.tar.zst");
+    std::fs::write(&appended, [bytes.as_slice(), b"trailing garbage"].concat()).unwrap_or_else(|e| panic!("{e}"));
+    let e = err(verify_archive(&appended));
+    assert!(e.contains("appended.tar.zst") && e.contains("after the end of the archive"), "{e}");
+    let mut inner = zstd::stream::decode_all(bytes.as_slice()).unwrap_or_else(|e| panic!("{e}"));
+    inner.extend_from_slice(b"more data after the two zero blocks");
+    let padded = dir.path().join("padded.tar.zst");
+    std::fs::write(&padded, zstd::stream::encode_all(inner.as_slice(), 3).unwrap_or_else(|e| panic!("{e}")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let e = err(verify_archive(&padded));
+    assert!(e.contains("after the end of the archive"), "{e}");
+
     // An altered image inside the archive: rebuild the tar with one file changed.
     let dec = zstd::stream::decode_all(bytes.as_slice()).unwrap_or_else(|e| panic!("{e}"));
     let mut out = tar::Builder::new(Vec::new());

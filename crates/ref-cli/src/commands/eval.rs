@@ -50,6 +50,9 @@ pub struct EvalArgs {
     /// A JSON file with the full EvalConfig (matching, RANSAC, ensemble, ...); flags override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Skip checking every dataset file against its manifest (sizes and sha256) before scoring.
+    #[arg(long)]
+    pub no_verify: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -82,6 +85,11 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         cfg.max_queries = a.max_queries;
     }
     cfg.validate()?;
+    if !a.no_verify {
+        let ds = ref_dataset_format::Dataset::open(&a.dataset)
+            .with_context(|| format!("{}: cannot evaluate", a.dataset.display()))?;
+        ds.verify().context("the dataset does not match its manifest (pass --no-verify to evaluate it as it is)")?;
+    }
     let bench =
         Benchmark::open(&a.dataset, &cfg).with_context(|| format!("{}: cannot evaluate", a.dataset.display()))?;
     let methods = a.methods.build()?;
