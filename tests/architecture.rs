@@ -66,6 +66,10 @@ fn the_architecture_document_matches_cargo_metadata() {
     let crates = table(&doc, "## Crates");
     let mut listed = BTreeSet::new();
     for row in crates.iter().filter(|r| r[0].starts_with('`')) {
+        if row.len() != 3 {
+            problems.push(format!("malformed crate table row: {row:?}"));
+            continue;
+        }
         let name = row[0].split('`').nth(1).unwrap_or_default().to_owned();
         listed.insert(name.clone());
         let Some(actual) = deps.get(&name) else {

@@ -610,3 +610,29 @@ fn names_that_leave_the_dataset_and_inputs_a_command_cannot_use_exit_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--weights ref=") && stderr(&o).contains("no network"), "{}", stderr(&o));
 }
+
+#[test]
+fn completions_man_pages_and_json_reports() {
+    let bash = ok(&["completions", "bash"]);
+    assert!(bash.contains("ref-dataset") && bash.contains("render") && bash.contains("--traj"), "{bash}");
+    let man = ok(&["man"]);
+    assert!(man.contains(".TH ref-dataset 1") && man.contains("eval"), "{man}");
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    ok(&["man", "--out", &tmp.path().to_string_lossy()]);
+    for page in ["ref-dataset.1", "ref-dataset-render.1", "ref-dataset-eval.1", "ref-dataset-methods.1"] {
+        let text = std::fs::read_to_string(tmp.path().join(page)).unwrap_or_else(|e| panic!("{page}: {e}"));
+        assert!(text.starts_with(".ie") && text.contains(".TH"), "{page}");
+    }
+    let methods: serde_json::Value =
+        serde_json::from_str(&ok(&["methods", "--json"])).unwrap_or_else(|e| panic!("{e}"));
+    let names: Vec<&str> = methods.as_array().into_iter().flatten().filter_map(|m| m["name"].as_str()).collect();
+    assert_eq!(names, ["ref", "rord-style", "r2d2", "sift", "ensemble"]);
+    assert_eq!(methods[4]["extractors"].as_array().map(Vec::len), Some(2), "the ensemble pools two extractors");
+    // A dataset verified as JSON.
+    let ds = tmp.path().join("ds");
+    ref_testkit::fixture::tiny_dataset(&ds);
+    let v: serde_json::Value =
+        serde_json::from_str(&ok(&["verify", "--json", &ds.to_string_lossy()])).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((v["kind"].as_str(), v["ok"].as_bool()), (Some("dataset"), Some(true)), "{v}");
+    assert!(v["summary"]["files"].as_u64().unwrap_or(0) > 400, "{v}");
+}

@@ -9,7 +9,7 @@ mod args;
 mod commands;
 mod progress;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory as _, Parser, Subcommand};
 use std::process::ExitCode;
 
 /// Drone visual place recognition under yaw rotation: scenes, rendering, evaluation.
@@ -49,6 +49,11 @@ enum Command {
     Train(commands::train::TrainArgs),
     /// The method presets (extractors, weights, settings) `eval --method` takes.
     Methods(commands::methods::MethodsArgs),
+    /// Shell completions (bash, zsh, fish, elvish, powershell) on standard output.
+    Completions(commands::shell::CompletionsArgs),
+    /// The manual pages (roff): `ref-dataset.1` on standard output, or one page per command
+    /// into a folder with `--out`.
+    Man(commands::shell::ManArgs),
     /// Benchmarks (rasteriser throughput, feature extraction).
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
@@ -69,6 +74,8 @@ fn main() -> ExitCode {
         Command::Extract(a) => commands::extract::run(&a),
         Command::Train(a) => commands::train::run(&a),
         Command::Methods(a) => commands::methods::run(&a),
+        Command::Completions(a) => commands::shell::completions(&a, Cli::command()),
+        Command::Man(a) => commands::shell::man(&a, Cli::command()),
         Command::Bench(c) => commands::bench::run(c),
     };
     match result {

@@ -53,6 +53,9 @@ pub struct EvalArgs {
     /// Skip checking every dataset file against its manifest (sizes and sha256) before scoring.
     #[arg(long)]
     pub no_verify: bool,
+    /// Print a JSON summary (each method's rows, folder and timings) instead of the tables.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -62,7 +65,7 @@ pub enum ProtocolArg {
 }
 
 fn bar() -> Bar {
-    Bar::new("{msg:>14} [{bar:30}] {pos}/{len}  {per_sec}  ETA {eta_precise}")
+    Bar::new("{msg:>14} [{bar:30}] {pos}/{len}  {rate}  ETA {eta_precise}")
 }
 
 fn dataset_name(p: &Path) -> String {
@@ -103,22 +106,38 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let cache = FeatureCache::new(a.cache.clone().unwrap_or_else(|| out.join("cache")));
     let jobs = a.methods.jobs.unwrap_or_else(rayon::current_num_threads);
     let progress = bar();
+    let mut summary = Vec::new();
     for k in 0..methods.methods.len() {
         let (spec, method_cfg) = methods.spec(k, &cfg);
         let (result, info) = ref_eval::evaluate(&bench, &spec, &cache, &method_cfg, jobs, &progress)?;
         let dir = out.join(&spec.name);
         ref_eval::report::write_results(&dir, &result, &info)?;
         ref_eval::viz::draw_queries(&bench, &spec, &cache, &method_cfg, &result, &dir, &viz, a.strip_k)?;
+        if a.json {
+            summary.push(serde_json::json!({
+                "method": result.method,
+                "results": dir,
+                "rows": result.rows,
+                "pairs_scored": result.pairs_scored,
+                "extract_s": info.extract_s,
+                "score_s": info.score_s,
+                "pairs_per_s": info.pairs_per_s,
+            }));
+            continue;
+        }
         print!("{}", ref_eval::report::markdown(&result));
         println!(
-            "written to {} (extraction {:.1} s, matching {:.1} s, {:.0} pairs/s)\n",
+            "written to {} (extraction {:.1} s, matching {:.1} s, {})\n",
             dir.display(),
             info.extract_s,
             info.score_s,
-            info.pairs_per_s
+            crate::progress::rate(info.pairs_per_s).replace("/s", " pairs/s")
         );
     }
-    if let Some(plot) = ref_eval::report::plot_all(&out)? {
+    let plot = ref_eval::report::plot_all(&out)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "methods": summary, "plot": plot }))?);
+    } else if let Some(plot) = plot {
         println!("plot: {}", plot.display());
     }
     Ok(())

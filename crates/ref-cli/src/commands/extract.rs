@@ -26,6 +26,9 @@ pub struct ExtractArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print what was written as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
@@ -44,9 +47,8 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
     // Read every image first, so that a bad one is reported before any work is done.
     let images: Vec<RgbImage> = a.images.iter().map(|p| read_image(p)).collect::<Result<_, _>>()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
-    let bar = Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {per_sec}  ETA {eta_precise}");
-    bar.0.set_length(images.len() as u64);
-    bar.0.set_message(method.clone());
+    let bar = Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {rate}  ETA {eta_precise}");
+    bar.begin(images.len() as u64, &method);
     let fingerprint = extractor.fingerprint();
     let mut total = 0usize;
     for ((out, path), image) in outputs.iter().zip(&a.images).zip(&images) {
@@ -56,6 +58,17 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
         bar.0.inc(1);
     }
     bar.0.finish_and_clear();
-    println!("{method}: {} images, {total} keypoints, written to {}", images.len(), a.out.display());
+    if a.json {
+        let report = serde_json::json!({
+            "method": method,
+            "fingerprint": fingerprint,
+            "images": images.len(),
+            "keypoints": total,
+            "files": outputs,
+        });
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("{method}: {} images, {total} keypoints, written to {}", images.len(), a.out.display());
+    }
     Ok(())
 }

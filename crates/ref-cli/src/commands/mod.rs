@@ -6,5 +6,6 @@ pub mod methods;
 pub mod publish;
 pub mod render;
 pub mod scene;
+pub mod shell;
 pub mod train;
 pub mod traj;

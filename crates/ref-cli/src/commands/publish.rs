@@ -35,12 +35,18 @@ pub struct PublishArgs {
     /// `results/` folder, if any.
     #[arg(long)]
     pub results: Option<PathBuf>,
+    /// Print what was written as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
 pub struct VerifyArgs {
     /// A `.tar.zst` archive, an `.mcap` file or a dataset folder.
     pub path: PathBuf,
+    /// Print the summary as JSON (a damaged input is still an error on stderr, exit 2).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -62,6 +68,9 @@ pub struct ColmapArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print the files written as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -75,6 +84,9 @@ pub struct PairsArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print the files written as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn open_verified(dir: &Path) -> anyhow::Result<Dataset> {
@@ -125,17 +137,21 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     } else {
         args.out.clone()
     };
+    let mut written = Vec::new();
     for out in &outs {
         let name = out.display().to_string();
         if name.ends_with(".tar.zst") {
             let r = write_archive(&ds, &card, results.as_deref(), out, args.zstd_level)
                 .with_context(|| format!("writing {name}"))?;
-            println!(
-                "wrote {name}: {} files, {:.1} MB of content, {:.1} MB compressed",
-                r.files,
-                r.content_bytes as f64 / 1e6,
-                r.bytes as f64 / 1e6
-            );
+            if !args.json {
+                println!(
+                    "wrote {name}: {} files, {:.1} MB of content, {:.1} MB compressed",
+                    r.files,
+                    r.content_bytes as f64 / 1e6,
+                    r.bytes as f64 / 1e6
+                );
+            }
+            written.push(serde_json::json!({ "kind": "archive", "report": r }));
         } else if name.ends_with(".mcap") {
             let options = McapOptions {
                 zstd_level: args.zstd_level,
@@ -143,45 +159,69 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
                 ..McapOptions::default()
             };
             let r = write_mcap(&ds, &card, out, &options).with_context(|| format!("writing {name}"))?;
-            println!(
-                "wrote {name}: {} messages on {} channels, {} attachments, {:.1} MB",
-                r.messages,
-                r.channels,
-                r.attachments,
-                r.bytes as f64 / 1e6
-            );
+            if !args.json {
+                println!(
+                    "wrote {name}: {} messages on {} channels, {} attachments, {:.1} MB",
+                    r.messages,
+                    r.channels,
+                    r.attachments,
+                    r.bytes as f64 / 1e6
+                );
+            }
+            written.push(serde_json::json!({ "kind": "mcap", "report": r }));
         } else {
             bail!("--out {name}: give a name ending in .tar.zst (archive) or .mcap (Foxglove)");
         }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&written)?);
     }
     Ok(())
 }
 
 pub fn verify(args: &VerifyArgs) -> anyhow::Result<()> {
     let name = args.path.display().to_string();
-    if name.ends_with(".tar.zst") {
+    let (kind, summary, text) = if name.ends_with(".tar.zst") {
         let s = verify_archive(&args.path)?;
-        println!("{name}: OK, {} files ({:.1} MB) match SHA256SUMS and manifest.json", s.files, s.bytes as f64 / 1e6);
+        let text = format!(
+            "{name}: OK, {} files ({:.1} MB) match SHA256SUMS and manifest.json",
+            s.files,
+            s.bytes as f64 / 1e6
+        );
+        ("archive", serde_json::to_value(&s)?, text)
     } else if name.ends_with(".mcap") {
         let s = verify_mcap(&args.path)?;
-        println!("{name}: OK, {} messages on {} channels, {} attachments", s.messages, s.channels, s.attachments);
+        let text =
+            format!("{name}: OK, {} messages on {} channels, {} attachments", s.messages, s.channels, s.attachments);
+        ("mcap", serde_json::to_value(&s)?, text)
     } else if args.path.is_dir() {
         let ds = Dataset::open(&args.path)?;
         ds.verify()?;
-        println!("{name}: OK, {} files match manifest.json", ds.manifest.files.len());
+        let files = ds.manifest.files.len();
+        ("dataset", serde_json::json!({ "files": files }), format!("{name}: OK, {files} files match manifest.json"))
     } else {
         bail!("{name}: give a .tar.zst archive, an .mcap file or a dataset folder");
+    };
+    if args.json {
+        let report = serde_json::json!({ "path": args.path, "kind": kind, "ok": true, "summary": summary });
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("{text}");
     }
     Ok(())
 }
 
 pub fn export(command: &ExportCommand) -> anyhow::Result<()> {
-    let files = match command {
-        ExportCommand::Colmap(a) => export_colmap(&open_verified(&a.dataset)?, &a.trajs, &a.out)?,
-        ExportCommand::Pairs(a) => export_pairs(&open_verified(&a.dataset)?, a.positives_only, &a.out)?,
+    let (files, json) = match command {
+        ExportCommand::Colmap(a) => (export_colmap(&open_verified(&a.dataset)?, &a.trajs, &a.out)?, a.json),
+        ExportCommand::Pairs(a) => (export_pairs(&open_verified(&a.dataset)?, a.positives_only, &a.out)?, a.json),
     };
-    for f in files {
-        println!("wrote {}", f.display());
+    if json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "files": files }))?);
+    } else {
+        for f in files {
+            println!("wrote {}", f.display());
+        }
     }
     Ok(())
 }

@@ -118,8 +118,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
         force: args.force,
         batch_poses: 2,
     };
-    let bar =
-        Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {per_sec}  elapsed {elapsed_precise}  ETA {eta_precise}");
+    let bar = Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {rate}  elapsed {elapsed_precise}  ETA {eta_precise}");
     let report = render_trajectory(&job, &bar).with_context(|| format!("rendering into {}", args.out.display()))?;
 
     // Ground truth for every query whose reference is complete (not in sharded runs: the
@@ -145,14 +144,14 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     } else {
         let per_s = if report.render_s > 0.0 { report.images_rendered as f64 / report.render_s } else { 0.0 };
         println!(
-            "{}: {} images rendered, {} verified and kept, of {} wanted ({} poses); {:.1} s, {:.2} images/s{}",
+            "{}: {} images rendered, {} verified and kept, of {} wanted ({} poses); {:.1} s, {}{}",
             report.trajectory,
             report.images_rendered,
             report.images_verified,
             report.images_wanted,
             report.poses,
             report.render_s,
-            per_s,
+            crate::progress::rate(per_s).replace("/s", " images/s"),
             if report.complete { "; complete" } else { "; incomplete (run again to continue)" }
         );
         println!("manifest {}", report.manifest.display());

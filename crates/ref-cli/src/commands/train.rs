@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ref_train::train::{TrainConfig, Trainer, saved_config, state_dir};
 
 #[derive(Debug, Args)]
@@ -109,11 +109,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         return Ok(());
     }
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
-    bar.set_style(
-        ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} steps  {per_sec}  ETA {eta_precise}  {prefix}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    bar.set_style(crate::progress::style(
+        "{msg:>10} [{bar:30}] {pos}/{len} steps  {rate}  ETA {eta_precise}  {prefix}",
+    ));
     bar.set_message(args.arch.clone());
     bar.set_position(start as u64);
     bar.reset_eta();
