@@ -636,3 +636,44 @@ fn completions_man_pages_and_json_reports() {
     assert_eq!((v["kind"].as_str(), v["ok"].as_bool()), (Some("dataset"), Some(true)), "{v}");
     assert!(v["summary"]["files"].as_u64().unwrap_or(0) > 400, "{v}");
 }
+
+#[test]
+fn a_folder_in_use_is_refused_and_a_killed_runs_lock_is_taken_over() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = tmp.path().join("ds");
+    let o = out.to_string_lossy().into_owned();
+    let render = ["render", "--traj", "brown", "--size", "32x24", "--samples", "1", "--limit", "3", "--out", &o];
+    // Two renders into one folder at once: exactly one runs, the other names the holder.
+    let spawn = || bin().args(render).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn();
+    let (a, b) = (spawn(), spawn());
+    let (a, b) = (a.and_then(|c| c.wait_with_output()), b.and_then(|c| c.wait_with_output()));
+    let (a, b) = (a.unwrap_or_else(|e| panic!("{e}")), b.unwrap_or_else(|e| panic!("{e}")));
+    let codes = [a.status.code(), b.status.code()];
+    assert!(codes.contains(&Some(0)), "neither ran: {} / {}", stderr(&a), stderr(&b));
+    if codes.contains(&Some(2)) {
+        let loser = if a.status.success() { &b } else { &a };
+        assert!(
+            stderr(loser).contains("in use by `ref-dataset render") && stderr(loser).contains("process"),
+            "{}",
+            stderr(loser)
+        );
+    }
+    assert!(!out.join(".ref-dataset.lock").exists(), "the lock is released");
+    // A lock held by a live process (this test) refuses; one of a process that is gone is taken over.
+    let lock = out.join(".ref-dataset.lock");
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default().trim().to_owned();
+    std::fs::write(&lock, format!("pid={}\nhost={host}\ncommand=test\n", std::process::id()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let r = run(&render);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(stderr(&r).contains("in use by `test`"), "{}", stderr(&r));
+    let mut child = std::process::Command::new("true").spawn().unwrap_or_else(|e| panic!("{e}"));
+    let dead = child.id();
+    let _ = child.wait();
+    std::fs::write(&lock, format!("pid={dead}\nhost={host}\ncommand=killed render\n"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let r = run(&render);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(stderr(&r).contains("took over the lock of `killed render`"), "{}", stderr(&r));
+    assert!(!lock.exists());
+}

@@ -138,6 +138,16 @@ pub fn prepare_scene(scene_arg: &str, import: &ImportArgs) -> anyhow::Result<Pre
     Ok(prepared)
 }
 
+/// Locks an output folder (or `part` of it) for this command; a stale lock left by a killed
+/// run is taken over with a warning.
+pub fn lock(dir: &Path, part: Option<&str>, command: &str) -> anyhow::Result<ref_dataset_format::DirLock> {
+    let lock = ref_dataset_format::DirLock::acquire(dir, part, command)?;
+    if let Some(w) = &lock.took_over {
+        eprintln!("warning: {w}");
+    }
+    Ok(lock)
+}
+
 /// Extractor kinds on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum KindArg {

@@ -21,6 +21,7 @@
 //! - [`hash`]: SHA-256 of bytes, files and scene content.
 //! - [`atomic`]: the one atomic write (temporary name in the same folder, fsync, rename).
 //! - [`dataset`]: a dataset folder opened for reading, checked against its manifest.
+//! - [`lock`]: the lock a run holds on its output folder.
 //!
 //! Every JSON file carries a `format` field (`ref-dataset/...` with a version), and
 //! `docs/schemas/` holds a JSON Schema for each.
@@ -32,12 +33,14 @@ pub mod hash;
 pub mod image;
 pub mod intrinsics;
 pub mod layout;
+pub mod lock;
 pub mod manifest;
 pub mod poses;
 pub mod truth;
 
 pub use atomic::{AtomicFile, temporary_sibling, write_atomic};
 pub use dataset::{Dataset, TrajectoryData, View};
+pub use lock::DirLock;
 
 use std::path::PathBuf;
 

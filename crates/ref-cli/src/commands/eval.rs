@@ -103,6 +103,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         .map(|s| s.parse::<u32>().with_context(|| format!("--viz: `{s}` is not an image_index")))
         .collect::<anyhow::Result<_>>()?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(dataset_name(&a.dataset)));
+    let _lock = crate::args::lock(&out, None, "ref-dataset eval")?;
     let cache = FeatureCache::new(a.cache.clone().unwrap_or_else(|| out.join("cache")));
     let jobs = a.methods.jobs.unwrap_or_else(rayon::current_num_threads);
     let progress = bar();

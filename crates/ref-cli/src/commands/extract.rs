@@ -46,7 +46,7 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
     }
     // Read every image first, so that a bad one is reported before any work is done.
     let images: Vec<RgbImage> = a.images.iter().map(|p| read_image(p)).collect::<Result<_, _>>()?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
+    let _lock = crate::args::lock(&a.out, None, "ref-dataset extract")?;
     let bar = Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {rate}  ETA {eta_precise}");
     bar.begin(images.len() as u64, &method);
     let fingerprint = extractor.fingerprint();

@@ -123,6 +123,8 @@ fn results_sections(results: Option<&Path>) -> Vec<(String, String)> {
 
 pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     let ds = open_verified(&args.dataset)?;
+    // The dataset may not change while it is packed.
+    let _lock = crate::args::lock(&args.dataset, None, "ref-dataset publish")?;
     let source = SourceInfo { licence: args.licence.clone(), attribution: args.attribution.clone() };
     let results = results_dir(args, &ds);
     if let Some(r) = &results

@@ -14,7 +14,7 @@ use ref_raster::RasterConfig;
 use ref_rig::Rig;
 use std::path::PathBuf;
 
-use crate::args::{AaArg, DepthArg, ImportArgs, parse_size, prepare_scene};
+use crate::args::{AaArg, DepthArg, ImportArgs, lock, parse_size, prepare_scene};
 use crate::progress::Bar;
 
 #[derive(Debug, Args)]
@@ -103,6 +103,28 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     let (trajectory, source) = flights.resolve(&args.traj)?;
     let reference = flights.reference_of(&trajectory, &source)?;
     let rig = rig_for(args, trajectory.index_from.is_some())?;
+    let part = shard.map(|s| format!("shard{}of{}", s.index, s.count));
+    let existed = args.out.exists();
+    let lock = lock(&args.out, part.as_deref(), &format!("ref-dataset render --traj {}", args.traj))?;
+    let result = render_locked(args, &scene, trajectory, reference, rig, raster, shard);
+    drop(lock);
+    if result.is_err() && !existed {
+        // A run refused before it wrote anything leaves no folder behind.
+        let _ = std::fs::remove_dir(&args.out);
+    }
+    result
+}
+
+/// The render itself, under the folder's lock.
+fn render_locked(
+    args: &RenderArgs,
+    scene: &ref_capture::scene::PreparedScene,
+    trajectory: ref_rig::Trajectory,
+    reference: Option<ref_rig::Trajectory>,
+    rig: Rig,
+    raster: RasterConfig,
+    shard: Option<Shard>,
+) -> anyhow::Result<()> {
     let job = RenderJob {
         out_dir: args.out.clone(),
         scene: &scene.raster,

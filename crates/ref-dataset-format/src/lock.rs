@@ -1,0 +1,138 @@
+//! A lock on an output folder, so two runs never write one dataset, results folder or
+//! training state at once (they would lose each other's manifest entries).
+//!
+//! The lock is a file `.ref-dataset.lock` (or `.ref-dataset.<name>.lock` for a part of a
+//! folder, such as one shard's manifest) created with `create_new`, holding the holder's process
+//! id, host and command. It is removed when the [`DirLock`] is dropped. A lock whose process is
+//! gone (same host, no `/proc/<pid>`) was left by a killed run: it is taken over, with a
+//! warning. A live holder's lock is an error naming the process, so the second run changes
+//! nothing.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::FormatError;
+
+/// A held lock; dropping it releases the folder.
+#[derive(Debug)]
+pub struct DirLock {
+    path: PathBuf,
+    /// A stale lock of a killed run that this one took over (for a warning).
+    pub took_over: Option<String>,
+}
+
+/// The lock file's name for `part` of a folder (`None`: the whole folder).
+pub fn lock_name(part: Option<&str>) -> String {
+    match part {
+        Some(p) => format!(".ref-dataset.{p}.lock"),
+        None => ".ref-dataset.lock".to_owned(),
+    }
+}
+
+fn host() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|h| h.trim().to_owned())
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "unknown-host".into())
+}
+
+/// Whether process `pid` of this host is running (`true` where that cannot be told).
+fn alive(pid: u32) -> bool {
+    if !Path::new("/proc/self").exists() {
+        return true;
+    }
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// `(pid, host, command)` of a lock file's text.
+fn holder(text: &str) -> (Option<u32>, String, String) {
+    let field = |k: &str| text.lines().find_map(|l| l.strip_prefix(k)).map(str::trim).unwrap_or_default().to_owned();
+    (field("pid=").parse().ok(), field("host="), field("command="))
+}
+
+impl DirLock {
+    /// Locks `dir` (created if needed), or `part` of it, for `command` (shown to whoever finds
+    /// the folder locked).
+    pub fn acquire(dir: &Path, part: Option<&str>, command: &str) -> Result<DirLock, FormatError> {
+        std::fs::create_dir_all(dir).map_err(|e| FormatError::io(dir, format!("cannot create folder: {e}")))?;
+        let path = dir.join(lock_name(part));
+        let me = host();
+        let mut took_over = None;
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    let text = format!("pid={}\nhost={me}\ncommand={command}\n", std::process::id());
+                    f.write_all(text.as_bytes())
+                        .and_then(|()| f.sync_all())
+                        .map_err(|e| FormatError::io(&path, format!("cannot write the lock: {e}")))?;
+                    return Ok(DirLock { path, took_over });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let text = std::fs::read_to_string(&path).unwrap_or_default();
+                    let (pid, host, other) = holder(&text);
+                    let stale = pid.is_some_and(|p| host == me && !alive(p) && p != std::process::id());
+                    if !stale {
+                        let who = match pid {
+                            Some(p) => format!("process {p} on {host}"),
+                            None => "another run".to_owned(),
+                        };
+                        return Err(FormatError::Conflict {
+                            path: dir.to_owned(),
+                            problem: format!(
+                                "in use by `{other}` ({who}); wait for it to finish (if it is gone, remove {})",
+                                path.display()
+                            ),
+                        });
+                    }
+                    let _ = std::fs::remove_file(&path);
+                    took_over = Some(format!(
+                        "{}: took over the lock of `{other}` (process {} on {host}, no longer running)",
+                        dir.display(),
+                        pid.unwrap_or_default()
+                    ));
+                }
+                Err(e) => return Err(FormatError::io(&path, format!("cannot create the lock: {e}"))),
+            }
+        }
+        Err(FormatError::Conflict { path: dir.to_owned(), problem: "the lock keeps being taken".into() })
+    }
+
+    /// The lock file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_live_holder_refuses_a_dead_one_is_taken_over() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let first = DirLock::acquire(dir.path(), None, "render").unwrap_or_else(|e| panic!("{e}"));
+        let e = DirLock::acquire(dir.path(), None, "eval").err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("in use by `render`") && e.contains(&format!("process {}", std::process::id())), "{e}");
+        // Another part of the folder is independent.
+        let part = DirLock::acquire(dir.path(), Some("brown.shard0of2"), "render").unwrap_or_else(|e| panic!("{e}"));
+        drop(first);
+        assert!(!dir.path().join(".ref-dataset.lock").exists(), "released on drop");
+        // A lock left by a process that no longer runs is taken over.
+        let mut child = std::process::Command::new("true").spawn().unwrap_or_else(|e| panic!("{e}"));
+        let dead = child.id();
+        let _ = child.wait();
+        std::fs::write(dir.path().join(".ref-dataset.lock"), format!("pid={dead}\nhost={}\ncommand=killed\n", host()))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let again = DirLock::acquire(dir.path(), None, "render").unwrap_or_else(|e| panic!("{e}"));
+        assert!(again.took_over.as_deref().is_some_and(|w| w.contains("killed")), "{:?}", again.took_over);
+        drop(part);
+    }
+}
