@@ -306,3 +306,56 @@ impl MethodSet {
         (spec, cfg)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn build(names: &[&str], overrides: &Overrides) -> Result<MethodSet, MethodError> {
+        let configs = names.iter().map(|n| parse_method(n)).collect::<Result<Vec<_>, _>>()?;
+        MethodSet::build(&configs, overrides)
+    }
+
+    #[test]
+    fn results_carry_the_full_name_and_each_extractor_is_built_once() {
+        let set =
+            build(&["ensemble", "rord", "ref+sift", "sift"], &Overrides::default()).unwrap_or_else(|e| panic!("{e}"));
+        let labels: Vec<(&str, &str)> = set.methods.iter().map(|m| (m.label.as_str(), m.folder.as_str())).collect();
+        assert_eq!(
+            labels,
+            [
+                ("ensemble(ref+rord-style)", "ensemble"),
+                ("rord-style", "rord-style"),
+                ("ref+sift", "ref+sift"),
+                ("sift", "sift")
+            ]
+        );
+        assert_eq!(set.extractors.len(), 3, "ref, rord-style and sift, each once");
+        // The resolved configuration records the weights and the matcher the run used.
+        let base = ref_eval::EvalConfig::default();
+        let (spec, cfg) = set.spec(0, &base);
+        let recorded = spec.config.unwrap_or_default();
+        assert!(
+            recorded["extractors"][0]["weights"].as_str().is_some_and(|w| w.ends_with("ref.safetensors")),
+            "{recorded}"
+        );
+        assert_eq!(recorded["ensemble_keep_fraction"].as_f64(), Some(cfg.ensemble_keep_fraction));
+        // A method's own matcher replaces the benchmark's.
+        let mut own = parse_method("sift").unwrap_or_else(|e| panic!("{e}"));
+        own.matching = Some(ref_match::MatchConfig { ratio: Some(0.8), ..Default::default() });
+        let set = MethodSet::build(&[own], &Overrides::default()).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(set.spec(0, &base).1.matching.ratio, Some(0.8));
+    }
+
+    #[test]
+    fn weights_that_no_method_uses_and_ambiguous_bare_weights_are_errors() {
+        let named = Overrides::default().with_weights(&["r2d2=x.pt".into()]);
+        let e = build(&["sift"], &named).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("--weights r2d2=") && e.contains("no network"), "{e}");
+        let bare = Overrides::default().with_weights(&["x.safetensors".into()]);
+        let e = build(&["ensemble"], &bare).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("exactly one network"), "{e}");
+        let e = build(&["r2d2"], &Overrides::default()).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("--weights is required for r2d2"), "{e}");
+    }
+}
