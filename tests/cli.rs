@@ -677,3 +677,56 @@ fn a_folder_in_use_is_refused_and_a_killed_runs_lock_is_taken_over() {
     assert!(stderr(&r).contains("took over the lock of `killed render`"), "{}", stderr(&r));
     assert!(!lock.exists());
 }
+
+#[test]
+fn extract_takes_a_whole_dataset_without_collisions_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("ds");
+    ref_testkit::fixture::tiny_dataset(&ds);
+    let feats = tmp.path().join("feats");
+    let (d, f) = (ds.to_string_lossy().into_owned(), feats.to_string_lossy().into_owned());
+    let first: serde_json::Value = serde_json::from_str(&ok(&[
+        "extract",
+        "--method",
+        "sift",
+        "--dataset",
+        &d,
+        "--out",
+        &f,
+        "--top-k",
+        "64",
+        "--json",
+    ]))
+    .unwrap_or_else(|e| panic!("{e}"));
+    let images = first["images"].as_u64().unwrap_or(0);
+    assert_eq!(images, 8 * 30 + 4, "every colour image of brown and yellow: {first}");
+    assert_eq!(first["extracted"].as_u64(), Some(images));
+    // Same file names in two camera folders: mirrored, not collided.
+    for rel in ["brown/cam0_yaw0/00003.png", "brown/cam3_yaw45/00003.png"] {
+        let file = feats.join(format!("{rel}.sift.safetensors"));
+        let h = ref_features::read_features(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        assert!(h.header.image.ends_with(rel), "{}", h.header.image);
+    }
+    // A second run keeps every file.
+    let again: serde_json::Value = serde_json::from_str(&ok(&[
+        "extract",
+        "--method",
+        "sift",
+        "--dataset",
+        &d,
+        "--out",
+        &f,
+        "--top-k",
+        "64",
+        "--json",
+    ]))
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((again["extracted"].as_u64(), again["kept"].as_u64()), (Some(0), Some(images)));
+    // Listed images from two folders are named relative to the folder they share.
+    let two = tmp.path().join("two");
+    let a = ds.join("brown/cam0_yaw0/00003.png").to_string_lossy().into_owned();
+    let b = ds.join("brown/cam3_yaw45/00003.png").to_string_lossy().into_owned();
+    ok(&["extract", "--method", "sift", &a, &b, "--out", &two.to_string_lossy(), "--top-k", "16"]);
+    assert!(two.join("cam0_yaw0/00003.png.sift.safetensors").is_file());
+    assert!(two.join("cam3_yaw45/00003.png.sift.safetensors").is_file());
+}

@@ -1,17 +1,24 @@
 //! `ref-dataset extract`: local features for images, one feature file per image.
 //!
 //! Methods: `r2d2` (`--weights` required), `ref` and `rord` (the shipped weights unless
-//! `--weights` is given), and `sift` (no weights). Each image gives
-//! `<out>/<image file name>.<method>.safetensors` in the format of `ref_features::file`
-//! (keypoints N x 3 `[x, y, scale]`, scores N, descriptors N x D, and a JSON header), readable
-//! with Python's `safetensors` package.
+//! `--weights` is given), and `sift` (no weights). Each image gives a feature file in the
+//! format of `ref_features::file` (keypoints N x 3 `[x, y, scale]`, scores N, descriptors
+//! N x D, and a JSON header), readable with Python's `safetensors` package:
+//!
+//! - images given on the command line: `<out>/<path>.<method>.safetensors`, `<path>` relative
+//!   to the folder the images share (so one folder gives `<out>/<file name>...`, and
+//!   `yellow/cam0_yaw0/00005.png` and `brown/cam3_yaw45/00005.png` never collide);
+//! - `--dataset D`: every image of the dataset (checked against its manifest first), named
+//!   by its path relative to `D` (`<out>/brown/cam3_yaw45/00005.png.<method>.safetensors`).
+//!
+//! A file already there with this extractor's fingerprint is kept, so an interrupted run
+//! resumes.
 
-use std::path::PathBuf;
+use std::path::{Component, PathBuf};
 
 use anyhow::{Context as _, bail};
 use clap::Args;
 use ref_eval::cache::read_image;
-use ref_features::RgbImage;
 
 use crate::args::ExtractorArgs;
 use crate::progress::Bar;
@@ -21,8 +28,11 @@ pub struct ExtractArgs {
     #[command(flatten)]
     pub extractor: ExtractorArgs,
     /// Images (PNG or JPEG).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "dataset")]
     pub images: Vec<PathBuf>,
+    /// Every image of this dataset (written by `ref-dataset render`) instead of a list.
+    #[arg(long, conflicts_with = "images")]
+    pub dataset: Option<PathBuf>,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -31,28 +41,81 @@ pub struct ExtractArgs {
     pub json: bool,
 }
 
+/// The deepest folder every image is in (lexically; `.` for plain file names).
+fn common_folder(images: &[PathBuf]) -> PathBuf {
+    let parents: Vec<Vec<Component<'_>>> =
+        images.iter().map(|p| p.parent().map(|d| d.components().collect()).unwrap_or_default()).collect();
+    let Some(first) = parents.first() else { return PathBuf::new() };
+    let n = (0..first.len()).take_while(|&i| parents.iter().all(|p| p.get(i) == first.get(i))).count();
+    first[..n].iter().collect()
+}
+
+/// `(image, relative name)` of every image to extract.
+fn inputs(a: &ExtractArgs) -> anyhow::Result<Vec<(PathBuf, String)>> {
+    if let Some(root) = &a.dataset {
+        let ds =
+            ref_dataset_format::Dataset::open(root).with_context(|| format!("{}: cannot extract", root.display()))?;
+        ds.verify().context("the dataset does not match its manifest")?;
+        return Ok(ds
+            .trajectories
+            .iter()
+            .flat_map(|t| &t.views)
+            .map(|v| (root.join(&v.image), v.image.clone()))
+            .collect());
+    }
+    let common = common_folder(&a.images);
+    a.images
+        .iter()
+        .map(|p| {
+            let rel = p.strip_prefix(&common).unwrap_or(p);
+            if rel.as_os_str().is_empty() || p.file_name().is_none() {
+                bail!("{}: not a file", p.display());
+            }
+            let name = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
+            Ok((p.clone(), name))
+        })
+        .collect()
+}
+
 pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
     let extractor = a.extractor.build()?;
     let method = extractor.method().to_string();
-    let mut outputs = Vec::new();
+    let fingerprint = extractor.fingerprint();
+    let inputs = inputs(a)?;
     let mut seen = std::collections::BTreeMap::new();
-    for img in &a.images {
-        let name = img.file_name().with_context(|| format!("{}: not a file", img.display()))?;
-        let out = a.out.join(format!("{}.{method}.safetensors", name.to_string_lossy()));
+    let mut outputs = Vec::new();
+    for (img, name) in &inputs {
+        let out = a.out.join(format!("{name}.{method}.safetensors"));
         if let Some(prev) = seen.insert(out.clone(), img.clone()) {
             bail!("{} and {} would both write {}", prev.display(), img.display(), out.display());
         }
         outputs.push(out);
     }
-    // Read every image first, so that a bad one is reported before any work is done.
-    let images: Vec<RgbImage> = a.images.iter().map(|p| read_image(p)).collect::<Result<_, _>>()?;
+    // A list is read whole first, so that a bad image is reported before any work is done; a
+    // dataset's images were just checked against its manifest and are read one at a time.
+    let preloaded = match a.dataset {
+        None => Some(inputs.iter().map(|(p, _)| read_image(p)).collect::<Result<Vec<_>, _>>()?),
+        Some(_) => None,
+    };
     let _lock = crate::args::lock(&a.out, None, "ref-dataset extract")?;
     let bar = Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {rate}  ETA {eta_precise}");
-    bar.begin(images.len() as u64, &method);
-    let fingerprint = extractor.fingerprint();
-    let mut total = 0usize;
-    for ((out, path), image) in outputs.iter().zip(&a.images).zip(&images) {
-        let f = extractor.extract(image).with_context(|| format!("{}: extraction failed", path.display()))?;
+    bar.begin(inputs.len() as u64, &method);
+    let (mut total, mut kept) = (0usize, 0usize);
+    for (k, ((path, _), out)) in inputs.iter().zip(&outputs).enumerate() {
+        let done = ref_features::read_features(out)
+            .ok()
+            .filter(|f| f.header.method == method && f.header.fingerprint == fingerprint);
+        if let Some(f) = done {
+            total += f.features.len();
+            kept += 1;
+            bar.0.inc(1);
+            continue;
+        }
+        let image = match &preloaded {
+            Some(images) => images[k].clone(),
+            None => read_image(path)?,
+        };
+        let f = extractor.extract(&image).with_context(|| format!("{}: extraction failed", path.display()))?;
         total += f.len();
         ref_features::write_features(out, &method, &fingerprint, &path.to_string_lossy(), &f)?;
         bar.0.inc(1);
@@ -62,13 +125,34 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
         let report = serde_json::json!({
             "method": method,
             "fingerprint": fingerprint,
-            "images": images.len(),
+            "images": inputs.len(),
+            "extracted": inputs.len() - kept,
+            "kept": kept,
             "keypoints": total,
             "files": outputs,
         });
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("{method}: {} images, {total} keypoints, written to {}", images.len(), a.out.display());
+        println!(
+            "{method}: {} images ({} extracted, {kept} already there), {total} keypoints, written to {}",
+            inputs.len(),
+            inputs.len() - kept,
+            a.out.display()
+        );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn images_are_named_relative_to_the_folder_they_share() {
+        let p = |s: &str| PathBuf::from(s);
+        assert_eq!(common_folder(&[p("ds/yellow/cam0_yaw0/00005.png"), p("ds/brown/cam3_yaw45/00005.png")]), p("ds"));
+        assert_eq!(common_folder(&[p("a/b/x.png"), p("a/b/y.png")]), p("a/b"));
+        assert_eq!(common_folder(&[p("x.png")]), p(""));
+        assert_eq!(common_folder(&[p("/abs/x.png"), p("rel/y.png")]), p(""));
+    }
 }
