@@ -10,7 +10,8 @@
 //! Pairs (hloc's `pairs.txt` format, `name0 name1` per line): for every query trajectory and
 //! every camera of its reference rig, `pairs-<query>-<camera>.txt` with each query against every
 //! reference image of that camera (the retrieval protocol), or only against its ground-truth
-//! positives with `positives_only`.
+//! positives with `positives_only`; `pairs-<query>.txt` with every camera pooled; and
+//! `queries_with_intrinsics-<query>.txt` (hloc's query list: `name PINHOLE w h fx fy cx cy`).
 
 use glam::DQuat;
 use std::fmt::Write as _;
@@ -113,19 +114,36 @@ pub fn export_pairs(ds: &Dataset, positives_only: bool, out: &Path) -> Result<Ve
     let mut written = Vec::new();
     for (q, r) in pairs {
         let tol = 2u32;
+        let queries: Vec<_> = q.views.iter().filter(|v| v.camera_index == 0).collect();
+        let mut pooled = String::new();
         for (k, _) in r.record.rig.cameras.iter().enumerate() {
             let cam = r.record.rig.camera_name(k);
             let refs: Vec<_> = r.views.iter().filter(|v| v.camera_index == k).collect();
             let mut text = String::new();
-            for qv in q.views.iter().filter(|v| v.camera_index == 0) {
+            for qv in &queries {
                 for rv in &refs {
                     if !positives_only || rv.image_index.abs_diff(qv.image_index) <= tol {
                         let _ = writeln!(text, "{} {}", qv.image, rv.image);
                     }
                 }
             }
+            pooled.push_str(&text);
             written.push(write(out, &format!("pairs-{}-{cam}.txt", q.name), &text)?);
         }
+        // Every angle in one list (the pooled protocol), and the queries with their cameras
+        // as hloc's localisation reads them (`name PINHOLE width height fx fy cx cy`; COLMAP's
+        // pixel centres are at integer + 0.5 as ours, so the principal point is unchanged).
+        written.push(write(out, &format!("pairs-{}.txt", q.name), &pooled)?);
+        let mut intrinsics = String::new();
+        for qv in &queries {
+            let c = q.camera(qv);
+            let _ = writeln!(
+                intrinsics,
+                "{} PINHOLE {} {} {:.9} {:.9} {:.9} {:.9}",
+                qv.image, c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px
+            );
+        }
+        written.push(write(out, &format!("queries_with_intrinsics-{}.txt", q.name), &intrinsics)?);
     }
     Ok(written)
 }

@@ -144,9 +144,17 @@ fn colmap_and_pairs_exports() {
 
     let pairs = dir.path().join("pairs");
     let files = ref_publish::export::export_pairs(&ds, false, &pairs).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(files.len(), 8);
+    assert_eq!(files.len(), 8 + 2, "one list per angle, the pooled list, the queries");
     let all = std::fs::read_to_string(pairs.join("pairs-yellow-cam3_yaw45.txt")).unwrap_or_default();
     assert_eq!(all.lines().count(), 4 * 30);
+    let pooled = std::fs::read_to_string(pairs.join("pairs-yellow.txt")).unwrap_or_default();
+    assert_eq!(pooled.lines().count(), 8 * 4 * 30, "every camera pooled");
+    let queries = std::fs::read_to_string(pairs.join("queries_with_intrinsics-yellow.txt")).unwrap_or_default();
+    assert_eq!(queries.lines().count(), 4);
+    assert!(
+        queries.lines().all(|l| l.starts_with("yellow/cam0_yaw0/") && l.contains(" PINHOLE 64 48 40.000")),
+        "{queries}"
+    );
     ref_publish::export::export_pairs(&ds, true, &pairs).unwrap_or_else(|e| panic!("{e}"));
     let pos = std::fs::read_to_string(pairs.join("pairs-yellow-cam0_yaw0.txt")).unwrap_or_default();
     assert!(pos.lines().count() <= 4 * 5 && pos.lines().count() >= 4 * 3, "{pos}");
