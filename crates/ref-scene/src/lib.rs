@@ -19,6 +19,7 @@
 mod image;
 mod material;
 mod mesh;
+pub mod summary;
 
 pub use image::{Image, PixelFormat};
 pub use material::{AlphaMode, Filter, Material, MinFilter, Sampler, Texture, TextureRef, TextureTransform, Wrap};

@@ -5,7 +5,7 @@ use anyhow::Context as _;
 use clap::{Args, Subcommand, ValueEnum};
 use ref_capture::scene::{DEFAULT_SCENE, SceneSpec};
 use ref_dataset_format::write_atomic;
-use ref_scene::{Bounds, Scene, Warning};
+use ref_scene::Scene;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -76,56 +76,13 @@ pub fn run(command: SceneCommand) -> anyhow::Result<()> {
 }
 
 #[derive(Debug, Serialize)]
-struct MaterialInfo<'a> {
-    name: &'a str,
-    base_color_factor: [f32; 4],
-    texture: Option<u32>,
-    tex_coord: Option<u32>,
-    alpha_mode: ref_scene::AlphaMode,
-    double_sided: bool,
-    unlit: bool,
-}
-
-#[derive(Debug, Serialize)]
-struct TextureInfo<'a> {
-    name: &'a str,
-    image: &'a str,
-    width: u32,
-    height: u32,
-    format: ref_scene::PixelFormat,
-    sampler: ref_scene::Sampler,
-}
-
-#[derive(Debug, Serialize)]
-struct Memory {
-    geometry_bytes: usize,
-    texture_bytes: usize,
-    /// Textures plus their mip chains (4/3), as the renderer holds them.
-    texture_with_mips_bytes: usize,
-    total_bytes: usize,
-}
-
-#[derive(Debug, Serialize)]
-struct BoundsInfo {
-    min_m: [f32; 3],
-    max_m: [f32; 3],
-    size_m: [f32; 3],
-}
-
-#[derive(Debug, Serialize)]
 struct Info<'a> {
     scene: String,
-    meshes: usize,
-    triangles: usize,
-    vertices: usize,
-    bounds: Option<BoundsInfo>,
-    materials: Vec<MaterialInfo<'a>>,
-    textures: Vec<TextureInfo<'a>>,
-    memory: Memory,
+    #[serde(flatten)]
+    summary: ref_scene::summary::SceneSummary<'a>,
     load_seconds: f64,
     /// Peak resident memory of this process so far (Linux `VmHWM`), when available.
     peak_rss_bytes: Option<u64>,
-    warnings: &'a [Warning],
 }
 
 /// Peak resident set size of this process (Linux `/proc/self/status` `VmHWM`).
@@ -136,56 +93,12 @@ fn peak_rss_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
-fn describe<'a>(label: String, scene: &'a Scene, load_seconds: f64) -> Info<'a> {
-    let texture_bytes: usize = scene.images.iter().map(|i| i.pixels.len()).sum();
-    let geometry_bytes = scene.memory_bytes() - texture_bytes;
+fn describe(label: String, scene: &Scene, load_seconds: f64) -> Info<'_> {
     Info {
         scene: label,
-        meshes: scene.meshes.len(),
-        triangles: scene.triangle_count(),
-        vertices: scene.vertex_count(),
-        bounds: scene.bounds().map(|b: Bounds| BoundsInfo {
-            min_m: b.min.to_array(),
-            max_m: b.max.to_array(),
-            size_m: b.size().to_array(),
-        }),
-        materials: scene
-            .materials
-            .iter()
-            .map(|m| MaterialInfo {
-                name: &m.name,
-                base_color_factor: m.base_color_factor.to_array(),
-                texture: m.base_color_texture.as_ref().map(|t| t.texture),
-                tex_coord: m.base_color_texture.as_ref().map(|t| t.tex_coord),
-                alpha_mode: m.alpha_mode,
-                double_sided: m.double_sided,
-                unlit: m.unlit,
-            })
-            .collect(),
-        textures: scene
-            .textures
-            .iter()
-            .filter_map(|t| {
-                let img = scene.images.get(t.image as usize)?;
-                Some(TextureInfo {
-                    name: &t.name,
-                    image: &img.name,
-                    width: img.width,
-                    height: img.height,
-                    format: img.format,
-                    sampler: t.sampler,
-                })
-            })
-            .collect(),
-        memory: Memory {
-            geometry_bytes,
-            texture_bytes,
-            texture_with_mips_bytes: texture_bytes / 3 * 4,
-            total_bytes: geometry_bytes + texture_bytes / 3 * 4,
-        },
+        summary: ref_scene::summary::SceneSummary::of(scene),
         load_seconds,
         peak_rss_bytes: peak_rss_bytes(),
-        warnings: &scene.warnings,
     }
 }
 
@@ -204,24 +117,24 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!("scene      {}", info.scene);
-    println!("meshes     {}", info.meshes);
-    println!("triangles  {}", info.triangles);
-    println!("vertices   {}", info.vertices);
-    if let Some(b) = &info.bounds {
+    println!("meshes     {}", info.summary.meshes);
+    println!("triangles  {}", info.summary.triangles);
+    println!("vertices   {}", info.summary.vertices);
+    if let Some(b) = &info.summary.bounds {
         let f = |v: [f32; 3]| format!("({:.3}, {:.3}, {:.3})", v[0], v[1], v[2]);
         println!("bounds     min {} max {} m", f(b.min_m), f(b.max_m));
         println!("size       {} m (x, y up, z)", f(b.size_m));
     }
-    println!("materials  {}", info.materials.len());
-    for (i, m) in info.materials.iter().enumerate() {
+    println!("materials  {}", info.summary.materials.len());
+    for (i, m) in info.summary.materials.iter().enumerate() {
         let tex = m
             .texture
             .map_or("no texture".to_owned(), |t| format!("texture {t} (TEXCOORD_{})", m.tex_coord.unwrap_or(0)));
         let shading = if m.unlit { "unlit" } else { "lit" };
         println!("  [{i}] {}: {tex}, {shading}, alpha {:?}", m.name, m.alpha_mode);
     }
-    println!("textures   {}", info.textures.len());
-    for (i, t) in info.textures.iter().enumerate() {
+    println!("textures   {}", info.summary.textures.len());
+    for (i, t) in info.summary.textures.iter().enumerate() {
         println!(
             "  [{i}] {} (image '{}'): {}x{} {:?}, wrap {:?}/{:?}, min {:?}, mag {:?}",
             t.name,
@@ -237,16 +150,16 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
     }
     println!(
         "memory     {} geometry + {} textures ({} with mipmaps)",
-        mib(info.memory.geometry_bytes),
-        mib(info.memory.texture_bytes),
-        mib(info.memory.texture_with_mips_bytes)
+        mib(info.summary.memory.geometry_bytes),
+        mib(info.summary.memory.texture_bytes),
+        mib(info.summary.memory.texture_with_mips_bytes)
     );
     println!("load time  {seconds:.2} s");
     if let Some(peak) = info.peak_rss_bytes {
         println!("peak RSS   {}", mib(peak as usize));
     }
-    println!("warnings   {}", info.warnings.len());
-    for w in info.warnings {
+    println!("warnings   {}", info.summary.warnings.len());
+    for w in info.summary.warnings {
         println!("  - {w}");
     }
     Ok(())
