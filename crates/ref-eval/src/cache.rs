@@ -86,13 +86,8 @@ impl FeatureCache {
             path: path.clone(),
             problem: format!("{} extraction failed: {e}", extractor.method()),
         })?;
-        ref_features::write_features(
-            &self.entry(extractor, &image.sha256),
-            extractor.method(),
-            &extractor.fingerprint(),
-            &image.path,
-            &f,
-        )?;
+        let bytes = ref_features::to_bytes(extractor.method(), &extractor.fingerprint(), &image.path, &f)?;
+        ref_dataset_format::write_atomic(&self.entry(extractor, &image.sha256), &bytes)?;
         Ok((f, true))
     }
 

@@ -144,8 +144,9 @@ fn missing_parts_and_foreign_cache_files_are_clear_errors() {
     let feats = other
         .extract(&ref_eval::cache::read_image(&ds.join(&img.path)).unwrap_or_else(|e| panic!("{e}")))
         .unwrap_or_else(|e| panic!("{e}"));
-    ref_features::write_features(&entry, "patch-b", &other.fingerprint(), &img.path, &feats)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let bytes =
+        ref_features::to_bytes("patch-b", &other.fingerprint(), &img.path, &feats).unwrap_or_else(|e| panic!("{e}"));
+    ref_dataset_format::write_atomic(&entry, &bytes).unwrap_or_else(|e| panic!("{e}"));
     let spec = MethodSpec::new("patch-a", vec![&a]);
     let e = evaluate(&bench, &spec, &cache, &cfg, 1, &QuietEval).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.contains("holds patch-b features") && e.contains(&entry.display().to_string()), "{e}");

@@ -78,19 +78,6 @@ pub fn to_bytes(method: &str, fingerprint: &str, image: &str, f: &Features) -> R
     safetensors::serialize(tensors, Some(meta)).map_err(shape_err)
 }
 
-/// Writes a feature file atomically (temporary sibling, then rename).
-pub fn write_features(path: &Path, method: &str, fingerprint: &str, image: &str, f: &Features) -> Result<(), Error> {
-    let bytes = to_bytes(method, fingerprint, image, f)?;
-    let io = |source| Error::Io { path: path.to_path_buf(), source };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io)?;
-    }
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, &bytes).map_err(|source| Error::Io { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, path).map_err(io)
-}
-
 fn f32_tensor(path: &Path, st: &safetensors::SafeTensors, name: &str, shape: &[usize]) -> Result<Vec<f32>, Error> {
     let bad = |reason: String| Error::Format { path: path.to_path_buf(), reason };
     let t = st.tensor(name).map_err(|e| bad(format!("tensor `{name}`: {e}")))?;
@@ -152,13 +139,13 @@ mod tests {
             dim: 3,
         };
         let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-        let p = dir.path().join("a/b.safetensors");
-        write_features(&p, "r2d2", "fp", "img.png", &f).unwrap_or_else(|e| panic!("{e}"));
+        let p = dir.path().join("b.safetensors");
+        let b1 = to_bytes("r2d2", "fp", "img.png", &f).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(&p, &b1).unwrap_or_else(|e| panic!("{e}"));
         let back = read_features(&p).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(back.features, f);
         assert_eq!(back.header.method, "r2d2");
-        let b1 = to_bytes("r2d2", "fp", "img.png", &f).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(std::fs::read(&p).unwrap_or_default(), b1);
+        assert_eq!(to_bytes("r2d2", "fp", "img.png", &f).unwrap_or_default(), b1, "the same bytes every time");
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //!
 //! Data flow: an [`RgbImage`] goes into a [`FeatureExtractor`] (R2D2, ReF and RoRD in
 //! `ref-nets`, classical detectors elsewhere), which returns [`Features`]: keypoints, scores and
-//! L2-normalised descriptors. [`file::write_features`] stores them as safetensors, so that
+//! L2-normalised descriptors. [`file::to_bytes`] encodes them as safetensors (written atomically
+//! by `ref_dataset_format::write_atomic`), so that
 //! matching and evaluation read stored features and never depend on network code.
 //!
 //! **Keypoint pixel convention.** Keypoint coordinates are in pixel-index units with the centre of
@@ -14,7 +15,7 @@
 pub mod file;
 pub mod image;
 
-pub use file::{FeatureFile, FeatureHeader, read_features, write_features};
+pub use file::{FeatureFile, FeatureHeader, read_features, to_bytes};
 pub use image::RgbImage;
 
 /// One detected keypoint.

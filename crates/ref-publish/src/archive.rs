@@ -8,7 +8,7 @@
 
 use ref_dataset_format::hash::{Sha256Hasher, sha256_hex};
 use std::collections::BTreeMap;
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use crate::PublishError;
@@ -125,43 +125,29 @@ pub fn write_archive(
     }
     card_and_files.push((SHA256SUMS.to_owned(), sums.into_bytes()));
 
-    let tmp = ref_dataset_format::temporary_sibling(out)?;
-    let result = (|| -> Result<u64, PublishError> {
-        let file = std::fs::File::create(&tmp).map_err(|e| PublishError::io(&tmp, e))?;
-        let enc = zstd::stream::Encoder::new(std::io::BufWriter::new(file), zstd_level)
+    // Written under a temporary name, synced and renamed into place by the commit at the end;
+    // an error on the way drops the file and removes the temporary.
+    let file = ref_dataset_format::AtomicFile::create(out)?;
+    let tmp = file.temporary().to_owned();
+    let enc = zstd::stream::Encoder::new(file, zstd_level).map_err(|e| PublishError::io(&tmp, e))?;
+    let mut tar = tar::Builder::new(enc);
+    tar.mode(tar::HeaderMode::Deterministic);
+    let mut content = 0u64;
+    for (name, bytes) in &card_and_files {
+        let mut h = header(bytes.len() as u64);
+        tar.append_data(&mut h, format!("{}/{name}", ds.name), bytes.as_slice())
             .map_err(|e| PublishError::io(&tmp, e))?;
-        let mut tar = tar::Builder::new(enc);
-        tar.mode(tar::HeaderMode::Deterministic);
-        let mut content = 0u64;
-        for (name, bytes) in &card_and_files {
-            let mut h = header(bytes.len() as u64);
-            tar.append_data(&mut h, format!("{}/{name}", ds.name), bytes.as_slice())
-                .map_err(|e| PublishError::io(&tmp, e))?;
-            content += bytes.len() as u64;
-        }
-        for (rel, path) in &files {
-            let f = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?;
-            let len = f.metadata().map_err(|e| PublishError::io(path, e))?.len();
-            let mut h = header(len);
-            tar.append_data(&mut h, format!("{}/{rel}", ds.name), f).map_err(|e| PublishError::io(path, e))?;
-            content += len;
-        }
-        let enc = tar.into_inner().map_err(|e| PublishError::io(&tmp, e))?;
-        let mut w = enc.finish().map_err(|e| PublishError::io(&tmp, e))?;
-        w.flush().map_err(|e| PublishError::io(&tmp, e))?;
-        Ok(content)
-    })();
-    let content = match result {
-        Ok(c) => c,
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e);
-        }
-    };
-    std::fs::rename(&tmp, out).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        PublishError::io(out, format!("cannot rename into place: {e}"))
-    })?;
+        content += bytes.len() as u64;
+    }
+    for (rel, path) in &files {
+        let f = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?;
+        let len = f.metadata().map_err(|e| PublishError::io(path, e))?.len();
+        let mut h = header(len);
+        tar.append_data(&mut h, format!("{}/{rel}", ds.name), f).map_err(|e| PublishError::io(path, e))?;
+        content += len;
+    }
+    let enc = tar.into_inner().map_err(|e| PublishError::io(&tmp, e))?;
+    enc.finish().map_err(|e| PublishError::io(&tmp, e))?.commit()?;
     let bytes = std::fs::metadata(out).map_err(|e| PublishError::io(out, e))?.len();
     Ok(ArchiveReport { path: out.to_owned(), files: card_and_files.len() + files.len(), content_bytes: content, bytes })
 }

@@ -117,7 +117,8 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
         };
         let f = extractor.extract(&image).with_context(|| format!("{}: extraction failed", path.display()))?;
         total += f.len();
-        ref_features::write_features(out, &method, &fingerprint, &path.to_string_lossy(), &f)?;
+        let bytes = ref_features::to_bytes(&method, &fingerprint, &path.to_string_lossy(), &f)?;
+        ref_dataset_format::write_atomic(out, &bytes)?;
         bar.0.inc(1);
     }
     bar.0.finish_and_clear();

@@ -48,7 +48,7 @@ pub(super) struct TrajectoryChannels {
 /// A message ready to be written.
 pub(super) type Prepared = (u16, u64, Vec<u8>);
 
-pub(super) type FileWriter = mcap::Writer<std::io::BufWriter<std::fs::File>>;
+pub(super) type FileWriter = mcap::Writer<ref_dataset_format::AtomicFile>;
 
 /// The writer with its per-channel sequence numbers.
 pub(super) struct Sink {
@@ -105,16 +105,9 @@ pub fn write_mcap(
     if options.chunk_size == 0 {
         return Err(PublishError::Invalid { what: "MCAP chunk size".into(), problem: "must be positive".into() });
     }
-    let tmp = ref_dataset_format::temporary_sibling(out)?;
-    let result = write_file(dataset, card_markdown, &tmp, options).and_then(|(messages, channels, attachments)| {
-        std::fs::rename(&tmp, out).map_err(|e| PublishError::io(out, format!("cannot rename into place: {e}")))?;
-        let bytes = std::fs::metadata(out).map_err(|e| PublishError::io(out, e))?.len();
-        Ok(McapReport { path: out.to_owned(), bytes, messages, channels, attachments })
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let (messages, channels, attachments) = write_file(dataset, card_markdown, out, options)?;
+    let bytes = std::fs::metadata(out).map_err(|e| PublishError::io(out, e))?.len();
+    Ok(McapReport { path: out.to_owned(), bytes, messages, channels, attachments })
 }
 
 /// Writes the whole file; returns its message, channel and attachment counts.
@@ -124,7 +117,9 @@ pub(super) fn write_file(
     path: &Path,
     options: &McapOptions,
 ) -> Result<(u64, u32, u32), PublishError> {
-    let file = std::fs::File::create(path).map_err(|e| PublishError::io(path, format!("cannot create: {e}")))?;
+    // Written under a temporary name, synced and renamed into place by the commit at the end;
+    // an error on the way drops the file and removes the temporary.
+    let file = ref_dataset_format::AtomicFile::create(path)?;
     let fail = |e: mcap::McapError| PublishError::io(path, format!("cannot write MCAP: {e}"));
     let writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -133,7 +128,7 @@ pub(super) fn write_file(
         .compression_threads(0)
         .chunk_size(Some(options.chunk_size))
         .library(ref_dataset_format::tool())
-        .create(std::io::BufWriter::new(file))
+        .create(file)
         .map_err(fail)?;
     let mut sink = Sink { writer, path: path.to_owned(), sequences: BTreeMap::new() };
 
@@ -160,7 +155,7 @@ pub(super) fn write_file(
 
     let summary = sink.writer.finish().map_err(|e| sink.fail(e))?;
     let Sink { writer, .. } = sink;
-    writer.into_inner().into_inner().map_err(|e| PublishError::io(path, format!("cannot write MCAP: {e}")))?;
+    writer.into_inner().commit()?;
     let stats = summary.stats.unwrap_or_default();
     Ok((stats.message_count, stats.channel_count, stats.attachment_count))
 }
