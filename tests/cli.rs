@@ -449,6 +449,14 @@ fn extract_writes_feature_files_and_refuses_bad_input_with_exit_2() {
     assert_eq!(f.header.method, "sift");
     assert_eq!((f.header.width, f.header.height), (256, 192));
     assert!(f.features.len() > 100 && f.features.dim == 128);
+    // SIFT files carry orientation and octave: entries at one location differ in orientation.
+    assert_eq!((f.features.orientations_deg.len(), f.features.octaves.len()), (f.features.len(), f.features.len()));
+    let mut seen = std::collections::BTreeMap::new();
+    for (k, a) in f.features.keypoints.iter().zip(&f.features.orientations_deg) {
+        if let Some(other) = seen.insert((k.x.to_bits(), k.y.to_bits(), k.scale.to_bits()), *a) {
+            assert_ne!(other, *a, "two entries at one location with one orientation");
+        }
+    }
     // R2D2 with the official weights: the golden default extraction (384 keypoints).
     let w = shared.join("weights/r2d2/r2d2_WASF_N16.pt").to_string_lossy().into_owned();
     let s = ok(&["extract", "--method", "r2d2", "--weights", &w, &img_s, "--out", &out_s]);

@@ -3,7 +3,9 @@
 //! Tensors (little-endian float32):
 //! - `keypoints`: `N x 3`, rows `[x, y, scale]` in the crate's pixel convention;
 //! - `scores`: `N`;
-//! - `descriptors`: `N x D`, unit rows.
+//! - `descriptors`: `N x D`, unit rows;
+//! - `orientations_deg` (float32 `N`) and `octaves` (int32 `N`): present when the method has
+//!   them (SIFT: OpenCV's `angle` and packed `octave`).
 //!
 //! The safetensors metadata holds one key, `ref_features`, whose value is the JSON of
 //! [`FeatureFile`] without the tensors: format version, method, fingerprint, image name and
@@ -67,12 +69,20 @@ pub fn to_bytes(method: &str, fingerprint: &str, image: &str, f: &Features) -> R
     let kp = f32_bytes(f.keypoints.iter().flat_map(|k| [k.x, k.y, k.scale]));
     let sc = f32_bytes(f.scores.iter().copied());
     let de = f32_bytes(f.descriptors.iter().copied());
+    let or = f32_bytes(f.orientations_deg.iter().copied());
+    let oc: Vec<u8> = f.octaves.iter().flat_map(|o| o.to_le_bytes()).collect();
     let shape_err = |e: safetensors::SafeTensorError| Error::Shape(e.to_string());
-    let tensors = vec![
+    let mut tensors = vec![
         ("descriptors", TensorView::new(Dtype::F32, vec![n, f.dim], &de).map_err(shape_err)?),
         ("keypoints", TensorView::new(Dtype::F32, vec![n, 3], &kp).map_err(shape_err)?),
         ("scores", TensorView::new(Dtype::F32, vec![n], &sc).map_err(shape_err)?),
     ];
+    if !f.orientations_deg.is_empty() {
+        tensors.push(("orientations_deg", TensorView::new(Dtype::F32, vec![n], &or).map_err(shape_err)?));
+    }
+    if !f.octaves.is_empty() {
+        tensors.push(("octaves", TensorView::new(Dtype::I32, vec![n], &oc).map_err(shape_err)?));
+    }
     let json = serde_json::to_string(&header).map_err(|e| Error::Shape(e.to_string()))?;
     let meta = HashMap::from([(META_KEY.to_string(), json)]);
     safetensors::serialize(tensors, Some(meta)).map_err(shape_err)
@@ -108,12 +118,26 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<FeatureFile, Error> {
     let kp = f32_tensor(path, &st, "keypoints", &[n, 3])?;
     let scores = f32_tensor(path, &st, "scores", &[n])?;
     let descriptors = f32_tensor(path, &st, "descriptors", &[n, d])?;
+    let has = |name: &str| st.names().iter().any(|t| *t == name);
+    let orientations_deg =
+        if has("orientations_deg") { f32_tensor(path, &st, "orientations_deg", &[n])? } else { Vec::new() };
+    let octaves = if has("octaves") {
+        let t = st.tensor("octaves").map_err(|e| bad(format!("tensor `octaves`: {e}")))?;
+        if t.dtype() != Dtype::I32 || t.shape() != [n] {
+            return Err(bad(format!("tensor `octaves` is {:?} {:?}, expected I32 [{n}]", t.dtype(), t.shape())));
+        }
+        t.data().chunks_exact(4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+    } else {
+        Vec::new()
+    };
     let features = Features {
         image_size: [header.width, header.height],
         keypoints: kp.chunks_exact(3).map(|k| Keypoint { x: k[0], y: k[1], scale: k[2] }).collect(),
         scores,
         descriptors,
         dim: d,
+        orientations_deg,
+        octaves,
     };
     features.validate().map_err(|e| bad(e.to_string()))?;
     Ok(FeatureFile { header, features })
@@ -137,6 +161,8 @@ mod tests {
             scores: vec![0.9, 0.8],
             descriptors: vec![0.6, 0.8, 0.0, 0.0, 1.0, 0.0],
             dim: 3,
+            orientations_deg: vec![12.5, 359.0],
+            octaves: vec![-1, 0x0001_0201],
         };
         let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
         let p = dir.path().join("b.safetensors");

@@ -42,12 +42,26 @@ pub struct Features {
     pub descriptors: Vec<f32>,
     /// Descriptor length.
     pub dim: usize,
+    /// Per keypoint, where the method has one: its dominant orientation in degrees, [0, 360),
+    /// from +x towards +y (image coordinates, y down; SIFT's `angle`). Empty otherwise.
+    pub orientations_deg: Vec<f32>,
+    /// Per keypoint, where the method has one: OpenCV's packed `octave` (octave in bits 0..8,
+    /// signed, layer in bits 8..16; SIFT). Empty otherwise.
+    pub octaves: Vec<i32>,
 }
 
 impl Features {
     /// An empty feature set for an image of the given size.
     pub fn empty(image_size: [u32; 2], dim: usize) -> Self {
-        Features { image_size, keypoints: Vec::new(), scores: Vec::new(), descriptors: Vec::new(), dim }
+        Features {
+            image_size,
+            keypoints: Vec::new(),
+            scores: Vec::new(),
+            descriptors: Vec::new(),
+            dim,
+            orientations_deg: Vec::new(),
+            octaves: Vec::new(),
+        }
     }
 
     /// Number of keypoints.
@@ -76,6 +90,14 @@ impl Features {
                 self.dim
             )));
         }
+        for (name, len) in [("orientations", self.orientations_deg.len()), ("octaves", self.octaves.len())] {
+            if len != 0 && len != n {
+                return Err(Error::Shape(format!("{n} keypoints, {len} {name} (give one per keypoint or none)")));
+            }
+        }
+        if let Some(i) = self.orientations_deg.iter().position(|a| !(a.is_finite() && (0.0..360.0).contains(a))) {
+            return Err(Error::Shape(format!("orientation {i} is {}, not in [0, 360)", self.orientations_deg[i])));
+        }
         for i in 0..n {
             let k = self.keypoints[i];
             if !(k.x.is_finite() && k.y.is_finite() && k.scale.is_finite() && self.scores[i].is_finite()) {
@@ -101,6 +123,12 @@ impl Features {
         let mut keep = order[..k].to_vec();
         keep.sort_unstable();
         let dim = self.dim;
+        if !self.orientations_deg.is_empty() {
+            self.orientations_deg = keep.iter().map(|&i| self.orientations_deg[i]).collect();
+        }
+        if !self.octaves.is_empty() {
+            self.octaves = keep.iter().map(|&i| self.octaves[i]).collect();
+        }
         self.keypoints = keep.iter().map(|&i| self.keypoints[i]).collect();
         self.scores = keep.iter().map(|&i| self.scores[i]).collect();
         self.descriptors = keep.iter().flat_map(|&i| self.descriptors[i * dim..(i + 1) * dim].to_vec()).collect();
@@ -162,6 +190,8 @@ mod tests {
             scores: vec![0.5, 0.9, 0.1, 0.9],
             descriptors: vec![1.0, 0.0, 0.0, 1.0, 0.6, 0.8, 0.8, 0.6],
             dim: 2,
+            orientations_deg: vec![10.0, 20.0, 30.0, 40.0],
+            octaves: vec![0, 1, 2, 3],
         }
     }
 
@@ -169,6 +199,11 @@ mod tests {
     fn top_k_keeps_best_in_order() {
         let f = sample().top_k(Some(2));
         assert_eq!(f.scores, vec![0.9, 0.9]);
+        assert_eq!(
+            (f.orientations_deg.clone(), f.octaves.clone()),
+            (vec![20.0, 40.0], vec![1, 3]),
+            "kept with their keypoints"
+        );
         assert_eq!(f.keypoints[0].x, 1.0);
         assert_eq!(f.descriptor(1), &[0.8, 0.6]);
         assert!(f.validate().is_ok());

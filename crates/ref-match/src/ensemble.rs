@@ -103,6 +103,8 @@ mod tests {
             scores: vec![1.0; xs.len()],
             descriptors: vec![1.0; xs.len()],
             dim: 1,
+            orientations_deg: Vec::new(),
+            octaves: Vec::new(),
         }
     }
 

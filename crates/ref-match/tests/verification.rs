@@ -268,8 +268,24 @@ fn ensemble_feeds_ransac() {
                 }
             })
             .collect();
-        let fa = Features { image_size: [640, 480], keypoints: ka, scores: vec![1.0; n], descriptors: da, dim };
-        let fb = Features { image_size: [640, 480], keypoints: kb, scores: vec![1.0; n], descriptors: db, dim };
+        let fa = Features {
+            image_size: [640, 480],
+            keypoints: ka,
+            scores: vec![1.0; n],
+            descriptors: da,
+            dim,
+            orientations_deg: Vec::new(),
+            octaves: Vec::new(),
+        };
+        let fb = Features {
+            image_size: [640, 480],
+            keypoints: kb,
+            scores: vec![1.0; n],
+            descriptors: db,
+            dim,
+            orientations_deg: Vec::new(),
+            octaves: Vec::new(),
+        };
         let m = match_features(&fa, &fb, &MatchConfig::default()).unwrap_or_else(|e| panic!("{e}"));
         parts_owned.push((fa, fb, m));
     }

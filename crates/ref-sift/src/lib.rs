@@ -316,6 +316,8 @@ impl FeatureExtractor for Sift {
             scores: out.keypoints.iter().map(|k| k.response).collect(),
             descriptors: out.descriptors,
             dim: DESCRIPTOR_DIM,
+            orientations_deg: out.keypoints.iter().map(|k| k.angle_deg).collect(),
+            octaves: out.keypoints.iter().map(|k| k.octave).collect(),
         })
     }
 }
