@@ -118,7 +118,7 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<FeatureFile, Error> {
     let kp = f32_tensor(path, &st, "keypoints", &[n, 3])?;
     let scores = f32_tensor(path, &st, "scores", &[n])?;
     let descriptors = f32_tensor(path, &st, "descriptors", &[n, d])?;
-    let has = |name: &str| st.names().iter().any(|t| *t == name);
+    let has = |name: &str| st.names().contains(&name);
     let orientations_deg =
         if has("orientations_deg") { f32_tensor(path, &st, "orientations_deg", &[n])? } else { Vec::new() };
     let octaves = if has("octaves") {
