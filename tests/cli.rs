@@ -693,19 +693,11 @@ fn extract_takes_a_whole_dataset_without_collisions_and_resumes() {
     ref_testkit::fixture::tiny_dataset(&ds);
     let feats = tmp.path().join("feats");
     let (d, f) = (ds.to_string_lossy().into_owned(), feats.to_string_lossy().into_owned());
-    let first: serde_json::Value = serde_json::from_str(&ok(&[
-        "extract",
-        "--method",
-        "sift",
-        "--dataset",
-        &d,
-        "--out",
-        &f,
-        "--top-k",
-        "64",
-        "--json",
-    ]))
-    .unwrap_or_else(|e| panic!("{e}"));
+    let extract = || -> serde_json::Value {
+        let args = ["extract", "--method", "sift", "--dataset", &d, "--out", &f, "--top-k", "64", "--json"];
+        serde_json::from_str(&ok(&args)).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let first = extract();
     let images = first["images"].as_u64().unwrap_or(0);
     assert_eq!(images, 8 * 30 + 4, "every colour image of brown and yellow: {first}");
     assert_eq!(first["extracted"].as_u64(), Some(images));
@@ -716,19 +708,7 @@ fn extract_takes_a_whole_dataset_without_collisions_and_resumes() {
         assert!(h.header.image.ends_with(rel), "{}", h.header.image);
     }
     // A second run keeps every file.
-    let again: serde_json::Value = serde_json::from_str(&ok(&[
-        "extract",
-        "--method",
-        "sift",
-        "--dataset",
-        &d,
-        "--out",
-        &f,
-        "--top-k",
-        "64",
-        "--json",
-    ]))
-    .unwrap_or_else(|e| panic!("{e}"));
+    let again = extract();
     assert_eq!((again["extracted"].as_u64(), again["kept"].as_u64()), (Some(0), Some(images)));
     // Listed images from two folders are named relative to the folder they share.
     let two = tmp.path().join("two");
