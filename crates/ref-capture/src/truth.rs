@@ -12,7 +12,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use ref_dataset_format::depth::{DepthFormat, read_depth};
 use ref_dataset_format::layout::{self, depth_path};
-use ref_dataset_format::manifest::{MANIFEST, TrajectoryRecord, file_record};
+use ref_dataset_format::manifest::{MANIFEST, Manifest, TrajectoryRecord, file_record};
 use ref_dataset_format::write_atomic;
 use ref_raster::Camera;
 use ref_rig::DronePose;
@@ -104,9 +104,9 @@ fn load_view(
     Ok(Some(DepthView { camera, depth_m }))
 }
 
-/// The query and reference records of a dataset whose query trajectory `query_name` and its
-/// reference are both completely rendered.
-fn complete_pair(dir: &Path, query_name: &str) -> Result<(TrajectoryRecord, TrajectoryRecord), CaptureError> {
+/// The merged manifest and the query and reference records of a dataset whose query
+/// trajectory `query_name` and its reference are both completely rendered.
+fn complete_pair(dir: &Path, query_name: &str) -> Result<(Manifest, TrajectoryRecord, TrajectoryRecord), CaptureError> {
     let manifest = load_manifests(dir)?
         .ok_or_else(|| CaptureError::io(dir, "no dataset manifest here: render the trajectories first"))?;
     let q = manifest
@@ -130,7 +130,7 @@ fn complete_pair(dir: &Path, query_name: &str) -> Result<(TrajectoryRecord, Traj
             ));
         }
     }
-    Ok((q, r))
+    Ok((manifest, q, r))
 }
 
 /// Reach of a view on the ground: the image half-diagonal at the view's depth over the lowest
@@ -234,7 +234,7 @@ pub fn write_ground_truth(
     surface: &SurfaceMap,
     config: &OverlapConfig,
 ) -> Result<std::path::PathBuf, CaptureError> {
-    let (q, r) = complete_pair(dir, query_name)?;
+    let (mut manifest, q, r) = complete_pair(dir, query_name)?;
     let q_poses = sample_checked(&q.trajectory, surface)?;
     let r_poses = sample_checked(&r.trajectory, surface)?;
     let with_depth = q.depth_format != DepthFormat::None && r.depth_format != DepthFormat::None;
@@ -264,8 +264,6 @@ pub fn write_ground_truth(
     let path = dir.join(&rel);
     write_atomic(&path, &bytes)?;
     // The merged manifest (shard manifests included) becomes the main one, listing the file.
-    let mut manifest = load_manifests(dir)?
-        .ok_or_else(|| CaptureError::io(dir, "no dataset manifest here: render the trajectories first"))?;
     manifest.files.insert(rel, file_record(&bytes, None));
     manifest.write(&dir.join(MANIFEST))?;
     Ok(path)

@@ -54,11 +54,6 @@ impl AtomicFile {
         &self.tmp
     }
 
-    /// The destination.
-    pub fn target(&self) -> &Path {
-        &self.target
-    }
-
     /// Flushes, syncs and renames the file into place.
     pub fn commit(mut self) -> Result<(), FormatError> {
         let Some(buffered) = self.file.take() else { return Ok(()) };

@@ -6,7 +6,8 @@
 //! id, host and command. It is removed when the [`DirLock`] is dropped. A lock whose process is
 //! gone (same host, no `/proc/<pid>`) was left by a killed run: it is taken over, with a
 //! warning. A live holder's lock is an error naming the process, so the second run changes
-//! nothing.
+//! nothing. A folder the lock itself created is removed with the lock when nothing was written
+//! into it (a run refused before its first file leaves no folder behind).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -17,6 +18,8 @@ use crate::FormatError;
 #[derive(Debug)]
 pub struct DirLock {
     path: PathBuf,
+    /// The folder, when acquiring the lock created it.
+    created: Option<PathBuf>,
     /// A stale lock of a killed run that this one took over (for a warning).
     pub took_over: Option<String>,
 }
@@ -56,6 +59,7 @@ impl DirLock {
     /// Locks `dir` (created if needed), or `part` of it, for `command` (shown to whoever finds
     /// the folder locked).
     pub fn acquire(dir: &Path, part: Option<&str>, command: &str) -> Result<DirLock, FormatError> {
+        let created = (!dir.exists()).then(|| dir.to_owned());
         std::fs::create_dir_all(dir).map_err(|e| FormatError::io(dir, format!("cannot create folder: {e}")))?;
         let path = dir.join(lock_name(part));
         let me = host();
@@ -67,7 +71,7 @@ impl DirLock {
                     f.write_all(text.as_bytes())
                         .and_then(|()| f.sync_all())
                         .map_err(|e| FormatError::io(&path, format!("cannot write the lock: {e}")))?;
-                    return Ok(DirLock { path, took_over });
+                    return Ok(DirLock { path, created, took_over });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                     let text = std::fs::read_to_string(&path).unwrap_or_default();
@@ -98,16 +102,15 @@ impl DirLock {
         }
         Err(FormatError::Conflict { path: dir.to_owned(), problem: "the lock keeps being taken".into() })
     }
-
-    /// The lock file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
 }
 
 impl Drop for DirLock {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.path);
+        if let Some(dir) = &self.created {
+            // Only succeeds while the folder is empty.
+            let _ = std::fs::remove_dir(dir);
+        }
     }
 }
 
@@ -134,5 +137,14 @@ mod tests {
         let again = DirLock::acquire(dir.path(), None, "render").unwrap_or_else(|e| panic!("{e}"));
         assert!(again.took_over.as_deref().is_some_and(|w| w.contains("killed")), "{:?}", again.took_over);
         drop(part);
+        drop(again);
+        // A folder the lock created, still empty, goes with it; one with files stays.
+        let fresh = dir.path().join("new");
+        drop(DirLock::acquire(&fresh, None, "render").unwrap_or_else(|e| panic!("{e}")));
+        assert!(!fresh.exists(), "an empty folder the lock made is removed");
+        let lock = DirLock::acquire(&fresh, None, "render").unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(fresh.join("manifest.json"), b"{}").unwrap_or_else(|e| panic!("{e}"));
+        drop(lock);
+        assert!(fresh.join("manifest.json").is_file(), "a folder with files stays");
     }
 }

@@ -243,8 +243,8 @@ pub fn hpatches_pairs(dir: &Path) -> Result<Vec<Pair>, EvalError> {
 pub fn rendered_pairs(root: &Path, max_pairs: usize, yaw_deg: f64) -> Result<Vec<Pair>, EvalError> {
     let cfg =
         crate::EvalConfig { angles_deg: vec![yaw_deg], max_queries: Some(max_pairs), ..crate::EvalConfig::default() };
-    let bench = crate::protocol::Benchmark::open(root, &cfg)?;
     let ds = ref_dataset_format::Dataset::open(root)?;
+    let bench = crate::protocol::Benchmark::from_dataset(&ds, &cfg)?;
     let (qt, rt) = (
         ds.trajectory(&bench.query_trajectory).ok_or_else(|| EvalError::io(root, "query trajectory vanished"))?,
         ds.trajectory(&bench.reference_trajectory)

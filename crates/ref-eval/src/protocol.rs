@@ -53,12 +53,18 @@ fn damaged(path: &Path, problem: impl Into<String>) -> EvalError {
 impl Benchmark {
     /// Opens the dataset at `root` for the settings' trajectories and angles.
     pub fn open(root: &Path, cfg: &EvalConfig) -> Result<Benchmark, EvalError> {
-        let ds = Dataset::open(root)?;
+        Benchmark::from_dataset(&Dataset::open(root)?, cfg)
+    }
+
+    /// The benchmark of an opened dataset (for example one just verified) for the settings'
+    /// trajectories and angles.
+    pub fn from_dataset(ds: &Dataset, cfg: &EvalConfig) -> Result<Benchmark, EvalError> {
+        let root = ds.root.as_path();
         let (q, r) = match (&cfg.query, &cfg.reference) {
             (Some(q), r) => {
                 let qt = ds
                     .trajectory(q)
-                    .ok_or_else(|| damaged(root, format!("no trajectory `{q}` (has: {})", names(&ds))))?;
+                    .ok_or_else(|| damaged(root, format!("no trajectory `{q}` (has: {})", names(ds))))?;
                 let rname = r.clone().or_else(|| qt.record.trajectory.index_from.clone()).ok_or_else(|| {
                     damaged(
                         root,
@@ -67,7 +73,7 @@ impl Benchmark {
                 })?;
                 let rt = ds
                     .trajectory(&rname)
-                    .ok_or_else(|| damaged(root, format!("no trajectory `{rname}` (has: {})", names(&ds))))?;
+                    .ok_or_else(|| damaged(root, format!("no trajectory `{rname}` (has: {})", names(ds))))?;
                 (qt, rt)
             }
             (None, _) => *ds.query_pairs().first().ok_or_else(|| {
@@ -75,7 +81,7 @@ impl Benchmark {
                     root,
                     format!(
                         "no query trajectory (one with `index_from`) has been rendered (has: {}); render yellow too",
-                        names(&ds)
+                        names(ds)
                     ),
                 )
             })?,

@@ -88,13 +88,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         cfg.max_queries = a.max_queries;
     }
     cfg.validate()?;
+    let cannot = || format!("{}: cannot evaluate", a.dataset.display());
+    let ds = ref_dataset_format::Dataset::open(&a.dataset).with_context(cannot)?;
     if !a.no_verify {
-        let ds = ref_dataset_format::Dataset::open(&a.dataset)
-            .with_context(|| format!("{}: cannot evaluate", a.dataset.display()))?;
         ds.verify().context("the dataset does not match its manifest (pass --no-verify to evaluate it as it is)")?;
     }
-    let bench =
-        Benchmark::open(&a.dataset, &cfg).with_context(|| format!("{}: cannot evaluate", a.dataset.display()))?;
+    let bench = Benchmark::from_dataset(&ds, &cfg).with_context(cannot)?;
     let methods = a.methods.build()?;
     let viz: Vec<u32> = a
         .viz

@@ -104,27 +104,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     let reference = flights.reference_of(&trajectory, &source)?;
     let rig = rig_for(args, trajectory.index_from.is_some())?;
     let part = shard.map(|s| format!("shard{}of{}", s.index, s.count));
-    let existed = args.out.exists();
-    let lock = lock(&args.out, part.as_deref(), &format!("ref-dataset render --traj {}", args.traj))?;
-    let result = render_locked(args, &scene, trajectory, reference, rig, raster, shard);
-    drop(lock);
-    if result.is_err() && !existed {
-        // A run refused before it wrote anything leaves no folder behind.
-        let _ = std::fs::remove_dir(&args.out);
-    }
-    result
-}
-
-/// The render itself, under the folder's lock.
-fn render_locked(
-    args: &RenderArgs,
-    scene: &ref_capture::scene::PreparedScene,
-    trajectory: ref_rig::Trajectory,
-    reference: Option<ref_rig::Trajectory>,
-    rig: Rig,
-    raster: RasterConfig,
-    shard: Option<Shard>,
-) -> anyhow::Result<()> {
+    let _lock = lock(&args.out, part.as_deref(), &format!("ref-dataset render --traj {}", args.traj))?;
     let job = RenderJob {
         out_dir: args.out.clone(),
         scene: &scene.raster,

@@ -94,20 +94,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     if args.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
         bail!("{}: --out must name a .safetensors file", args.out.display());
     }
-    let dir = state_dir(&args.out);
-    let existed = dir.exists();
-    let lock = crate::args::lock(&dir, None, "ref-dataset train")?;
-    let mut trainer = match Trainer::open(config, &args.out, args.resume) {
-        Ok(t) => t,
-        Err(e) => {
-            // Leave no empty state folder behind a run that never started.
-            drop(lock);
-            if !existed {
-                let _ = std::fs::remove_dir(&dir);
-            }
-            return Err(anyhow::Error::new(e).context(format!("{}: cannot start training", args.out.display())));
-        }
-    };
+    let _lock = crate::args::lock(&state_dir(&args.out), None, "ref-dataset train")?;
+    let mut trainer = Trainer::open(config, &args.out, args.resume)
+        .with_context(|| format!("{}: cannot start training", args.out.display()))?;
     let start = trainer.step;
     if start >= args.steps {
         if start > 0 && !args.out.exists() {
