@@ -2,11 +2,14 @@
 //! procedural city and, when `../shared` is present, a real Helsinki photogrammetry tile.
 //!
 //! `cargo bench -p ref-raster --bench raster`. Throughput is reported in pixels per second
-//! for the rig frames and in submitted triangles per second for the single-view group.
+//! for the rig frames and the lit-view group, and in submitted triangles per second for the
+//! single-view group. The lit-view group compares, in the same run, the unlit render with
+//! `render_lit` with and without shadows (default `SunLight`: 1024 px shadow map, 1.5 texel PCF;
+//! and a 512 px map).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use glam::DVec3;
-use ref_raster::{Camera, RasterConfig, RasterScene, render, render_views};
+use ref_raster::{Camera, Illumination, RasterConfig, RasterScene, SunLight, render, render_lit, render_views};
 use std::path::Path;
 
 const YAWS_DEG: [f64; 8] = [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0, 180.0];
@@ -47,6 +50,30 @@ fn bench(c: &mut Criterion) {
         group.sample_size(10);
         group.throughput(Throughput::Elements(frame.stats.triangles_submitted));
         group.bench_function(name, |b| b.iter(|| render(&prepared, &cameras[0], &config)));
+        group.finish();
+
+        let mut group = c.benchmark_group(format!("lit_view_640x480_4spp/{name}"));
+        group.sample_size(20);
+        group.throughput(Throughput::Elements(640 * 480));
+        let shadowed = SunLight::default();
+        let open = SunLight { shadows: false, ..SunLight::default() };
+        group.bench_function("unlit", |b| b.iter(|| render(&prepared, &cameras[0], &config)));
+        group.bench_function("lit", |b| {
+            b.iter(|| {
+                render_lit(&prepared, &cameras[0], &config, &Illumination { sun: Some(&open), keep_linear: false })
+            })
+        });
+        group.bench_function("lit_shadows", |b| {
+            b.iter(|| {
+                render_lit(&prepared, &cameras[0], &config, &Illumination { sun: Some(&shadowed), keep_linear: false })
+            })
+        });
+        let coarse = SunLight { shadow_map_px: 512, ..SunLight::default() };
+        group.bench_function("lit_shadows_512px", |b| {
+            b.iter(|| {
+                render_lit(&prepared, &cameras[0], &config, &Illumination { sun: Some(&coarse), keep_linear: false })
+            })
+        });
         group.finish();
     }
 }

@@ -9,8 +9,9 @@ use glam::Vec3;
 /// Guard band around the image, in pixels: geometry inside it is rasterised without clipping.
 pub(crate) const GUARD_BAND_PX: f32 = 4096.0;
 
-/// Interpolated attributes: u, v, r, g, b, a.
-pub(crate) const ATTRS: usize = 6;
+/// Interpolated attributes: u, v, r, g, b, a, and the clamped cosine `max(0, n . l)` of a
+/// lit render (0 otherwise; see `crate::light`).
+pub(crate) const ATTRS: usize = 7;
 
 /// A clip-space vertex with its attributes.
 #[derive(Clone, Copy, Debug, PartialEq)]

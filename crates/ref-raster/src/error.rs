@@ -11,6 +11,14 @@ pub enum RasterError {
         /// What is wrong with it.
         problem: String,
     },
+    /// A [`crate::SunLight`] field is out of range.
+    #[error("sun light: {field}: {problem}")]
+    Light {
+        /// The field.
+        field: &'static str,
+        /// What is wrong with it.
+        problem: String,
+    },
     /// A [`crate::Camera`] is unusable.
     #[error("camera: {problem}")]
     Camera {

@@ -51,6 +51,10 @@ pub struct Frame {
     pub mesh_id: Vec<u32>,
     /// Material index plus one (0 = sky) of the same sample.
     pub material_id: Vec<u32>,
+    /// Linear-light RGB, 3 floats per pixel: the samples' average before clamping and sRGB
+    /// encoding (so values above 1 survive for a downstream camera or exposure model; `rgb` is
+    /// its exactly rounded encoding). Only when asked for ([`crate::Illumination::keep_linear`]).
+    pub linear_rgb: Option<Vec<f32>>,
     /// Counters.
     pub stats: FrameStats,
 }

@@ -7,7 +7,7 @@ use crate::clip::{ATTRS, ClipVertex, Planes};
 use crate::config::CullMode;
 use crate::frame::FrameStats;
 use crate::scene::{Chunk, RasterScene};
-use crate::setup::{Tri, setup};
+use crate::setup::{PLANES, Tri, setup};
 
 /// World-to-clip transform and what the stage needs of the config.
 #[derive(Clone, Copy, Debug)]
@@ -19,9 +19,16 @@ pub(crate) struct ViewTransform {
     pub width: u32,
     pub height: u32,
     pub cull: CullMode,
-    /// Unit vector towards the sun, world frame.
+    /// Unit vector towards the sun, world frame (the legacy Lambert term of `render`).
     pub sun: Vec3,
     pub ambient: f32,
+    /// A lit render's unit vector towards the sun, world frame: colours carry base colour
+    /// times vertex colour only, and the last attribute carries `max(0, n . l)` for every
+    /// material that is not unlit (the shader applies the light). `None`: the legacy path.
+    pub light_dir: Option<Vec3>,
+    /// A depth-only pass (a shadow map): no colour, and only the 1/W plane is set up for
+    /// triangles that are not alpha-tested.
+    pub depth_only: bool,
 }
 
 impl ViewTransform {
@@ -53,6 +60,7 @@ pub(crate) fn process_chunk(scene: &RasterScene, chunk: &Chunk, view: &ViewTrans
         CullMode::Back => true,
         CullMode::Material => !material.double_sided,
     };
+    let planes = if view.depth_only && !scene.alpha_tested(chunk.mesh) { 1 } else { PLANES };
     let clip: Vec<Vec3> = chunk.positions.iter().map(|&p| view.clip_of(p)).collect();
     let codes: Vec<u16> = clip.iter().map(|&c| view.planes.outcode(c)).collect();
     let mut out = Vec::with_capacity(chunk.triangles.len() / 2);
@@ -72,37 +80,53 @@ pub(crate) fn process_chunk(scene: &RasterScene, chunk: &Chunk, view: &ViewTrans
             continue;
         }
         let uv = |i: usize| chunk.uvs.as_ref().map_or([0.0, 0.0], |u| [u[i].x, u[i].y]);
+        // Lit by the legacy Lambert term, or by the sun of a lit render.
+        let shaded = match view.light_dir {
+            None => material.lit,
+            Some(_) => !material.unlit,
+        };
         // Flat normal of a lit triangle without vertex normals, once per triangle.
-        let face_normal = match (material.lit, &chunk.normals) {
+        let face_normal = match (shaded, &chunk.normals) {
             (true, None) => {
                 let p = &chunk.positions;
                 (p[i1] - p[i0]).cross(p[i2] - p[i0]).normalize_or_zero()
             }
             _ => Vec3::ZERO,
         };
-        let color = |i: usize| -> Vec4 {
+        let normal = |i: usize| -> Vec3 {
+            let n = match &chunk.normals {
+                Some(n) => n[i].normalize_or_zero(),
+                None => face_normal,
+            };
+            if front { n } else { -n }
+        };
+        // Colour and the clamped cosine towards the sun of a lit render.
+        let color = |i: usize| -> (Vec4, f32) {
             let vc = chunk.colors.as_ref().map_or(Vec4::ONE, |c| c[i]);
             let mut col = material.base * vc;
-            if material.lit {
-                let n = match &chunk.normals {
-                    Some(n) => n[i].normalize_or_zero(),
-                    None => face_normal,
-                };
-                let n = if front { n } else { -n };
-                let l = view.ambient + (1.0 - view.ambient) * n.dot(view.sun).max(0.0);
-                col = Vec4::new(col.x * l, col.y * l, col.z * l, col.w);
+            if view.depth_only {
+                return (col, 0.0);
             }
-            col
+            match view.light_dir {
+                None if material.lit => {
+                    let l = view.ambient + (1.0 - view.ambient) * normal(i).dot(view.sun).max(0.0);
+                    col = Vec4::new(col.x * l, col.y * l, col.z * l, col.w);
+                    (col, 0.0)
+                }
+                Some(l) if shaded => (col, normal(i).dot(l).max(0.0)),
+                _ => (col, 0.0),
+            }
         };
-        let vertex = |i: usize, col: Vec4| -> ClipVertex {
+        let vertex = |i: usize| -> ClipVertex {
             let [u, v] = uv(i);
-            let attr: [f32; ATTRS] = [u, v, col.x, col.y, col.z, col.w];
+            let (col, n_dot_l) = color(i);
+            let attr: [f32; ATTRS] = [u, v, col.x, col.y, col.z, col.w, n_dot_l];
             ClipVertex { pos: clip[i], attr }
         };
-        let verts = [vertex(i0, color(i0)), vertex(i1, color(i1)), vertex(i2, color(i2))];
+        let verts = [vertex(i0), vertex(i1), vertex(i2)];
         let clip_mask = (k0 | k1 | k2) & 0x3f;
         if clip_mask == 0 {
-            if let Some(t) = setup(&verts, chunk.mesh, view.width, view.height) {
+            if let Some(t) = setup(&verts, chunk.mesh, view.width, view.height, planes) {
                 out.push(t);
             }
             continue;
@@ -111,7 +135,7 @@ pub(crate) fn process_chunk(scene: &RasterScene, chunk: &Chunk, view: &ViewTrans
         view.planes.clip(&verts, clip_mask, &mut polygon);
         for k in 1..polygon.len().saturating_sub(1) {
             let fan = [polygon[0], polygon[k], polygon[k + 1]];
-            if let Some(t) = setup(&fan, chunk.mesh, view.width, view.height) {
+            if let Some(t) = setup(&fan, chunk.mesh, view.width, view.height, planes) {
                 out.push(t);
             }
         }

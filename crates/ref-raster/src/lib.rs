@@ -4,14 +4,19 @@
 //! [`ref_scene::Scene`] is prepared once into a [`RasterScene`] (meshes split into chunks for
 //! frustum culling, textures with sRGB mip chains), then [`render`] or [`render_views`] draw
 //! it from [`Camera`]s with a [`RasterConfig`] into [`Frame`]s: 8-bit sRGB colour, metric
-//! depth along the optical axis, and mesh and material id buffers.
+//! depth along the optical axis, and mesh and material id buffers. [`render_lit`] and
+//! [`render_views_lit`] add sunlight with cast shadows ([`SunLight`], per flight rather than
+//! per dataset, so not part of the config) and optionally linear-light colour.
 //!
 //! # Stages
 //! `geometry` (transform to clip space, reject, cull, per-vertex lighting) → `clip`
 //! (homogeneous near/far and guard-band clipping) → `setup` (8-bit sub-pixel fixed point,
 //! top-left edge functions, attribute planes) → `bin` (triangles per screen tile) →
 //! `raster` (coverage, depth test, 2x2 quads) → `shade` (perspective-correct attributes,
-//! trilinear/anisotropic texture lookups, alpha test) → `resolve` (linear average to sRGB).
+//! trilinear/anisotropic texture lookups, alpha test; the sun and the shadow-map lookup in a
+//! lit render) → `resolve` (linear average to sRGB). A lit render with shadows first runs the
+//! same stages from the sun, depth only (`shadow`: fit a shadow camera to what the view sees,
+//! draw, filter), then the view.
 //!
 //! # Determinism
 //! Chunks are processed in parallel but their triangles are concatenated in scene order;
@@ -56,18 +61,21 @@ mod config;
 mod error;
 mod frame;
 mod geometry;
+mod light;
 mod pipeline;
 mod raster;
 mod resolve;
 mod scene;
 mod setup;
 mod shade;
+mod shadow;
 mod texture;
 
 pub use camera::{Camera, MAX_IMAGE_SIDE};
 pub use config::{AntiAliasing, CullMode, FilterPolicy, RasterConfig};
 pub use error::RasterError;
 pub use frame::{Frame, FrameStats};
-pub use pipeline::{render, render_views};
+pub use light::{Illumination, MAX_SHADOW_FILTER_PX, SHADOW_MAP_PX_RANGE, SunLight};
+pub use pipeline::{render, render_lit, render_views, render_views_lit};
 pub use scene::{CHUNK_TRIANGLES, RasterScene};
 pub use texture::{MipTexture, SampleParams};

@@ -12,6 +12,7 @@
 
 use crate::config::AntiAliasing;
 use crate::frame::FrameStats;
+use crate::light::ViewLight;
 use crate::scene::RasterScene;
 use crate::setup::{SUBPIXEL, Tri};
 use crate::shade::TriShader;
@@ -77,6 +78,10 @@ pub(crate) struct RasterContext<'a> {
     pub sample_pos: &'a [[i64; 2]],
     /// Sky colour, linear.
     pub sky: [f32; 3],
+    /// The sun of a lit render.
+    pub light: Option<&'a ViewLight>,
+    /// Also resolve linear RGB ([`crate::Frame::linear_rgb`]).
+    pub keep_linear: bool,
 }
 
 impl RasterContext<'_> {
@@ -280,7 +285,7 @@ fn raster_tile_n<const NS: usize, const L: usize>(
         if !r.set(t, buf, &lanes) {
             continue;
         }
-        let alpha = ctx.scene.alpha_tested(t.mesh).then(|| TriShader::new(ctx.scene, t, &params));
+        let alpha = ctx.scene.alpha_tested(t.mesh).then(|| TriShader::new(ctx.scene, t, &params, None));
         let [e0, e1, e2] = t.edges;
         let step = [e0[0] * 2 * sub, e1[0] * 2 * sub, e2[0] * 2 * sub];
         let mut y = r.y0;

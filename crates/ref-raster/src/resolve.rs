@@ -20,6 +20,8 @@ pub(crate) struct TilePixels {
     pub depth_m: Vec<f32>,
     pub mesh_id: Vec<u32>,
     pub material_id: Vec<u32>,
+    /// Linear RGB, 3 floats per pixel, when the context keeps it (else empty).
+    pub linear: Vec<f32>,
     pub shader_invocations: u64,
 }
 
@@ -44,6 +46,7 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
         depth_m: vec![0.0; n],
         mesh_id: vec![0; n],
         material_id: vec![0; n],
+        linear: if ctx.keep_linear { vec![0.0; n * 3] } else { Vec::new() },
         shader_invocations: 0,
     };
     let mesh_of = |ti: u32| if ti == NO_TRI { 0 } else { tris[ti as usize].mesh + 1 };
@@ -56,7 +59,7 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
         match last_shader {
             Some(s) if s.mesh == t.mesh => s,
             _ => {
-                let s = TriShader::new(ctx.scene, t, &params);
+                let s = TriShader::new(ctx.scene, t, &params, ctx.light);
                 last_shader = Some(s);
                 s
             }
@@ -110,6 +113,9 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
         let ids = &buf.tri[at..at + ns];
         if ids[0] == NO_TRI && ids.iter().all(|&i| i == NO_TRI) {
             out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&sky_rgb);
+            if ctx.keep_linear {
+                out.linear[pixel * 3..pixel * 3 + 3].copy_from_slice(&ctx.sky);
+            }
             continue;
         }
         let depth = &buf.inv_depth[at..at + ns];
@@ -178,6 +184,9 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
             enc.encode(rgb[1]),
             enc.encode(rgb[2]),
         ]);
+        if ctx.keep_linear {
+            out.linear[pixel * 3..pixel * 3 + 3].copy_from_slice(&rgb);
+        }
 
         // Representative sample: the mesh covering most samples; ties to the nearer, then
         // the lower sample index.
@@ -205,6 +214,19 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
             out.depth_m[pixel] = 1.0 / depth[best];
             out.material_id[pixel] = ctx.scene.mesh_material(mesh - 1).map_or(0, |m| m + 1);
         }
+    }
+    out
+}
+
+/// Depth-only resolve of a one-sample tile (a shadow map): `1 / W` per pixel, row-major, 0
+/// where nothing was drawn. No colour is shaded (alpha-tested coverage was already decided
+/// in `raster`).
+pub(crate) fn resolve_depth(buf: &TileBuffers) -> Vec<f32> {
+    debug_assert_eq!(buf.samples, 1);
+    let (w, h) = (buf.width as usize, buf.height as usize);
+    let mut out = Vec::with_capacity(w * h);
+    for y in 0..h {
+        out.extend_from_slice(&buf.inv_depth[y * buf.stride..y * buf.stride + w]);
     }
     out
 }

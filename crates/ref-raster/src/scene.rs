@@ -36,8 +36,11 @@ pub(crate) struct ShadeMaterial {
     /// Alpha cutoff of a MASK material.
     pub alpha_cutoff: Option<f32>,
     pub double_sided: bool,
-    /// Lambert-shaded (untextured and not unlit); otherwise unlit.
+    /// Lambert-shaded by the legacy per-vertex term of [`crate::render`] (untextured and
+    /// not unlit).
     pub lit: bool,
+    /// The glTF `KHR_materials_unlit` flag: never lit, not even by [`crate::render_lit`].
+    pub unlit: bool,
 }
 
 /// Per source mesh: its material and how its draws are identified in the id buffers.
@@ -116,6 +119,7 @@ impl RasterScene {
                 alpha_cutoff,
                 double_sided: m.double_sided,
                 lit: texture.is_none() && !m.unlit,
+                unlit: m.unlit,
             });
         }
         let mut draws = Vec::with_capacity(scene.meshes.len());
@@ -186,6 +190,13 @@ impl RasterScene {
     /// Bytes held by textures (all mip levels).
     pub fn texture_bytes(&self) -> usize {
         self.textures.iter().map(MipTexture::memory_bytes).sum()
+    }
+
+    /// Bounding box `(min, max)` of every chunk in the world frame; `None` for an empty scene.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut chunks = self.chunks.iter().filter(|c| !c.positions.is_empty());
+        let first = chunks.next()?;
+        Some(chunks.fold((first.min, first.max), |(lo, hi), c| (lo.min(c.min), hi.max(c.max))))
     }
 
     /// Whether a mesh's material discards fragments by alpha (MASK).

@@ -29,7 +29,7 @@ pub(crate) struct Tri {
     pub bbox: [i32; 4],
     /// Plane origin in pixels.
     pub origin: [f32; 2],
-    /// `[c, dx, dy]` per plane: 1/W, then u/W, v/W, r/W, g/W, b/W, a/W.
+    /// `[c, dx, dy]` per plane: 1/W, then u/W, v/W, r/W, g/W, b/W, a/W, (n . l)/W.
     pub planes: [[f32; 3]; PLANES],
     /// Source mesh index.
     pub mesh: u32,
@@ -51,9 +51,11 @@ impl Tri {
     }
 }
 
-/// Sets up a triangle whose vertices all have `W > 0` and lie inside the guard band.
-/// Returns `None` for triangles with zero area after snapping or no pixel inside the image.
-pub(crate) fn setup(v: &[ClipVertex; 3], mesh: u32, width: u32, height: u32) -> Option<Tri> {
+/// Sets up a triangle whose vertices all have `W > 0` and lie inside the guard band, with
+/// the first `planes` attribute planes (at most [`PLANES`]; the rest are zero: a depth-only
+/// pass needs 1/W only). Returns `None` for triangles with zero area after snapping or no
+/// pixel inside the image.
+pub(crate) fn setup(v: &[ClipVertex; 3], mesh: u32, width: u32, height: u32, planes: usize) -> Option<Tri> {
     let mut fx = [0i64; 3];
     let mut fy = [0i64; 3];
     let mut inv_w = [0f64; 3];
@@ -119,8 +121,9 @@ pub(crate) fn setup(v: &[ClipVertex; 3], mesh: u32, width: u32, height: u32) -> 
     }
     let (e1x, e1y, e2x, e2y) = (sx[1] - sx[0], sy[1] - sy[0], sx[2] - sx[0], sy[2] - sy[0]);
     let inv_area = 1.0 / exact_area;
+    let count = planes;
     let mut planes = [[0f32; 3]; PLANES];
-    for (k, plane) in planes.iter_mut().enumerate() {
+    for (k, plane) in planes.iter_mut().enumerate().take(count) {
         let f = |n: usize| -> f64 {
             let src = order[n];
             if k == 0 { iw[n] } else { f64::from(v[src].attr[k - 1]) * iw[n] }
@@ -140,13 +143,13 @@ mod tests {
     use glam::Vec3;
 
     fn vert(x: f32, y: f32, w: f32, u: f32) -> ClipVertex {
-        ClipVertex { pos: Vec3::new(x * w, y * w, w), attr: [u, 0.0, 1.0, 1.0, 1.0, 1.0] }
+        ClipVertex { pos: Vec3::new(x * w, y * w, w), attr: [u, 0.0, 1.0, 1.0, 1.0, 1.0, 0.0] }
     }
 
     #[test]
     fn planes_reproduce_vertex_values() {
         let v = [vert(10.0, 10.0, 2.0, 0.0), vert(50.0, 12.0, 4.0, 1.0), vert(20.0, 60.0, 8.0, 0.5)];
-        let Some(t) = setup(&v, 0, 100, 100) else { panic!("triangle not visible") };
+        let Some(t) = setup(&v, 0, 100, 100, PLANES) else { panic!("triangle not visible") };
         for p in &v {
             let (x, y) = (p.pos.x / p.pos.z, p.pos.y / p.pos.z);
             let iw = t.plane(0, x, y);
@@ -159,7 +162,7 @@ mod tests {
     fn edge_functions_are_positive_inside_for_both_windings() {
         let v = [vert(10.0, 10.0, 1.0, 0.0), vert(50.0, 12.0, 1.0, 0.0), vert(20.0, 60.0, 1.0, 0.0)];
         for tri in [v, [v[0], v[2], v[1]]] {
-            let Some(t) = setup(&tri, 0, 100, 100) else { panic!("triangle not visible") };
+            let Some(t) = setup(&tri, 0, 100, 100, PLANES) else { panic!("triangle not visible") };
             let (x, y) = (25 * SUBPIXEL, 25 * SUBPIXEL);
             for e in t.edges {
                 assert!(e[0] * x + e[1] * y + e[2] > 0);

@@ -1,11 +1,14 @@
 //! Shading: perspective-correct attributes at a point, texture lookup, alpha test.
 //!
-//! Vertex colours already carry the material's base colour factor and, for lit materials,
-//! the Lambert term (computed per vertex in the geometry stage); the shader multiplies them by
-//! the filtered texture.
+//! Vertex colours already carry the material's base colour factor and, for lit materials of
+//! [`crate::render`], the Lambert term (computed per vertex in the geometry stage); the shader
+//! multiplies them by the filtered texture. In a [`crate::render_lit`] render the shader then
+//! applies the sun (see `crate::light`) to every material that is not unlit, with the shadow
+//! map looked up at the point reconstructed from the pixel position and W.
 
 use glam::Vec2;
 
+use crate::light::ViewLight;
 use crate::scene::RasterScene;
 use crate::setup::Tri;
 use crate::texture::{MipTexture, SampleParams};
@@ -38,17 +41,39 @@ pub(crate) struct TriShader<'a> {
     texture: Option<&'a MipTexture>,
     alpha_cutoff: Option<f32>,
     params: &'a SampleParams,
+    /// The sun, for materials it lights.
+    light: Option<&'a ViewLight>,
 }
 
 impl<'a> TriShader<'a> {
-    pub fn new(scene: &'a RasterScene, tri: &Tri, params: &'a SampleParams) -> TriShader<'a> {
+    /// The shader of `tri`'s material; `light` is the sun of a lit render (ignored for unlit
+    /// materials, and not needed for alpha tests).
+    pub fn new(
+        scene: &'a RasterScene,
+        tri: &Tri,
+        params: &'a SampleParams,
+        light: Option<&'a ViewLight>,
+    ) -> TriShader<'a> {
         let draw = &scene.draws[tri.mesh as usize];
         let material = &scene.materials[draw.material as usize];
         let texture = match material.texture {
             Some(t) if draw.has_uvs => scene.textures.get(t as usize),
             _ => None,
         };
-        TriShader { mesh: tri.mesh, texture, alpha_cutoff: material.alpha_cutoff, params }
+        let light = light.filter(|_| !material.unlit);
+        TriShader { mesh: tri.mesh, texture, alpha_cutoff: material.alpha_cutoff, params, light }
+    }
+
+    /// Applies the sun at `(x, y)` with depth `w` to a colour (nothing when unlit).
+    #[inline]
+    fn light(&self, tri: &Tri, x: f32, y: f32, w: f32, rgb: &mut [f32; 3]) {
+        if let Some(light) = self.light {
+            let n_dot_l = (tri.plane(7, x, y) * w).max(0.0);
+            let f = light.factor(x * w, y * w, w, n_dot_l);
+            for c in 0..3 {
+                rgb[c] *= f[c];
+            }
+        }
     }
 
     /// Whether shading reads a texture (and so needs UV derivatives).
@@ -56,7 +81,7 @@ impl<'a> TriShader<'a> {
         self.texture.is_some()
     }
 
-    /// Linear RGBA at pixel position `(x, y)`. `derivs` are the quad's UV derivatives along
+    /// Linear RGBA at pixel position `(x, y)`, unlit (the albedo). `derivs` are the quad's UV derivatives along
     /// x and y; without them (a helper pixel of the quad was beyond the horizon) the analytic
     /// derivatives at `(x, y)` are used.
     #[inline]
@@ -90,9 +115,11 @@ impl<'a> TriShader<'a> {
     pub fn shade_quad(&self, tri: &Tri, points: [(f32, f32); 4], derivs: (Vec2, Vec2)) -> [[f32; 3]; 4] {
         let mut rgba = [[0f32; 4]; 4];
         let mut uvs = [Vec2::ZERO; 4];
+        let mut ws = [0f32; 4];
         for (k, &(x, y)) in points.iter().enumerate() {
             let i = Interpolated::at(tri, x, y);
             rgba[k] = i.rgba;
+            ws[k] = i.w;
             uvs[k] = Vec2::new(i.pu * i.w, i.pv * i.w);
         }
         if let Some(texture) = self.texture {
@@ -103,14 +130,26 @@ impl<'a> TriShader<'a> {
                 }
             }
         }
-        rgba.map(|[r, g, b, _]| [r, g, b])
+        let mut rgb = rgba.map(|[r, g, b, _]| [r, g, b]);
+        if self.light.is_some() {
+            for (k, &(x, y)) in points.iter().enumerate() {
+                self.light(tri, x, y, ws[k], &mut rgb[k]);
+            }
+        }
+        rgb
     }
 
-    /// Linear RGB at pixel position `(x, y)` (see [`TriShader::rgba`]).
+    /// Linear RGB at pixel position `(x, y)`: [`TriShader::rgba`], lit by the sun in a lit
+    /// render.
     #[inline]
     pub fn shade(&self, tri: &Tri, x: f32, y: f32, derivs: Option<(Vec2, Vec2)>) -> [f32; 3] {
         let [r, g, b, _] = self.rgba(tri, x, y, derivs);
-        [r, g, b]
+        let mut rgb = [r, g, b];
+        if self.light.is_some() {
+            let w = 1.0 / tri.plane(0, x, y);
+            self.light(tri, x, y, w, &mut rgb);
+        }
+        rgb
     }
 
     /// Alpha at `(x, y)`, or `None` when the material's alpha test discards it.
