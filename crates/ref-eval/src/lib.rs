@@ -6,7 +6,8 @@
 //! once per image and extractor (keyed by the image's sha256 and the extractor's fingerprint).
 //! [`score`] matches a pair (mutual nearest neighbours, or the ensemble of several extractors'
 //! matches) and counts RANSAC inliers; [`run::evaluate`] scores every pair and ranks the
-//! references; [`metrics`] turns rankings into recall; [`report`], [`plot`] and [`viz`] write
+//! references; [`metrics`] turns rankings into recall with 95 % intervals ([`interval`]);
+//! [`report`], [`plot`] and [`viz`] write
 //! the tables, the recall-versus-angle plot and the match pictures; [`mma`] is the
 //! rotated-pair matching-accuracy study.
 //!
@@ -15,6 +16,7 @@
 
 pub mod cache;
 pub mod config;
+pub mod interval;
 pub mod metrics;
 pub mod mma;
 pub mod plot;

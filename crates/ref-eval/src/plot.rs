@@ -1,5 +1,7 @@
-//! The recall-versus-angle plot: Recall@1 of one or several methods per yaw angle, with axes,
-//! grid, legend (with each method's mean) and labels in the project's bitmap font.
+//! The recall-versus-angle plot: Recall@1 of one or several methods per yaw angle with its
+//! 95 % interval as an error bar (each method's points shifted a few pixels sideways so the
+//! bars of several methods do not cover each other), axes, grid, legend (with each method's
+//! mean) and labels in the project's bitmap font.
 
 use std::path::Path;
 
@@ -51,7 +53,21 @@ fn dot(pm: &mut Pixmap, x: f32, y: f32, r: f32, rgb: [u8; 3]) {
     }
 }
 
-/// Draws Recall@1 against yaw for each result; returns PNG bytes.
+/// A vertical error bar from `y_lo` to `y_hi` with caps.
+fn error_bar(pm: &mut Pixmap, x: f32, y_lo: f32, y_hi: f32, rgb: [u8; 3]) {
+    line(pm, &[(x, y_lo), (x, y_hi)], rgb, 1.5);
+    for y in [y_lo, y_hi] {
+        line(pm, &[(x - 4.0, y), (x + 4.0, y)], rgb, 1.5);
+    }
+}
+
+/// Sideways shift of method `m` of `count`, pixels: 5 px apart, centred on the tick.
+fn dodge(m: usize, count: usize) -> f32 {
+    (m as f32 - (count.saturating_sub(1)) as f32 / 2.0) * 5.0
+}
+
+/// Draws Recall@1 against yaw for each result, with 95 % intervals where the results have
+/// them; returns PNG bytes.
 pub fn recall_plot(results: &[EvalResult], title: &str) -> Result<Vec<u8>, EvalError> {
     let mut pm = Pixmap::new(W, H).ok_or_else(|| EvalError::Config("plot size".into()))?;
     pm.fill(Color::WHITE);
@@ -87,19 +103,28 @@ pub fn recall_plot(results: &[EvalResult], title: &str) -> Result<Vec<u8>, EvalE
     }
     let xl = "YAW OFFSET OF THE REFERENCE CAMERA (DEGREES)";
     draw_text(&mut pm, (x0 + x1 - text_width_px(xl, TEXT)) / 2.0, y1 + 50.0, xl, TEXT, dark);
-    draw_text(&mut pm, 12.0, y0 - 30.0, "RECALL@1 (%)", TEXT, dark);
+    let yl = if results.iter().any(|r| r.rows.iter().any(|x| x.recall_at_ci95.contains_key(&1))) {
+        "RECALL@1 (%), BARS: 95% INTERVAL"
+    } else {
+        "RECALL@1 (%)"
+    };
+    draw_text(&mut pm, 12.0, y0 - 30.0, yl, TEXT, dark);
     draw_text(&mut pm, (W as f32 - text_width_px(title, 3.0)) / 2.0, 14.0, title, 3.0, dark);
     for (m, r) in results.iter().enumerate() {
         let rgb = PALETTE[m % PALETTE.len()];
-        let pts: Vec<(f32, f32)> = r
-            .rows
-            .iter()
-            .filter_map(|row| {
-                let a = row.label.parse::<f64>().ok()?;
-                let k = angles.iter().position(|&b| b == a)?;
-                Some((xs(k), ys(*row.recall_at.get(&1)?)))
-            })
-            .collect();
+        let shift = dodge(m, results.len());
+        let mut pts: Vec<(f32, f32)> = Vec::new();
+        for row in &r.rows {
+            let Some(k) = row.label.parse::<f64>().ok().and_then(|a| angles.iter().position(|&b| b == a)) else {
+                continue;
+            };
+            let Some(&v) = row.recall_at.get(&1) else { continue };
+            let x = xs(k) + shift;
+            if let Some(ci) = row.recall_at_ci95.get(&1) {
+                error_bar(&mut pm, x, ys(ci.lo), ys(ci.hi), rgb);
+            }
+            pts.push((x, ys(v)));
+        }
         line(&mut pm, &pts, rgb, 3.0);
         for &(x, y) in &pts {
             dot(&mut pm, x, y, 5.0, rgb);

@@ -18,6 +18,17 @@ pub struct Image {
     pub path: String,
     /// sha256 from the manifest (the feature cache key).
     pub sha256: String,
+    /// The camera's centre (the translation of `poses.csv`'s `world_from_camera`), world
+    /// metres, +Y up: what recall within ground distances measures between.
+    pub camera_in_world: glam::DVec3,
+}
+
+impl Image {
+    /// Distance in metres between the camera centres of two images on the ground (x and z).
+    pub fn ground_distance_m(&self, other: &Image) -> f64 {
+        let d = self.camera_in_world - other.camera_in_world;
+        d.x.hypot(d.z)
+    }
 }
 
 /// A query with its ground truth.
@@ -112,6 +123,7 @@ impl Benchmark {
                     camera: v.camera.clone(),
                     path: v.image.clone(),
                     sha256: sha(&v.image)?,
+                    camera_in_world: v.world_from_camera.translation,
                 },
                 truth: truth.clone(),
             });
@@ -135,6 +147,7 @@ impl Benchmark {
                     camera: v.camera.clone(),
                     path: v.image.clone(),
                     sha256: sha(&v.image)?,
+                    camera_in_world: v.world_from_camera.translation,
                 });
             }
             if references.is_empty() {

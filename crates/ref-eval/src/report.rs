@@ -5,6 +5,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::EvalError;
+use crate::interval::Interval;
 use crate::run::{EvalResult, RunInfo};
 
 /// Writes a file atomically (`ref_dataset_format::write_atomic`).
@@ -12,29 +13,80 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
     Ok(ref_dataset_format::write_atomic(path, bytes)?)
 }
 
-/// `recall.csv`: `angle_deg,queries,recall@N...,overlap>=t...`.
+/// `recall.csv`: `angle_deg,queries,recall_at_N...,top1_overlap_ge_t...` (the columns of
+/// format 2, in the same places), then the 95 % interval of each (`recall_at_N_ci95_lo`,
+/// `recall_at_N_ci95_hi`, ..., `top1_overlap_ge_t_ci95_lo`, ...), then recall within each
+/// ground distance `d` at each N with its interval (`within_d_m_at_N`, `within_d_m_at_N_ci95_lo`,
+/// `within_d_m_at_N_ci95_hi`). A row read from a file without intervals leaves those cells
+/// empty.
 pub fn csv(r: &EvalResult) -> String {
-    let mut s = String::from("angle_deg,queries");
     let first = r.rows.first();
-    for n in first.map(|row| row.recall_at.keys().copied().collect::<Vec<_>>()).unwrap_or_default() {
+    let ns: Vec<usize> = first.map(|row| row.recall_at.keys().copied().collect()).unwrap_or_default();
+    let ts: Vec<String> = first.map(|row| row.recall_overlap.keys().cloned().collect()).unwrap_or_default();
+    let ds: Vec<(String, Vec<usize>)> = first
+        .map(|row| row.recall_within_m.iter().map(|(d, by_n)| (d.clone(), by_n.keys().copied().collect())).collect())
+        .unwrap_or_default();
+    let mut s = String::from("angle_deg,queries");
+    for n in &ns {
         let _ = write!(s, ",recall_at_{n}");
     }
-    for t in first.map(|row| row.recall_overlap.keys().cloned().collect::<Vec<_>>()).unwrap_or_default() {
+    for t in &ts {
         let _ = write!(s, ",top1_overlap_ge_{t}");
     }
+    for n in &ns {
+        let _ = write!(s, ",recall_at_{n}_ci95_lo,recall_at_{n}_ci95_hi");
+    }
+    for t in &ts {
+        let _ = write!(s, ",top1_overlap_ge_{t}_ci95_lo,top1_overlap_ge_{t}_ci95_hi");
+    }
+    for (d, by_n) in &ds {
+        for n in by_n {
+            let _ = write!(s, ",within_{d}_m_at_{n},within_{d}_m_at_{n}_ci95_lo,within_{d}_m_at_{n}_ci95_hi");
+        }
+    }
     s.push('\n');
+    let num = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.2}"));
+    let ci = |c: Option<&Interval>| match c {
+        Some(c) => format!("{:.2},{:.2}", c.lo, c.hi),
+        None => ",".into(),
+    };
     for row in &r.rows {
         let _ = write!(s, "{},{}", row.label, row.queries);
-        for v in row.recall_at.values().chain(row.recall_overlap.values()) {
-            let _ = write!(s, ",{v:.2}");
+        for n in &ns {
+            let _ = write!(s, ",{}", num(row.recall_at.get(n).copied()));
+        }
+        for t in &ts {
+            let _ = write!(s, ",{}", num(row.recall_overlap.get(t).copied()));
+        }
+        for n in &ns {
+            let _ = write!(s, ",{}", ci(row.recall_at_ci95.get(n)));
+        }
+        for t in &ts {
+            let _ = write!(s, ",{}", ci(row.recall_overlap_ci95.get(t)));
+        }
+        for (d, by_n) in &ds {
+            for n in by_n {
+                let v = row.recall_within_m.get(d).and_then(|m| m.get(n)).copied();
+                let c = row.recall_within_m_ci95.get(d).and_then(|m| m.get(n));
+                let _ = write!(s, ",{},{}", num(v), ci(c));
+            }
         }
         s.push('\n');
     }
     s
 }
 
-/// `recall.md`: Recall@1 per angle and the mean, as in the paper's table, then Recall@N and
-/// overlap rows and the settings.
+/// A table cell: the recall and, when known, its 95 % interval in brackets.
+fn cell(v: Option<&f64>, ci: Option<&Interval>) -> String {
+    match (v, ci) {
+        (Some(v), Some(c)) => format!("{v:.2} [{:.1}, {:.1}]", c.lo, c.hi),
+        (Some(v), None) => format!("{v:.2}"),
+        (None, _) => "-".to_string(),
+    }
+}
+
+/// `recall.md`: Recall@1 per angle and the mean, as in the paper's table, then Recall@N,
+/// overlap and ground distance rows, each cell with its 95 % interval, and the settings.
 pub fn markdown(r: &EvalResult) -> String {
     let mut s = String::new();
     let _ = writeln!(
@@ -42,7 +94,7 @@ pub fn markdown(r: &EvalResult) -> String {
         "Recall@1 (%) of `{}` on `{}`: {} queries of `{}` against `{}`, correct within +-{} image indices.\n",
         r.method,
         r.dataset,
-        r.rows.last().map_or(0, |x| x.queries),
+        r.rows.first().map_or(0, |x| x.queries),
         r.query_trajectory,
         r.reference_trajectory,
         r.config.index_tolerance
@@ -54,28 +106,53 @@ pub fn markdown(r: &EvalResult) -> String {
         .collect();
     let _ = writeln!(s, "| Method | {} |", labels.join(" | "));
     let _ = writeln!(s, "|---|{}", "---:|".repeat(labels.len()));
-    let cell = |v: Option<&f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
-    let _ = writeln!(
-        s,
-        "| {} | {} |",
-        r.method,
-        r.rows.iter().map(|x| cell(x.recall_at.get(&1))).collect::<Vec<_>>().join(" | ")
-    );
+    let line = |s: &mut String, name: &str, cells: Vec<String>| {
+        let _ = writeln!(s, "| {name} | {} |", cells.join(" | "));
+    };
+    let at = |n: usize| r.rows.iter().map(|x| cell(x.recall_at.get(&n), x.recall_at_ci95.get(&n))).collect();
+    line(&mut s, &r.method, at(1));
     let ns: Vec<usize> =
         r.rows.first().map(|x| x.recall_at.keys().copied().filter(|&n| n != 1).collect()).unwrap_or_default();
     for n in ns {
-        let _ = writeln!(
-            s,
-            "| Recall@{n} | {} |",
-            r.rows.iter().map(|x| cell(x.recall_at.get(&n))).collect::<Vec<_>>().join(" | ")
-        );
+        line(&mut s, &format!("Recall@{n}"), at(n));
     }
     let ts: Vec<String> = r.rows.first().map(|x| x.recall_overlap.keys().cloned().collect()).unwrap_or_default();
     for t in ts {
+        let cells = r.rows.iter().map(|x| cell(x.recall_overlap.get(&t), x.recall_overlap_ci95.get(&t))).collect();
+        line(&mut s, &format!("top-1 overlap >= {t}"), cells);
+    }
+    let ds: Vec<(String, Vec<usize>)> = r
+        .rows
+        .first()
+        .map(|x| x.recall_within_m.iter().map(|(d, by_n)| (d.clone(), by_n.keys().copied().collect())).collect())
+        .unwrap_or_default();
+    for (d, by_n) in ds {
+        for n in by_n {
+            let cells = r
+                .rows
+                .iter()
+                .map(|x| {
+                    cell(
+                        x.recall_within_m.get(&d).and_then(|m| m.get(&n)),
+                        x.recall_within_m_ci95.get(&d).and_then(|m| m.get(&n)),
+                    )
+                })
+                .collect();
+            line(&mut s, &format!("Recall@{n} within {d} m"), cells);
+        }
+    }
+    if r.rows.iter().any(|x| !x.recall_at_ci95.is_empty()) {
+        let mean = if r.rows.iter().any(|x| x.label == "mean") {
+            format!(
+                "; mean: percentile bootstrap over queries (all of a query's angles resampled together, {} resamples, seed {}), widened to at least the Wilson interval of all query-angle retrievals",
+                r.config.bootstrap_resamples, r.config.bootstrap_seed
+            )
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             s,
-            "| top-1 overlap >= {t} | {} |",
-            r.rows.iter().map(|x| cell(x.recall_overlap.get(&t))).collect::<Vec<_>>().join(" | ")
+            "\nIn brackets: 95 % confidence interval (Wilson score interval over the queries{mean}). Within d m: one of the N best references' camera centres is within d metres of the query camera's, measured on the ground (x, z)."
         );
     }
     let ex: Vec<String> = r
@@ -121,8 +198,12 @@ pub fn write_results(dir: &Path, r: &EvalResult, info: &RunInfo) -> Result<(), E
 }
 
 /// The `format` of `recall.json` this build writes (version 2 records the method's
-/// configuration).
-pub const FORMAT: &str = "ref-eval/2";
+/// configuration; version 3 adds 95 % intervals, recall within ground distances and their
+/// settings, each field defaulting to empty when an older file is read).
+pub const FORMAT: &str = "ref-eval/3";
+
+/// Every `format` [`read_results`] reads.
+pub const READS: [&str; 3] = ["ref-eval/1", "ref-eval/2", FORMAT];
 
 /// Redraws `<out>/recall_vs_angle.png` from every `<out>/*/recall.json` of the per-angle
 /// protocol; returns the plot's path, `None` when there is nothing to draw.
@@ -154,8 +235,136 @@ pub fn read_results(path: &Path) -> Result<EvalResult, EvalError> {
     let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
     let r: EvalResult =
         serde_json::from_str(&text).map_err(|e| EvalError::io(path, format!("not a recall.json: {e}")))?;
-    if r.format != "ref-eval/1" && r.format != FORMAT {
-        return Err(EvalError::io(path, format!("format `{}`, this build reads ref-eval/1 and {FORMAT}", r.format)));
+    if !READS.contains(&r.format.as_str()) {
+        return Err(EvalError::io(path, format!("format `{}`, this build reads {}", r.format, READS.join(", "))));
     }
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::EvalConfig;
+    use crate::metrics::{mean_row, recall_row, retrieval};
+
+    /// A result of 4 queries at 2 angles: candidates 5 m and 20 m away.
+    fn result() -> EvalResult {
+        let cfg = EvalConfig { angles_deg: vec![0.0, 90.0], ..EvalConfig::default() };
+        let mut retrievals = Vec::new();
+        for yaw in [0.0, 90.0] {
+            for q in 0..4u32 {
+                let first = if q == 0 || yaw == 0.0 { 10 * q } else { 10 * q + 5 };
+                let c = vec![("c".to_string(), first, 9), ("c".to_string(), 10 * q + 7, 3)];
+                let dist = move |_: &str, i: u32| Some(if i == 10 * q { 5.0 } else { 20.0 });
+                retrievals.push(retrieval(10 * q, Some(yaw), &c, &cfg, |_, _| 0.3, dist));
+            }
+        }
+        let mut rows: Vec<_> = [0.0, 90.0]
+            .iter()
+            .map(|&a| {
+                let g: Vec<_> = retrievals.iter().filter(|r| r.yaw_deg == Some(a)).collect();
+                recall_row(&format!("{a}"), &g, &cfg)
+            })
+            .collect();
+        rows.push(mean_row(&retrievals.iter().collect::<Vec<_>>(), &cfg));
+        EvalResult {
+            format: FORMAT.into(),
+            method: "m".into(),
+            method_config: None,
+            dataset: "d".into(),
+            query_trajectory: "yellow".into(),
+            reference_trajectory: "brown".into(),
+            extractors: Vec::new(),
+            config: cfg,
+            rows,
+            retrievals,
+            pairs_scored: 16,
+        }
+    }
+
+    #[test]
+    fn tables_carry_intervals_and_distance_recalls() {
+        let r = result();
+        assert_eq!(r.rows[0].recall_at[&1], 100.0);
+        assert_eq!(r.rows[1].recall_at[&1], 25.0);
+        assert_eq!(r.rows[2].recall_at[&1], 62.5);
+        assert_eq!(r.rows[1].recall_within_m["10"][&1], 25.0);
+        assert_eq!(r.rows[1].recall_within_m["25"][&1], 100.0);
+        let md = markdown(&r);
+        assert!(md.contains("4 queries of `yellow`"), "{md}");
+        assert!(md.contains("| m | 100.00 [51.0, 100.0] | 25.00 [4.6, 69.9] | 62.50 ["), "{md}");
+        assert!(md.contains("| Recall@1 within 10 m | 100.00 [51.0, 100.0] | 25.00 [4.6, 69.9] |"), "{md}");
+        assert!(md.contains("| Recall@10 within 25 m |"), "{md}");
+        assert!(md.contains("bootstrap over queries") && md.contains("2000 resamples, seed 0"), "{md}");
+        let csv = csv(&r);
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+        // The columns of format 2 stay first, in their places.
+        assert_eq!(
+            header[..8],
+            [
+                "angle_deg",
+                "queries",
+                "recall_at_1",
+                "recall_at_5",
+                "recall_at_10",
+                "top1_overlap_ge_0.1",
+                "top1_overlap_ge_0.25",
+                "top1_overlap_ge_0.5"
+            ]
+        );
+        assert_eq!(header[8..10], ["recall_at_1_ci95_lo", "recall_at_1_ci95_hi"]);
+        assert!(header.contains(&"within_25_m_at_5_ci95_hi"));
+        let row90: Vec<&str> = lines.nth(1).unwrap_or_default().split(',').collect();
+        assert_eq!(row90.len(), header.len());
+        let col = |name: &str| header.iter().position(|h| *h == name).map(|k| row90[k]);
+        assert_eq!(col("recall_at_1"), Some("25.00"));
+        assert_eq!(col("recall_at_1_ci95_lo"), Some("4.56"));
+        assert_eq!(col("within_10_m_at_1_ci95_hi"), Some("69.94"));
+        assert!(crate::plot::recall_plot(&[r], "T").is_ok_and(|png| png.starts_with(b"\x89PNG")));
+    }
+
+    #[test]
+    fn reads_files_written_before_intervals_and_distances() {
+        let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let r = result();
+        write_results(tmp.path(), &r, &RunInfo::default()).unwrap_or_else(|e| panic!("{e}"));
+        let back = read_results(&tmp.path().join("recall.json")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back, r);
+        // The same file as format 2 wrote it: none of the new fields.
+        let mut v: serde_json::Value = serde_json::to_value(&r).unwrap_or_else(|e| panic!("{e}"));
+        v["format"] = "ref-eval/2".into();
+        for key in ["distance_thresholds_m", "bootstrap_resamples", "bootstrap_seed"] {
+            v["config"].as_object_mut().map(|o| o.remove(key));
+        }
+        for row in v["rows"].as_array_mut().into_iter().flatten() {
+            for key in
+                ["ci95_method", "recall_at_ci95", "recall_overlap_ci95", "recall_within_m", "recall_within_m_ci95"]
+            {
+                row.as_object_mut().map(|o| o.remove(key));
+            }
+        }
+        for x in v["retrievals"].as_array_mut().into_iter().flatten() {
+            for key in ["top1_ground_distance_m", "first_within_m_rank"] {
+                x.as_object_mut().map(|o| o.remove(key));
+            }
+        }
+        let text = serde_json::to_string_pretty(&v).unwrap_or_else(|e| panic!("{e}"));
+        assert!(!text.contains("ci95") && !text.contains("within_m") && !text.contains("bootstrap"));
+        let old_path = tmp.path().join("old.json");
+        std::fs::write(&old_path, &text).unwrap_or_else(|e| panic!("{e}"));
+        let old = read_results(&old_path).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(old.rows[1].recall_at, r.rows[1].recall_at);
+        assert!(old.rows.iter().all(|x| x.recall_at_ci95.is_empty() && x.recall_within_m.is_empty()));
+        assert!(old.retrievals.iter().all(|x| x.top1_ground_distance_m.is_none()));
+        // Its tables and plot still come out, without intervals.
+        let md = markdown(&old);
+        assert!(md.contains("| m | 100.00 | 25.00 | 62.50 |") && !md.contains("In brackets"), "{md}");
+        assert!(csv(&old).lines().all(|l| !l.contains("within_")));
+        assert!(crate::plot::recall_plot(&[old], "T").is_ok());
+        // An unknown format is refused, naming what this build reads.
+        std::fs::write(&old_path, text.replace("ref-eval/2", "ref-eval/9")).unwrap_or_else(|e| panic!("{e}"));
+        let e = read_results(&old_path).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("ref-eval/9") && e.contains("ref-eval/1, ref-eval/2, ref-eval/3"), "{e}");
+    }
 }

@@ -1,12 +1,13 @@
 //! Scoring every query against every candidate and ranking the candidates.
 
+use std::collections::HashMap;
 use std::time::Instant;
 
 use rayon::prelude::*;
 use ref_features::{FeatureExtractor, Features};
 
 use crate::cache::{CacheStats, FeatureCache};
-use crate::metrics::{RecallRow, Retrieval, rank, recall_row, retrieval};
+use crate::metrics::{RecallRow, Retrieval, mean_row, rank, recall_row, retrieval};
 use crate::protocol::{Benchmark, Image, Query};
 use crate::score::score_pair;
 use crate::{EvalConfig, EvalError, Progress, Protocol};
@@ -98,6 +99,16 @@ fn overlap(q: &Query, camera: &str, index: u32) -> f32 {
     q.truth.overlap.get(camera).and_then(|l| l.iter().find(|(i, _)| *i == index)).map_or(0.0, |(_, f)| *f)
 }
 
+/// The ground distance from the query's camera to a candidate's, looked up among `refs`.
+fn ground_distance(q: &Query, refs: &HashMap<(&str, u32), &Image>, camera: &str, index: u32) -> Option<f64> {
+    refs.get(&(camera, index)).map(|r| q.image.ground_distance_m(r))
+}
+
+/// References by `(camera, image_index)`, as candidates name them.
+fn by_name<'a>(refs: &[&'a Image]) -> HashMap<(&'a str, u32), &'a Image> {
+    refs.iter().map(|r| ((r.camera.as_str(), r.image_index), *r)).collect()
+}
+
 /// Candidates of one query, ranked: `(camera, image_index, inliers)`.
 type Ranked = Vec<(String, u32, u32)>;
 
@@ -175,10 +186,16 @@ pub fn evaluate(
                     let rf = load_all(cache, spec, bench, &refs)?;
                     let ranked = rank_all(spec, &qf, &refs, &rf, cfg, progress)?;
                     pairs += refs.len() * queries.len();
+                    let named = by_name(&refs);
                     for (q, c) in bench.queries.iter().zip(&ranked) {
-                        out.push(retrieval(q.image.image_index, Some(a.yaw_deg), c, cfg.index_tolerance, |cam, i| {
-                            overlap(q, cam, i)
-                        }));
+                        out.push(retrieval(
+                            q.image.image_index,
+                            Some(a.yaw_deg),
+                            c,
+                            cfg,
+                            |cam, i| overlap(q, cam, i),
+                            |cam, i| ground_distance(q, &named, cam, i),
+                        ));
                     }
                 }
             }
@@ -188,8 +205,16 @@ pub fn evaluate(
                 let rf = load_all(cache, spec, bench, &refs)?;
                 let ranked = rank_all(spec, &qf, &refs, &rf, cfg, progress)?;
                 pairs += refs.len() * queries.len();
+                let named = by_name(&refs);
                 for (q, c) in bench.queries.iter().zip(&ranked) {
-                    out.push(retrieval(q.image.image_index, None, c, cfg.index_tolerance, |cam, i| overlap(q, cam, i)));
+                    out.push(retrieval(
+                        q.image.image_index,
+                        None,
+                        c,
+                        cfg,
+                        |cam, i| overlap(q, cam, i),
+                        |cam, i| ground_distance(q, &named, cam, i),
+                    ));
                 }
             }
         }
@@ -205,7 +230,7 @@ pub fn evaluate(
                 let g: Vec<&Retrieval> = retrievals.iter().filter(|r| r.yaw_deg == Some(a.yaw_deg)).collect();
                 rows.push(recall_row(&format!("{}", a.yaw_deg), &g, cfg));
             }
-            rows.push(recall_row("mean", &retrievals.iter().collect::<Vec<_>>(), cfg));
+            rows.push(mean_row(&retrievals.iter().collect::<Vec<_>>(), cfg));
         }
         Protocol::Pooled => rows.push(recall_row("pooled", &retrievals.iter().collect::<Vec<_>>(), cfg)),
     }

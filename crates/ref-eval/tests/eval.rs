@@ -100,6 +100,37 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
     }
     let md = std::fs::read_to_string(out1.join("recall.md")).unwrap_or_default();
     assert!(md.contains("| Method | 0° | 15° | 30° | 45° | 60° | 75° | 90° | 180° | mean |"), "{md}");
+    assert!(md.contains("| Recall@1 within 10 m |") && md.contains("In brackets: 95 %"), "{md}");
+    // Every figure has a 95 % interval holding it; the mean's comes from the bootstrap.
+    for row in &r1.rows {
+        for (n, v) in &row.recall_at {
+            let ci = row.recall_at_ci95[n];
+            assert!(ci.lo <= *v && *v <= ci.hi && ci.lo < ci.hi, "{}: recall@{n} {v} outside {ci:?}", row.label);
+        }
+        for (d, by_n) in &row.recall_within_m {
+            for (n, v) in by_n {
+                let ci = row.recall_within_m_ci95[d][n];
+                assert!(ci.lo <= *v && *v <= ci.hi, "{}: within {d} m @{n} {v} outside {ci:?}", row.label);
+            }
+        }
+        // Farther thresholds recall at least as much.
+        assert!(row.recall_within_m["10"].iter().all(|(n, v)| *v <= row.recall_within_m["25"][n]));
+    }
+    assert!(r1.rows[8].ci95_method.contains("bootstrap over 4 queries"), "{}", r1.rows[8].ci95_method);
+    assert!(r1.rows[0].ci95_method.starts_with("wilson"), "{}", r1.rows[0].ci95_method);
+    // The top-1 ground distance is the one between the two cameras' centres on the ground.
+    for r in &r1.retrievals {
+        let q = bench.queries.iter().find(|q| q.image.image_index == r.query_index).map(|q| &q.image);
+        let a = bench.angles.iter().find(|a| Some(a.yaw_deg) == r.yaw_deg);
+        let top = r.top.first().zip(a).and_then(|(t, a)| a.references.iter().find(|i| i.image_index == t.1));
+        let (Some(q), Some(top)) = (q, top) else { panic!("retrieval {r:?} names no benchmark image") };
+        let d = top.camera_in_world - q.camera_in_world;
+        let expected = d.x.hypot(d.z);
+        assert_eq!(r.top1_ground_distance_m, Some(expected));
+        assert_eq!(r.first_within_m_rank.get("25") == Some(&1), expected <= 25.0);
+    }
+    let back = ref_eval::report::read_results(&out1.join("recall.json")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back, r1);
     // The ensemble of two extractors and the pooled protocol run too.
     let ens = MethodSpec::new("patch-a+patch-b", vec![&a, &b]);
     let (re, _) = evaluate(&bench, &ens, &cache, &cfg, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
