@@ -718,3 +718,198 @@ fn extract_takes_a_whole_dataset_without_collisions_and_resumes() {
     assert!(two.join("cam0_yaw0/00003.png.sift.safetensors").is_file());
     assert!(two.join("cam3_yaw45/00003.png.sift.safetensors").is_file());
 }
+
+/// sha256 of `render --traj brown --cams 2 --limit 1 --size 96x72 --samples 4` images
+/// (cam0, cam1) written by the renderer before flight conditions existed (commit c603d86):
+/// the `identical` preset must keep reproducing them byte for byte.
+const PLAIN_IMAGES_SHA256: [(&str, &str); 2] =
+    [("brown/cam0_yaw0/00000.png", PLAIN_CAM0), ("brown/cam1_yaw15/00000.png", PLAIN_CAM1)];
+const PLAIN_CAM0: &str = "e4f3592b4c6bbc2b324df261910ab3bbc417736b4c9d30943e105f26c2e1262f";
+const PLAIN_CAM1: &str = "df8a3d07b32eba3db16272827b731e4147a1ff2086b99b14464ec9ac3235e40d";
+
+fn sha256_hex(path: &Path) -> String {
+    ref_dataset_format::hash::sha256_file(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).0
+}
+
+#[test]
+fn identical_conditions_reproduce_the_plain_images_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    for (sub, extra) in [("default", None), ("identical", Some("identical"))] {
+        let out = dir.path().join(sub).display().to_string();
+        let mut args =
+            vec!["render", "--traj", "brown", "--cams", "2", "--limit", "1", "--size", "96x72", "--out", &out];
+        if let Some(c) = extra {
+            args.extend(["--conditions", c]);
+        }
+        ok(&args);
+        for (rel, want) in PLAIN_IMAGES_SHA256 {
+            assert_eq!(sha256_hex(&dir.path().join(sub).join(rel)), want, "{sub}: {rel}");
+        }
+    }
+    // Negative control: the lit preset changes the images.
+    let out = dir.path().join("lit").display().to_string();
+    ok(&[
+        "render",
+        "--traj",
+        "brown",
+        "--cams",
+        "2",
+        "--limit",
+        "1",
+        "--size",
+        "96x72",
+        "--conditions",
+        "lit",
+        "--out",
+        &out,
+    ]);
+    assert_ne!(sha256_hex(&dir.path().join("lit").join(PLAIN_IMAGES_SHA256[0].0)), PLAIN_IMAGES_SHA256[0].1);
+}
+
+#[test]
+fn conditions_are_listed_recorded_and_deterministic() {
+    let list: serde_json::Value =
+        serde_json::from_str(&ok(&["conditions", "list", "--json"])).unwrap_or_else(|e| panic!("{e}"));
+    let names: Vec<&str> = list.as_array().map_or(vec![], |a| a.iter().filter_map(|p| p["name"].as_str()).collect());
+    for want in [
+        "identical",
+        "lit",
+        "time-of-day",
+        "exposure",
+        "noise",
+        "blur",
+        "jpeg",
+        "altitude",
+        "attitude",
+        "haze",
+        "revisit",
+        "hard",
+    ] {
+        assert!(names.contains(&want), "{want} not in {names:?}");
+    }
+    assert!(ok(&["conditions", "list"]).contains("revisit:"));
+    // `show` writes a file that `render --conditions` takes back.
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let file = dir.path().join("revisit.toml");
+    std::fs::write(&file, ok(&["conditions", "show", "revisit"])).unwrap_or_else(|e| panic!("{e}"));
+    let file = file.display().to_string();
+    let render = |sub: &str, conditions: &str, threads: &str| {
+        let out = dir.path().join(sub).display().to_string();
+        for traj in ["brown", "yellow"] {
+            let o = bin()
+                .args(["render", "--traj", traj, "--cams", if traj == "brown" { "2" } else { "1" }])
+                .args(["--limit", "1", "--size", "96x72", "--conditions", conditions, "--out", &out])
+                .env("RAYON_NUM_THREADS", threads)
+                .output()
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert!(o.status.success(), "{traj} {conditions}: {}", stderr(&o));
+        }
+        dir.path().join(sub)
+    };
+    let a = render("a", "revisit", "1");
+    let b = render("b", &file, "2");
+    for rel in ["brown/cam0_yaw0/00000.png", "brown/cam1_yaw15/00000.png", "yellow/poses.csv"] {
+        assert_eq!(sha256_hex(&a.join(rel)), sha256_hex(&b.join(rel)), "{rel}: same conditions, same bytes");
+    }
+    // A dataset's own conditions.json re-renders the flight exactly.
+    let again = dir.path().join("again").display().to_string();
+    let recorded = a.join("yellow/conditions.json").display().to_string();
+    ok(&["render", "--traj", "yellow", "--limit", "1", "--size", "96x72", "--conditions", &recorded, "--out", &again]);
+    let first_query = |d: &Path| {
+        let cam = d.join("yellow/cam0_yaw0");
+        let name = std::fs::read_dir(&cam).ok().and_then(|mut r| r.next()).and_then(|e| e.ok()).map(|e| e.path());
+        name.map(|p| sha256_hex(&p)).unwrap_or_default()
+    };
+    assert_eq!(first_query(&a), first_query(&dir.path().join("again")));
+    let yellow = std::fs::read_dir(a.join("yellow/cam0_yaw0")).map_or(0, |d| d.count());
+    assert_eq!(yellow, 1);
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("manifest.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(manifest["trajectories"]["brown"]["conditions"]["name"], "revisit/reference");
+    assert_eq!(manifest["trajectories"]["yellow"]["conditions"]["name"], "revisit/query");
+    assert_eq!(manifest["trajectories"]["yellow"]["conditions"]["camera"]["codec"]["quality"], 80);
+    // Other conditions into the same folder: refused, as another rig would be (hard's
+    // reference flight is revisit's, so the reference is accepted as already rendered).
+    let out = a.display().to_string();
+    let o = run(&[
+        "render",
+        "--traj",
+        "brown",
+        "--cams",
+        "2",
+        "--limit",
+        "1",
+        "--size",
+        "96x72",
+        "--conditions",
+        "hard",
+        "--out",
+        &out,
+    ]);
+    assert!(o.status.success() && stdout(&o).contains("0 images rendered"), "{}", stdout(&o));
+    let o =
+        run(&["render", "--traj", "yellow", "--limit", "1", "--size", "96x72", "--conditions", "hard", "--out", &out]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    // The query's poses are the flown ones (altitude x1.2, attitude jitter), not the plan.
+    let flown = std::fs::read_to_string(a.join("yellow/poses.csv")).unwrap_or_default();
+    let plain_dir = dir.path().join("plain").display().to_string();
+    ok(&["render", "--traj", "yellow", "--limit", "1", "--size", "96x72", "--out", &plain_dir]);
+    let planned = std::fs::read_to_string(dir.path().join("plain/yellow/poses.csv")).unwrap_or_default();
+    assert_ne!(flown, planned);
+}
+
+#[test]
+fn bad_conditions_exit_2_and_render_nothing() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("ds").display().to_string();
+    let cases = [
+        ("unknown.toml", "[query.camera]\nexposure = 1.0\n", "unknown field `exposure`"),
+        ("nan.toml", "[query.camera]\nexposure_ev = nan\n", "query.camera.exposure_ev"),
+        ("range.json", r#"{"viewpoint": {"altitude_ratio": 9}}"#, "conditions.viewpoint.altitude_ratio"),
+        ("negative.toml", "[reference.camera]\nexposure_time_s = -0.001\n", "reference.camera.exposure_time_s"),
+        (
+            "night.toml",
+            "[reference.light]\nmodel = \"sun\"\nsun = { latitude_deg = 60.0, day_of_year = 355, solar_time_h = 23.0 }\n",
+            "elevation_deg",
+        ),
+        ("broken.json", "{", "broken.json"),
+    ];
+    for (name, text, want) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
+        let o = run(&[
+            "render",
+            "--traj",
+            "brown",
+            "--limit",
+            "1",
+            "--size",
+            "32x24",
+            "--conditions",
+            &path.display().to_string(),
+            "--out",
+            &out,
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{name}: {}", stderr(&o));
+        assert!(stderr(&o).contains(want), "{name}: expected '{want}' in {}", stderr(&o));
+    }
+    let o = run(&["render", "--traj", "brown", "--conditions", "dusk-ish", "--out", &out]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("conditions list"), "{}", stderr(&o));
+    assert!(!dir.path().join("ds").exists(), "nothing written for bad conditions");
+}
+
+#[test]
+fn traj_plan_benchmark_preset_has_100_queries() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().display().to_string();
+    let text = ok(&["traj", "plan", "--preset", "benchmark", "--out-dir", &out]);
+    assert!(text.contains("yellow: 100 queries"), "{text}");
+    assert!(text.contains("brown: 500 poses"), "{text}");
+    let yellow: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("yellow.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(yellow["spacing"]["count"]["count"], 100);
+}

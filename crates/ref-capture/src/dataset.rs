@@ -20,13 +20,14 @@ use ref_dataset_format::manifest::{
 };
 use ref_dataset_format::poses::View;
 use ref_dataset_format::write_atomic;
-use ref_raster::{Camera, RasterConfig, RasterScene, render_views};
+use ref_raster::{Camera, RasterConfig, RasterScene};
 use ref_rig::{DronePose, Rig, Trajectory};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::CaptureError;
+use crate::conditions::{Developed, flown_poses, render_developed, velocity_m_s};
 use crate::surface::SurfaceMap;
 
 /// Which part of the poses a run renders.
@@ -86,6 +87,11 @@ pub struct RenderJob<'a> {
     pub rig: Rig,
     /// Rasteriser settings.
     pub raster: RasterConfig,
+    /// The flight's conditions (light, camera, air, viewpoint).
+    pub conditions: ref_conditions::Conditions,
+    /// Whether the scene is the procedural city (which the light shades; scene files have
+    /// their light baked in).
+    pub procedural: bool,
     /// Depth storage.
     pub depth: DepthFormat,
     /// Render only the first `limit` poses.
@@ -292,7 +298,8 @@ pub fn plan_work(job: &RenderJob<'_>) -> Result<Work, CaptureError> {
     let name = traj.name.clone();
     job.rig.validate()?;
     job.raster.validate()?;
-    let poses = sample_checked(traj, job.surface)?;
+    job.conditions.validate("conditions").map_err(|e| CaptureError::invalid("conditions", e.to_string()))?;
+    let poses = flown_poses(traj, &job.conditions, job.surface)?;
     let reference_poses = match (&traj.index_from, &job.reference) {
         (Some(want), Some(r)) if &r.name == want => Some(sample_checked(r, job.surface)?),
         (Some(want), _) => {
@@ -321,6 +328,7 @@ fn trajectory_record(job: &RenderJob<'_>, work: &Work) -> TrajectoryRecord {
         poses_rendered: 0,
         complete: false,
         warnings: Vec::new(),
+        conditions: job.conditions.clone(),
     }
 }
 
@@ -398,7 +406,12 @@ fn write_trajectory_files(job: &RenderJob<'_>, work: &Work) -> Result<BTreeMap<S
     for (rel, bytes) in [
         (layout::trajectory_json(name), tagged_json(layout::TRAJECTORY_FORMAT, &job.trajectory, "trajectory")?),
         (layout::rig_json(name), tagged_json(layout::RIG_FORMAT, &job.rig, "rig")?),
-        (layout::intrinsics_json(name), IntrinsicsFile::for_rig(&job.rig, job.depth, work.unit_m).to_json()?),
+        (
+            layout::intrinsics_json(name),
+            IntrinsicsFile::for_rig(&job.rig, job.depth, work.unit_m, job.conditions.camera.distortion.as_ref())
+                .to_json()?,
+        ),
+        (layout::conditions_json(name), tagged_json(layout::CONDITIONS_FORMAT, &job.conditions, "conditions")?),
         (layout::poses_csv(name), ref_dataset_format::poses::write(&views).into_bytes()),
     ] {
         let (rel, rec) = put(&job.out_dir, &rel, &bytes, None)?;
@@ -459,30 +472,32 @@ fn render_poses(
                 job.rig.cameras(work.poses[i].world_from_body()).into_iter().enumerate().map(move |(k, c)| (i, k, c))
             })
             .collect();
-        let views: Vec<Camera> = cameras.iter().map(|c| c.2).collect();
-        let frames = render_views(job.scene, &views, &job.raster)?;
+        let speed = job.conditions.viewpoint.speed_m_s;
+        let views: Vec<(Camera, glam::DVec3, String)> = cameras
+            .iter()
+            .map(|&(i, k, c)| {
+                let key = image_path(&work.name, &job.rig.camera_name(k), work.indices[i]);
+                (c, velocity_m_s(&work.poses[i], speed), key)
+            })
+            .collect();
+        let frames = render_developed(job.scene, &job.raster, &job.conditions, job.procedural, &views)?;
         let written: Vec<Vec<(String, FileRecord)>> = cameras
             .par_iter()
             .zip(frames.par_iter())
-            .map(|(&(i, k, _), frame)| -> Result<Vec<(String, FileRecord)>, CaptureError> {
+            .map(|(&(i, k, _), developed)| -> Result<Vec<(String, FileRecord)>, CaptureError> {
                 let cam = job.rig.camera_name(k);
                 let idx = work.indices[i];
-                let sky = frame.depth_m.iter().filter(|&&d| d <= 0.0).count() as f32 / frame.depth_m.len() as f32;
-                let png = ref_dataset_format::image::encode_png_rgb8(&frame.rgb, frame.width, frame.height)
+                let Developed { rgb, depth_m, width, height } = developed;
+                let sky = depth_m.iter().filter(|&&d| d <= 0.0).count() as f32 / depth_m.len() as f32;
+                let png = ref_dataset_format::image::encode_png_rgb8(rgb, *width, *height)
                     .map_err(|e| CaptureError::invalid("colour image", e))?;
                 let mut out = vec![put(dir, &image_path(&work.name, &cam, idx), &png, Some(sky))?];
                 if let Some(rel) = depth_path(&work.name, &cam, idx, job.depth) {
                     let bytes = match job.depth {
                         DepthFormat::Png16 => {
-                            depth::encode_png16(
-                                &frame.depth_m,
-                                frame.width,
-                                frame.height,
-                                work.unit_m.unwrap_or(0.001),
-                            )?
-                            .0
+                            depth::encode_png16(depth_m, *width, *height, work.unit_m.unwrap_or(0.001))?.0
                         }
-                        _ => depth::encode_npy(&frame.depth_m, frame.width, frame.height),
+                        _ => depth::encode_npy(depth_m, *width, *height),
                     };
                     out.push(put(dir, &rel, &bytes, None)?);
                 }

@@ -8,6 +8,8 @@
 //!   the rasteriser; the planner and the trajectory checks read it.
 //! - [`plan`]: plans the reference ("brown") and query ("yellow") trajectories for any scene.
 //! - [`map`]: a top-down picture of the scene with the trajectories and their indices.
+//! - [`conditions`]: a flight under its conditions: the poses flown and the images developed
+//!   through the light, the air and the camera (`ref_conditions`, `ref_sensor`).
 //! - [`dataset`]: renders a trajectory with a rig into `DIR/<traj>/<camera>/<index>.png`
 //!   with depth, `poses.csv`, `intrinsics.json` and a manifest of sha256 sums (the files of
 //!   `ref_dataset_format`); resumes and shards.
@@ -17,6 +19,7 @@
 //! Data flows scene → [`ref_raster::RasterScene`] → [`surface::SurfaceMap`] →
 //! [`ref_rig::Trajectory`] poses → [`ref_rig::Rig`] cameras → frames → files.
 
+pub mod conditions;
 pub mod dataset;
 pub mod flights;
 pub mod map;

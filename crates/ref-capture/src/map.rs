@@ -302,6 +302,8 @@ mod tests {
                 index: i,
                 distance_m: f64::from(i) * 5.0,
                 position: DVec3::new(-20.0 + f64::from(i) * 5.0, 30.0, 25.0),
+                pitch_rad: 0.0,
+                roll_rad: 0.0,
                 heading_rad: 0.0,
             })
             .collect()

@@ -85,6 +85,24 @@ pub struct PreparedScene {
     pub warnings: Vec<String>,
 }
 
+impl PreparedScene {
+    /// The scene a flight under `conditions` sees, when it differs from this one: the
+    /// procedural city with its parked cars changed (`conditions.scene_changes`). `None` when
+    /// the flight sees this scene; an error when changes are asked of a scene file.
+    pub fn changed_for(&self, conditions: &ref_conditions::Conditions) -> Result<Option<RasterScene>, CaptureError> {
+        let Some(changes) = conditions.scene_changes.parked_cars else { return Ok(None) };
+        let SceneSpec::City { seed } = self.spec else {
+            return Err(CaptureError::invalid(
+                format!("conditions '{}'", conditions.name),
+                format!("scene_changes need the procedural city; {} is a scene file", self.spec.label()),
+            ));
+        };
+        let config = ref_synth::CityConfig { seed, car_changes: Some(changes), ..ref_synth::CityConfig::default() };
+        let scene = ref_synth::generate(&config).map_err(|source| CaptureError::Synth { seed, source })?;
+        Ok(Some(RasterScene::new(&scene)?))
+    }
+}
+
 /// The stage of [`PreparedScene::prepare`] that failed, for messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PrepareStage {

@@ -22,13 +22,16 @@ use std::path::Path;
 pub use ref_dataset_format::truth::{GroundTruth, OverlapConfig, QueryTruth};
 
 use crate::CaptureError;
-use crate::dataset::{ground_distance, load_manifests, nearest_pose, sample_checked};
+use crate::conditions::flown_poses;
+use crate::dataset::{ground_distance, load_manifests, nearest_pose};
 use crate::surface::SurfaceMap;
 
 /// A view with its depth image.
 struct DepthView {
     camera: Camera,
     depth_m: Vec<f32>,
+    /// The lens of the flight (images and depth are distorted alike).
+    lens: Option<ref_conditions::RadTan>,
 }
 
 impl DepthView {
@@ -51,7 +54,12 @@ fn lift(view: &DepthView, stride: u32) -> Vec<DVec3> {
             let d = f64::from(view.depth_m[y as usize * c.width as usize + x as usize]);
             if d > 0.0 && d.is_finite() {
                 let (u, v) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
-                let p = DVec3::new((u - c.cx_px) / c.fx_px * d, (v - c.cy_px) / c.fy_px * d, d);
+                let (mut nx, mut ny) = ((u - c.cx_px) / c.fx_px, (v - c.cy_px) / c.fy_px);
+                if let Some(l) = &view.lens {
+                    let Some(n) = l.undistort(nx, ny) else { continue };
+                    (nx, ny) = n;
+                }
+                let p = DVec3::new(nx * d, ny * d, d);
                 out.push(c.world_from_camera.transform_point3(p));
             }
         }
@@ -73,7 +81,18 @@ fn overlap_fraction(points: &[DVec3], reference: &DepthView, config: &OverlapCon
             if q.z <= 0.0 {
                 return false;
             }
-            let (u, v) = (c.fx_px * q.x / q.z + c.cx_px, c.fy_px * q.y / q.z + c.cy_px);
+            let (mut nx, mut ny) = (q.x / q.z, q.y / q.z);
+            if let Some(l) = &reference.lens {
+                // Far outside the image the polynomial can fold back inside it: only points
+                // whose pinhole projection is near the image are distorted.
+                let (pu, pv) = (c.fx_px * nx + c.cx_px, c.fy_px * ny + c.cy_px);
+                let (w, h) = (f64::from(c.width), f64::from(c.height));
+                if pu < -w || pu > 2.0 * w || pv < -h || pv > 2.0 * h {
+                    return false;
+                }
+                (nx, ny) = l.distort(nx, ny);
+            }
+            let (u, v) = (c.fx_px * nx + c.cx_px, c.fy_px * ny + c.cy_px);
             reference.depth_at(u, v).is_some_and(|d| {
                 d > 0.0 && (f64::from(d) - q.z).abs() <= config.abs_tolerance_m + config.rel_tolerance * q.z
             })
@@ -101,7 +120,7 @@ fn load_view(
             format!("is {w}x{h}, the rig's camera is {}x{}", camera.width, camera.height),
         ));
     }
-    Ok(Some(DepthView { camera, depth_m }))
+    Ok(Some(DepthView { camera, depth_m, lens: rec.conditions.camera.distortion }))
 }
 
 /// The merged manifest and the query and reference records of a dataset whose query
@@ -235,8 +254,8 @@ pub fn write_ground_truth(
     config: &OverlapConfig,
 ) -> Result<std::path::PathBuf, CaptureError> {
     let (mut manifest, q, r) = complete_pair(dir, query_name)?;
-    let q_poses = sample_checked(&q.trajectory, surface)?;
-    let r_poses = sample_checked(&r.trajectory, surface)?;
+    let q_poses = flown_poses(&q.trajectory, &q.conditions, surface)?;
+    let r_poses = flown_poses(&r.trajectory, &r.conditions, surface)?;
     let with_depth = q.depth_format != DepthFormat::None && r.depth_format != DepthFormat::None;
     let per_query = if with_depth {
         overlaps(dir, (&q, &r), (&q_poses, &r_poses), surface.lowest_y(), config)?
@@ -275,7 +294,7 @@ mod tests {
 
     fn flat_view(eye: DVec3, yaw: f64, ground_depth: f32) -> DepthView {
         let camera = Camera::pinhole(64, 48, 40.0, Camera::nadir_pose(eye, yaw));
-        DepthView { camera, depth_m: vec![ground_depth; 64 * 48] }
+        DepthView { camera, depth_m: vec![ground_depth; 64 * 48], lens: None }
     }
 
     #[test]

@@ -59,8 +59,8 @@ fn render_resume_repair_and_determinism() {
     let first = render_trajectory(&job(&f, a.path(), false), &Quiet).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((first.images_rendered, first.images_wanted, first.complete), (240, 240, true));
     let m = Manifest::read(&a.path().join(MANIFEST)).unwrap_or_else(|e| panic!("{e}"));
-    // 240 colour images + 240 depth images + trajectory, rig, intrinsics, poses.
-    assert_eq!(m.files.len(), 484, "{:?}", m.files.keys().take(5).collect::<Vec<_>>());
+    // 240 colour images + 240 depth images + trajectory, rig, intrinsics, conditions, poses.
+    assert_eq!(m.files.len(), 485, "{:?}", m.files.keys().take(5).collect::<Vec<_>>());
     assert!(m.files.contains_key("brown/cam7_yaw180/00029.png"));
     assert!(m.files.contains_key("brown/depth/cam3_yaw45/00000.depth.png"));
     let csv = std::fs::read_to_string(a.path().join("brown/poses.csv")).unwrap_or_default();
@@ -177,4 +177,64 @@ fn ground_truth_by_index_and_by_overlap() {
     }
     let m = Manifest::read(&dir.path().join(MANIFEST)).unwrap_or_else(|e| panic!("{e}"));
     assert!(m.files.contains_key("yellow/ground_truth.json"));
+}
+
+/// The true reference's yaw-0 overlap of every query, from a dataset whose reference and
+/// query flights are flown under `reference` and `query`.
+fn true_overlaps(reference: ref_conditions::Conditions, query: ref_conditions::Conditions) -> Vec<f32> {
+    let f = fixture();
+    let dir = tmp();
+    let mut r = job(&f, dir.path(), false);
+    r.conditions = reference;
+    render_trajectory(&r, &Quiet).unwrap_or_else(|e| panic!("{e}"));
+    let mut q = job(&f, dir.path(), true);
+    q.conditions = query;
+    render_trajectory(&q, &Quiet).unwrap_or_else(|e| panic!("{e}"));
+    let path = write_ground_truth(dir.path(), "yellow", &f.surface, &OverlapConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let gt: GroundTruth =
+        serde_json::from_slice(&std::fs::read(&path).unwrap_or_default()).unwrap_or_else(|e| panic!("{e}"));
+    gt.queries
+        .iter()
+        .map(|q| {
+            q.overlap.get("cam0_yaw0").and_then(|v| v.iter().find(|o| o.0 == q.true_reference)).map_or(0.0, |o| o.1)
+        })
+        .collect()
+}
+
+#[test]
+fn ground_truth_uses_the_query_lens_and_flown_pose() {
+    use ref_conditions::{CameraEffects, Conditions, RadTan, Viewpoint};
+    let plain = true_overlaps(Conditions::default(), Conditions::default());
+    // A strongly distorting lens on both flights: images and depth are warped alike, the
+    // reprojection undistorts the query's pixels and distorts into the reference, so the true
+    // references overlap about as much as without it (both images see a little more).
+    let lens = Conditions {
+        name: "lens".into(),
+        camera: CameraEffects {
+            distortion: Some(RadTan { k1: -0.2, k2: 0.05, p1: 0.001, p2: 0.0, k3: 0.0 }),
+            ..CameraEffects::default()
+        },
+        ..Conditions::default()
+    };
+    let both = true_overlaps(lens.clone(), lens.clone());
+    // The lens on the query alone: its wider view holds ground the pinhole reference cannot
+    // see, so the fraction drops.
+    let query_only = true_overlaps(Conditions::default(), lens);
+    for ((p, b), q) in plain.iter().zip(&both).zip(&query_only) {
+        assert!(*p > 0.5, "plain overlap {p}");
+        assert!((p - b).abs() < 0.06, "overlap {b} with the lens on both flights vs {p} without");
+        assert!(*q < *p - 0.05 && *q > 0.4, "overlap {q} with the lens on the query only vs {p}");
+    }
+    // Negative control: a query flown 30 m sideways overlaps its planned reference less.
+    let shifted = true_overlaps(
+        Conditions::default(),
+        Conditions {
+            name: "shift".into(),
+            viewpoint: Viewpoint { lateral_offset_m: 30.0, ..Viewpoint::default() },
+            ..Conditions::default()
+        },
+    );
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+    assert!(mean(&shifted) < mean(&plain) - 0.1, "shifted {shifted:?} vs plain {plain:?}");
 }

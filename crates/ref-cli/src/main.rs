@@ -30,6 +30,10 @@ enum Command {
     Traj(commands::traj::TrajCommand),
     /// Render a trajectory with a camera rig into an indexed image set.
     Render(commands::render::RenderArgs),
+    /// Flight conditions (light, camera, air, viewpoint): the presets `render --conditions`
+    /// takes.
+    #[command(subcommand)]
+    Conditions(commands::conditions::ConditionsCommand),
     /// Write the benchmark archive (.tar.zst) and/or an MCAP file for Foxglove.
     Publish(commands::publish::PublishArgs),
     /// Check an archive, an MCAP file or a dataset folder against its checksums.
@@ -65,6 +69,7 @@ fn main() -> ExitCode {
         Command::Scene(c) => commands::scene::run(c),
         Command::Traj(c) => commands::traj::run(c),
         Command::Render(a) => commands::render::run(&a),
+        Command::Conditions(c) => commands::conditions::run(c),
         Command::Publish(a) => commands::publish::publish(&a),
         Command::Verify(a) => commands::publish::verify(&a),
         Command::Export(c) => commands::publish::export(&c),

@@ -44,6 +44,20 @@ pub struct CameraIntrinsics {
     pub roll_deg: f64,
     /// Camera (OpenCV frame) to drone body, row-major 3x4, metres.
     pub body_from_camera: [[f64; 4]; 3],
+    /// Lens distortion (absent for a pinhole): OpenCV's radial-tangential model, so
+    /// `cv2.undistortPoints(pts, K, opencv)` gives the pinhole coordinates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<Distortion>,
+}
+
+/// Lens distortion coefficients.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Distortion {
+    /// `opencv_radtan` (OpenCV's default model, COLMAP's `OPENCV` camera).
+    pub model: String,
+    /// `[k1, k2, p1, p2, k3]`, OpenCV's `distCoeffs` order.
+    pub opencv: [f64; 5],
 }
 
 /// How depth is stored.
@@ -80,7 +94,12 @@ pub const CONVENTIONS: &str = "World: the scene frame, right-handed, +Y up, metr
 
 impl IntrinsicsFile {
     /// The file for a rig whose depth is stored as `format` with `unit_m`.
-    pub fn for_rig(rig: &Rig, format: DepthFormat, unit_m: Option<f64>) -> IntrinsicsFile {
+    pub fn for_rig(
+        rig: &Rig,
+        format: DepthFormat,
+        unit_m: Option<f64>,
+        lens: Option<&ref_conditions::RadTan>,
+    ) -> IntrinsicsFile {
         let mut cameras = BTreeMap::new();
         for (k, c) in rig.cameras.iter().enumerate() {
             let body_from_camera = ref_rig::body_from_camera(c);
@@ -102,6 +121,7 @@ impl IntrinsicsFile {
                     pitch_deg: c.pitch_deg,
                     roll_deg: c.roll_deg,
                     body_from_camera: rows3x4(body_from_camera),
+                    distortion: lens.map(|l| Distortion { model: "opencv_radtan".into(), opencv: l.opencv() }),
                 },
             );
         }

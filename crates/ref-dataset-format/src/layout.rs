@@ -27,6 +27,11 @@ pub fn intrinsics_json(traj: &str) -> String {
     format!("{traj}/intrinsics.json")
 }
 
+/// `<traj>/conditions.json`: the flight's conditions, a file `render --conditions` takes.
+pub fn conditions_json(traj: &str) -> String {
+    format!("{traj}/conditions.json")
+}
+
 /// `<traj>/poses.csv`.
 pub fn poses_csv(traj: &str) -> String {
     format!("{traj}/poses.csv")
@@ -44,6 +49,9 @@ pub fn is_depth(rel: &str) -> bool {
 
 /// The `format` of a dataset's copy of its trajectory (`<traj>/trajectory.json`).
 pub const TRAJECTORY_FORMAT: &str = "ref-dataset.trajectory/1";
+
+/// The `format` of a flight's conditions (`<traj>/conditions.json`).
+pub const CONDITIONS_FORMAT: &str = ref_conditions::FORMAT;
 
 /// The `format` of a dataset's copy of its rig (`<traj>/rig.json`).
 pub const RIG_FORMAT: &str = "ref-dataset.rig/1";

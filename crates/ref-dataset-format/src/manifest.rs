@@ -62,6 +62,10 @@ pub struct TrajectoryRecord {
     /// Problems found in the rendered images (views that show sky, depth beyond range).
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// The conditions the trajectory was flown under (light, camera, air, viewpoint);
+    /// manifests made before conditions existed read as `identical`'s.
+    #[serde(default)]
+    pub conditions: ref_conditions::Conditions,
 }
 
 impl TrajectoryRecord {
@@ -72,6 +76,7 @@ impl TrajectoryRecord {
             && self.depth_format == other.depth_format
             && self.depth_unit_m == other.depth_unit_m
             && self.image_indices == other.image_indices
+            && self.conditions.same_images(&other.conditions)
     }
 }
 

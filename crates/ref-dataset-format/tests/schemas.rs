@@ -21,6 +21,7 @@ fn real_outputs_validate_against_the_schemas_and_damage_does_not() {
         "brown/intrinsics.json",
         "brown/rig.json",
         "brown/trajectory.json",
+        "brown/conditions.json",
         "yellow/ground_truth.json",
     ] {
         assert!(report.contains(&format!("{file}: valid")), "{file} not validated:\n{report}");

@@ -105,6 +105,20 @@ pub fn dataset_card(ds: &Dataset, source: &SourceInfo, results: &[(String, Strin
         );
     }
     push(&mut s, "");
+    push(&mut s, "### Flight conditions");
+    push(&mut s, "");
+    push(
+        &mut s,
+        "Light, camera, air and viewpoint of each flight, recorded in full in `manifest.json` \
+         (`trajectories.<name>.conditions`; see the project's docs/conventions.md):",
+    );
+    push(&mut s, "");
+    for t in &ds.trajectories {
+        let c = &t.record.conditions;
+        let name = if c.name.is_empty() { "identical".to_owned() } else { c.name.clone() };
+        push(&mut s, &format!("- {}: `{name}`, seed {}: {}", t.name, c.seed, c.summary()));
+    }
+    push(&mut s, "");
     push(&mut s, "Re-render any trajectory exactly (the resolved inputs are in the archive):");
     push(&mut s, "");
     push(&mut s, "```sh");
@@ -112,9 +126,14 @@ pub fn dataset_card(ds: &Dataset, source: &SourceInfo, results: &[(String, Strin
         push(
             &mut s,
             &format!(
-                "ref-dataset render --scene {} --traj {n}/trajectory.json --rig {n}/rig.json --samples {} --out {}",
+                "ref-dataset render --scene {} --traj {n}/trajectory.json --rig {n}/rig.json --samples {}{} --out {}",
                 m.scene.source,
                 m.raster.samples,
+                match t.record.conditions.preset() {
+                    Some((p, _)) => format!(" --conditions {}", p.name),
+                    None if t.record.conditions.is_plain() => String::new(),
+                    None => format!(" --conditions {n}/conditions.json", n = t.name),
+                },
                 ds.name,
                 n = t.name
             ),

@@ -57,11 +57,8 @@ pub fn export_colmap(ds: &Dataset, trajectories: &[String], out: &Path) -> Resul
         for _ in &t.record.rig.cameras {
             camera_id += 1;
             let c = t.record.rig.model.camera(glam::DAffine3::IDENTITY);
-            let _ = writeln!(
-                cameras,
-                "{camera_id} PINHOLE {} {} {:.9} {:.9} {:.9} {:.9}",
-                c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px
-            );
+            let _ =
+                writeln!(cameras, "{camera_id} {}", colmap_camera(&c, t.record.conditions.camera.distortion.as_ref()));
             n_cameras += 1;
         }
         for v in &t.views {
@@ -139,11 +136,28 @@ pub fn export_pairs(ds: &Dataset, positives_only: bool, out: &Path) -> Result<Ve
             let c = q.camera(qv);
             let _ = writeln!(
                 intrinsics,
-                "{} PINHOLE {} {} {:.9} {:.9} {:.9} {:.9}",
-                qv.image, c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px
+                "{} {}",
+                qv.image,
+                colmap_camera(&c, q.record.conditions.camera.distortion.as_ref())
             );
         }
         written.push(write(out, &format!("queries_with_intrinsics-{}.txt", q.name), &intrinsics)?);
     }
     Ok(written)
+}
+
+/// A COLMAP camera: `PINHOLE w h fx fy cx cy`, or with lens distortion `OPENCV w h fx fy cx cy
+/// k1 k2 p1 p2` (COLMAP's OPENCV model has no k3; a non-zero k3 is written as `FULL_OPENCV`).
+fn colmap_camera(c: &ref_raster::Camera, lens: Option<&ref_conditions::RadTan>) -> String {
+    match lens {
+        None => format!("PINHOLE {} {} {:.9} {:.9} {:.9} {:.9}", c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px),
+        Some(l) if l.k3 == 0.0 => format!(
+            "OPENCV {} {} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9}",
+            c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px, l.k1, l.k2, l.p1, l.p2
+        ),
+        Some(l) => format!(
+            "FULL_OPENCV {} {} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} 0 0 0",
+            c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px, l.k1, l.k2, l.p1, l.p2, l.k3
+        ),
+    }
 }

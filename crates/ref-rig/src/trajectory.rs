@@ -89,12 +89,26 @@ pub struct DronePose {
     /// Heading: yaw of body +X about world +Y from world +X, radians, counter-clockwise seen
     /// from above.
     pub heading_rad: f64,
+    /// Pitch of the body about its +Z (right) axis, radians, nose up positive; 0 as planned.
+    pub pitch_rad: f64,
+    /// Roll of the body about its +X (forward) axis, radians, right side down positive; 0 as
+    /// planned.
+    pub roll_rad: f64,
 }
 
 impl DronePose {
-    /// The body pose: body +X forward (the heading), +Y up, +Z right.
+    /// The body pose: body +X forward (the heading), +Y up, +Z right; yaw (heading), then
+    /// pitch, then roll (`world_from_body = T R_y(heading) R_z(pitch) R_x(roll)`).
     pub fn world_from_body(&self) -> DAffine3 {
-        DAffine3::from_mat3_translation(DMat3::from_rotation_y(self.heading_rad), self.position)
+        let mut r = DMat3::from_rotation_y(self.heading_rad);
+        // Exactly the planned pose when level (no rounding from identity rotations).
+        if self.pitch_rad != 0.0 {
+            r *= DMat3::from_rotation_z(self.pitch_rad);
+        }
+        if self.roll_rad != 0.0 {
+            r *= DMat3::from_rotation_x(self.roll_rad);
+        }
+        DAffine3::from_mat3_translation(r, self.position)
     }
 }
 
@@ -200,7 +214,14 @@ impl Trajectory {
                     HeadingRule::AlongPath { offset_deg } => (-seg.y).atan2(seg.x) + offset_deg.to_radians(),
                     HeadingRule::Fixed { heading_deg } => heading_deg.to_radians(),
                 };
-                DronePose { index: index as u32, distance_m: d, position: DVec3::new(p.x, y, p.y), heading_rad }
+                DronePose {
+                    index: index as u32,
+                    distance_m: d,
+                    position: DVec3::new(p.x, y, p.y),
+                    heading_rad,
+                    pitch_rad: 0.0,
+                    roll_rad: 0.0,
+                }
             })
             .collect()
     }

@@ -17,7 +17,14 @@ fn yaw_90_camera_sees_the_yaw_0_image_turned_a_quarter() {
         cameras: vec![cam(0.0), cam(90.0)],
     };
     rig.validate().unwrap_or_else(|e| panic!("{e}"));
-    let pose = DronePose { index: 0, distance_m: 0.0, position: DVec3::new(37.0, 120.0, -21.0), heading_rad: 0.4 };
+    let pose = DronePose {
+        index: 0,
+        distance_m: 0.0,
+        position: DVec3::new(37.0, 120.0, -21.0),
+        heading_rad: 0.4,
+        pitch_rad: 0.0,
+        roll_rad: 0.0,
+    };
     let config = RasterConfig { samples: 1, ..RasterConfig::default() };
     let frames =
         render_views(&prepared, &rig.cameras(pose.world_from_body()), &config).unwrap_or_else(|e| panic!("{e}"));

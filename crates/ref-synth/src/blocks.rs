@@ -414,7 +414,7 @@ fn court_fill(
                 let dir = if along_x { Vec2::Y } else { Vec2::X } * if r.chance(0.5) { 1.0 } else { -1.0 };
                 let c = bay.centre();
                 let car = Car::random(r, c, KERB, dir);
-                props::car(sb, &car);
+                props::parked(sb, Some(car), c, KERB, dir, false);
             }
             a += 2.6;
         }
@@ -608,7 +608,7 @@ fn house(sb: &mut SceneBuilder, site: &mut Site, lot: Lot, r: &mut Rand, dens: D
             let c = lot.pt((da + db) * 0.5, r.f(2.8, 3.4).min(setback + hd * 0.7 - 2.4).max(2.4));
             let dir = if r.chance(0.7) { -lot.inward() } else { lot.inward() };
             let car = Car::random(r, c, KERB + 0.03, dir);
-            props::car(sb, &car);
+            props::parked(sb, Some(car), c, KERB + 0.03, dir, false);
         }
         site.occ.push(drive);
     }
@@ -1061,7 +1061,14 @@ fn parking(sb: &mut SceneBuilder, site: &mut Site, p: &Rect, r: &mut Rand, dens:
                         let flip = if r.chance(0.2) { -1.0 } else { 1.0 };
                         let dir = at(0.0, nose * flip) + at(r.f(-0.04, 0.04), 0.0);
                         let car = Car::random(r, c, KERB, dir.normalize_or_zero());
-                        props::car(sb, &car);
+                        props::parked(sb, Some(car), c, KERB, dir.normalize_or_zero(), true);
+                    }
+                } else if k < nbays {
+                    // An empty bay: only the car changes may fill it.
+                    let c = at(a + bay_w * 0.5, row_t + 2.5);
+                    let dry = l.river.as_ref().is_none_or(|rv| rv.clearance(c) > 3.0);
+                    if dry && l.square.inset(3.0).is_some_and(|s| s.contains_pt(c)) {
+                        props::parked(sb, None, c, KERB, at(0.0, nose).normalize_or_zero(), true);
                     }
                 }
             }

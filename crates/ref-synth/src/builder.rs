@@ -327,12 +327,14 @@ const CHUNK_M: f32 = 150.0;
 pub(crate) struct SceneBuilder {
     half: f32,
     bins: BTreeMap<(Category, Mat, i32, i32), MeshBuilder>,
+    /// How parked cars differ from the base city.
+    pub(crate) car_changes: Option<crate::CarChanges>,
 }
 
 impl SceneBuilder {
     /// Builder for a city of half side `half` metres.
-    pub(crate) fn new(half: f32) -> Self {
-        Self { half, bins: BTreeMap::new() }
+    pub(crate) fn new(half: f32, car_changes: Option<crate::CarChanges>) -> Self {
+        Self { half, bins: BTreeMap::new(), car_changes }
     }
 
     /// The bin for geometry of `cat` with `mat` belonging to an object at plan point `at`.

@@ -252,15 +252,22 @@ fn segment(sb: &mut SceneBuilder, l: &Layout, seg: &Segment, seed: u64, tseed: u
         let occupancy = (0.62 * car_density).clamp(0.0, 0.97);
         while a + 6.0 <= m1 {
             paint(sb, a - 0.06, a + 0.06, pa + 0.2, pb, paint_white);
+            let heading = if lo { -dir } else { dir };
             if r.chance(occupancy) {
                 let mid = seg.at(a + 3.0 + r.f(-0.4, 0.4), (pa + pb) * 0.5 + r.f(-0.12, 0.12));
                 let clear = l.river.as_ref().is_none_or(|rv| rv.clearance(mid) > 3.0 || bridge);
                 if clear && l.square.inset(3.0).is_some_and(|s| s.contains_pt(mid)) {
-                    let heading = if lo { -dir } else { dir };
                     let side = Vec2::new(-heading.y, heading.x);
                     let d = (heading + side * r.f(-0.03, 0.03)).normalize_or_zero();
                     let c = Car::random(&mut r, mid, 0.0, d);
-                    props::car(sb, &c);
+                    props::parked(sb, Some(c), mid, 0.0, d, true);
+                }
+            } else {
+                // An empty bay: only the car changes may fill it.
+                let mid = seg.at(a + 3.0, (pa + pb) * 0.5);
+                let clear = l.river.as_ref().is_none_or(|rv| rv.clearance(mid) > 3.0 || bridge);
+                if clear && l.square.inset(3.0).is_some_and(|s| s.contains_pt(mid)) {
+                    props::parked(sb, None, mid, 0.0, heading, true);
                 }
             }
             a += 6.0;

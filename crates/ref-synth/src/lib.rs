@@ -83,11 +83,40 @@ pub struct CityConfig {
     pub tree_density: f32,
     /// Multiplier on the number of parked cars, 0 to 4. Default 1.
     pub car_density: f32,
+    /// Parked cars changed from the city of this seed (another day's parking); `None` (the
+    /// default) is the city itself. Nothing but cars changes.
+    pub car_changes: Option<CarChanges>,
+}
+
+/// How parked cars differ from the base city: each parked car is removed or moved with the
+/// given probabilities, and each empty bay of a street parking lane or car park is filled
+/// with a new car with `added_fraction`. Decided per parking place from `seed` and the place,
+/// so the same changes give the same city and the rest of the city is untouched.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CarChanges {
+    /// Seed of the changes (independent of the city's).
+    pub seed: u64,
+    /// Probability that a parked car is gone, 0 to 1.
+    pub removed_fraction: f32,
+    /// Probability that a parked car stands elsewhere in its bay (up to 0.8 m along it,
+    /// turned by up to 6 degrees), 0 to 1.
+    pub moved_fraction: f32,
+    /// Probability that an empty bay (street parking and car parks) holds a new car, 0 to 1.
+    pub added_fraction: f32,
 }
 
 impl Default for CityConfig {
     fn default() -> Self {
-        Self { seed: 0, size_m: 600.0, texture_px: 512, river: true, tree_density: 1.0, car_density: 1.0 }
+        Self {
+            seed: 0,
+            size_m: 600.0,
+            texture_px: 512,
+            river: true,
+            tree_density: 1.0,
+            car_density: 1.0,
+            car_changes: None,
+        }
     }
 }
 
@@ -103,6 +132,14 @@ pub enum SynthError {
     /// A density multiplier is not a finite number in the supported range.
     #[error("{name} = {value} is out of range (0 to 4)")]
     Density {
+        /// Which field.
+        name: &'static str,
+        /// Its value.
+        value: f32,
+    },
+    /// A probability is not a finite number in [0, 1].
+    #[error("{name} = {value} is out of range (0 to 1)")]
+    Fraction {
         /// Which field.
         name: &'static str,
         /// Its value.
@@ -125,6 +162,23 @@ impl CityConfig {
         for (name, value) in [("tree_density", self.tree_density), ("car_density", self.car_density)] {
             if !value.is_finite() || !(0.0..=4.0).contains(&value) {
                 return Err(SynthError::Density { name, value });
+            }
+        }
+        if let Some(c) = &self.car_changes {
+            for (name, value) in [
+                ("car_changes.removed_fraction", c.removed_fraction),
+                ("car_changes.moved_fraction", c.moved_fraction),
+                ("car_changes.added_fraction", c.added_fraction),
+            ] {
+                if !value.is_finite() || !(0.0..=1.0).contains(&value) {
+                    return Err(SynthError::Fraction { name, value });
+                }
+            }
+            if c.removed_fraction + c.moved_fraction > 1.0 {
+                return Err(SynthError::Fraction {
+                    name: "car_changes.removed_fraction + moved_fraction",
+                    value: c.removed_fraction + c.moved_fraction,
+                });
             }
         }
         Ok(())
@@ -158,7 +212,7 @@ pub fn generate(config: &CityConfig) -> Result<Scene, SynthError> {
 fn build_geometry(config: &CityConfig) -> SceneBuilder {
     let half = config.size_m * 0.5;
     let plan = layout::Layout::generate(config.seed, half, config.river);
-    let mut sb = SceneBuilder::new(half);
+    let mut sb = SceneBuilder::new(half, config.car_changes);
     ground::streets(&mut sb, &plan, config.seed, config.car_density);
     ground::river(&mut sb, &plan, config.seed);
     let dens = blocks::Density { trees: config.tree_density, cars: config.car_density };

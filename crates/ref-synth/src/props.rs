@@ -284,6 +284,42 @@ impl Car {
     }
 }
 
+/// Stream of the parked-car changes (see [`crate::CarChanges`]).
+const CAR_CHANGES_STREAM: u64 = 0xca75;
+
+/// A parking place: the base city's car (`base`, already drawn from the city's stream) or an
+/// empty bay at `slot` heading `dir`, with the car changes applied. `can_add`: whether an
+/// empty bay may receive a new car (street parking and car parks, whose bays nothing else
+/// uses).
+pub(crate) fn parked(sb: &mut SceneBuilder, base: Option<Car>, slot: Vec2, y: f32, dir: Vec2, can_add: bool) {
+    let Some(ch) = sb.car_changes else {
+        if let Some(c) = base {
+            car(sb, &c);
+        }
+        return;
+    };
+    let id = (u64::from(slot.x.to_bits()) << 32) | u64::from(slot.y.to_bits());
+    let mut r = Rand::new(ch.seed, CAR_CHANGES_STREAM, id);
+    let u = r.f(0.0, 1.0);
+    match base {
+        Some(_) if u < ch.removed_fraction => {}
+        Some(c) if u < ch.removed_fraction + ch.moved_fraction => {
+            let f = c.dir.normalize_or_zero();
+            let turn = r.f(-6.0, 6.0).to_radians();
+            let (sn, cs) = turn.sin_cos();
+            let moved =
+                Car { p: c.p + f * r.f(-0.8, 0.8), dir: Vec2::new(f.x * cs - f.y * sn, f.x * sn + f.y * cs), ..c };
+            car(sb, &moved);
+        }
+        Some(c) => car(sb, &c),
+        None if can_add && r.chance(ch.added_fraction) => {
+            let c = Car::random(&mut r, slot, y, dir);
+            car(sb, &c);
+        }
+        None => {}
+    }
+}
+
 /// Emits a car: body box plus a tapered cabin (or a van box).
 pub(crate) fn car(sb: &mut SceneBuilder, c: &Car) {
     let f = c.dir.normalize_or_zero();
@@ -481,7 +517,7 @@ mod tests {
 
     #[test]
     fn props_face_outward() {
-        let mut sb = SceneBuilder::new(100.0);
+        let mut sb = SceneBuilder::new(100.0, None);
         let mut r = Rand::new(1, 0, 0);
         for i in 0..20 {
             let t = Tree::random(&mut r, Vec2::new(i as f32 * 10.0 - 90.0, 0.0), 0.15, 2.0, 5.0);

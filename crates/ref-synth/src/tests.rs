@@ -246,3 +246,41 @@ fn no_river_option_and_densities() {
     assert!(!s.meshes.iter().any(|m| m.name.starts_with("synth/car/")));
     assert!(s.validate().is_ok());
 }
+
+#[test]
+fn car_changes_move_only_cars() {
+    let base = in_pool(2, &small());
+    let changes = CarChanges { seed: 3, removed_fraction: 0.3, moved_fraction: 0.3, added_fraction: 0.3 };
+    let changed_config = CityConfig { car_changes: Some(changes), ..small() };
+    let changed = in_pool(2, &changed_config);
+    assert_eq!(fingerprint(&in_pool(1, &changed_config)), fingerprint(&changed), "deterministic");
+    let split = |s: &Scene| -> (Vec<u64>, usize) {
+        let mut other = Vec::new();
+        let mut car_vertices = 0;
+        for m in &s.meshes {
+            if m.name.starts_with("synth/car/") {
+                car_vertices += m.positions.len();
+            } else {
+                let one = Scene { meshes: vec![m.clone()], ..Scene::default() };
+                other.push(fingerprint(&one));
+            }
+        }
+        (other, car_vertices)
+    };
+    let (base_other, base_cars) = split(&base);
+    let (changed_other, changed_cars) = split(&changed);
+    assert_eq!(base_other, changed_other, "everything but the cars is the same city");
+    assert_ne!(fingerprint(&base), fingerprint(&changed), "the cars changed");
+    assert!(base_cars > 0 && changed_cars > 0);
+    // No changes at all gives the base city exactly; a different change seed another one.
+    let none = CarChanges { seed: 3, removed_fraction: 0.0, moved_fraction: 0.0, added_fraction: 0.0 };
+    assert_eq!(fingerprint(&in_pool(2, &CityConfig { car_changes: Some(none), ..small() })), fingerprint(&base));
+    let other_seed = CityConfig { car_changes: Some(CarChanges { seed: 4, ..changes }), ..small() };
+    assert_ne!(fingerprint(&in_pool(2, &other_seed)), fingerprint(&changed));
+    // Removing every car leaves none; bad fractions are refused.
+    let all_gone = CarChanges { seed: 1, removed_fraction: 1.0, moved_fraction: 0.0, added_fraction: 0.0 };
+    let (_, cars) = split(&in_pool(2, &CityConfig { car_changes: Some(all_gone), ..small() }));
+    assert_eq!(cars, 0);
+    let bad = CityConfig { car_changes: Some(CarChanges { removed_fraction: f32::NAN, ..changes }), ..small() };
+    assert!(matches!(generate(&bad), Err(SynthError::Fraction { .. })));
+}

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 pub mod bench;
+pub mod conditions;
 pub mod eval;
 pub mod extract;
 pub mod methods;

@@ -10,7 +10,11 @@ use ref_capture::dataset::{RenderJob, Shard, load_manifests, render_trajectory};
 use ref_capture::flights::Flights;
 use ref_capture::scene::DEFAULT_SCENE;
 use ref_capture::truth::{OverlapConfig, write_ground_truth};
+use ref_conditions::Flight;
 use ref_raster::RasterConfig;
+
+/// The conditions the README's main job renders under.
+pub const DEFAULT_CONDITIONS: &str = "identical";
 use ref_rig::Rig;
 use std::path::PathBuf;
 
@@ -54,6 +58,11 @@ pub struct RenderArgs {
     /// Anti-aliasing mode.
     #[arg(long, value_enum, default_value = "msaa")]
     pub aa: AaArg,
+    /// Flight conditions: a preset (`ref-dataset conditions list`) or a .toml/.json file;
+    /// a preset's reference part is used for a reference trajectory, its query part for a
+    /// query trajectory.
+    #[arg(long, default_value = DEFAULT_CONDITIONS)]
+    pub conditions: String,
     /// Replace a dataset in --out made with another configuration.
     #[arg(long)]
     pub force: bool,
@@ -98,22 +107,36 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     }
     let raster = RasterConfig { samples: args.samples, antialiasing: args.aa.into(), ..RasterConfig::default() };
     raster.validate().context("render")?;
+    // Conditions files are checked before anything is loaded or written.
+    if ref_conditions::find(&args.conditions).is_none() {
+        let path = std::path::Path::new(&args.conditions);
+        if path.exists() || args.conditions.ends_with(".toml") || args.conditions.ends_with(".json") {
+            ref_conditions::ConditionsFile::load(path)?;
+        } else {
+            bail!(ref_conditions::ConditionsError::Unknown(args.conditions.clone()));
+        }
+    }
     let scene = prepare_scene(&args.scene, &args.import)?;
     let flights = Flights::new(&scene);
     let (trajectory, source) = flights.resolve(&args.traj)?;
     let reference = flights.reference_of(&trajectory, &source)?;
+    let flight = if trajectory.index_from.is_some() { Flight::Query } else { Flight::Reference };
+    let conditions = ref_conditions::resolve(&args.conditions, flight)?;
     let rig = rig_for(args, trajectory.index_from.is_some())?;
     let part = shard.map(|s| format!("shard{}of{}", s.index, s.count));
     let _lock = lock(&args.out, part.as_deref(), &format!("ref-dataset render --traj {}", args.traj))?;
+    let changed = scene.changed_for(&conditions)?;
     let job = RenderJob {
         out_dir: args.out.clone(),
-        scene: &scene.raster,
+        scene: changed.as_ref().unwrap_or(&scene.raster),
         scene_record: scene.record.clone(),
         surface: &scene.surface,
         trajectory,
         reference,
         rig,
         raster,
+        conditions,
+        procedural: matches!(scene.spec, ref_capture::scene::SceneSpec::City { .. }),
         depth: args.depth.into(),
         limit: args.limit,
         shard,

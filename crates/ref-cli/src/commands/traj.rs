@@ -38,6 +38,13 @@ pub struct PlanArgs {
     /// Poses on the query trajectory.
     #[arg(long, default_value_t = PlanConfig::default().query_positions)]
     pub query_positions: u32,
+    /// A planning preset: `paper` (the paper's 200 references and 20 queries, the defaults) or
+    /// `benchmark` (500 references and 100 queries per angle, for tighter intervals: 20
+    /// queries give Recall@1 intervals about 40 points wide, 100 about 18; queries must be 5
+    /// reference poses apart, hence the denser reference). Sets --reference-positions and
+    /// --query-positions where they are not given.
+    #[arg(long, value_parser = ["paper", "benchmark"])]
+    pub preset: Option<String>,
     /// Sideways offset of the queries from the reference path, metres.
     #[arg(long, default_value_t = PlanConfig::default().query_offset_m)]
     pub query_offset_m: f64,
@@ -77,11 +84,16 @@ pub fn run(command: TrajCommand) -> anyhow::Result<()> {
 }
 
 fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
+    let defaults = PlanConfig::default();
+    let benchmark = args.preset.as_deref() == Some("benchmark");
+    let pick = |given: u32, default: u32, preset: u32| if benchmark && given == default { preset } else { given };
+    let query_positions = pick(args.query_positions, defaults.query_positions, 100);
+    let reference_positions = pick(args.reference_positions, defaults.reference_positions, 500);
     let scene = prepare_scene(&args.scene, &args.import)?;
     let config = PlanConfig {
         altitude_m: args.altitude_m,
-        reference_positions: args.reference_positions,
-        query_positions: args.query_positions,
+        reference_positions,
+        query_positions,
         query_offset_m: args.query_offset_m,
         query_heading_offset_deg: args.query_heading_offset_deg,
         ..PlanConfig::default()

@@ -207,6 +207,7 @@ mod tests {
             poses_rendered: POSES,
             complete: true,
             warnings: Vec::new(),
+            conditions: Default::default(),
         };
         let manifest = Manifest {
             format: ref_dataset_format::manifest::FORMAT.into(),

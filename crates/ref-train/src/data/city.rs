@@ -56,6 +56,7 @@ impl CitiesConfig {
             river: self.river,
             tree_density: self.tree_density,
             car_density: self.car_density,
+            car_changes: None,
         }
     }
 

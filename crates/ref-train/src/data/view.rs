@@ -163,6 +163,8 @@ impl ViewPose {
             index: 0,
             distance_m: 0.0,
             position: DVec3::from(self.position),
+            pitch_rad: 0.0,
+            roll_rad: 0.0,
             heading_rad: self.heading_deg.to_radians(),
         };
         let tilted = body_from_camera(&RigCamera {

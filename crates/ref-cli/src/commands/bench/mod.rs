@@ -13,6 +13,7 @@ use anyhow::{Context as _, bail};
 use clap::{Args, Subcommand};
 use glam::DVec3;
 use ref_capture::scene::{DEFAULT_SCENE, SceneSpec};
+use ref_conditions::Flight;
 use ref_dataset_format::write_atomic;
 use ref_raster::{Camera, RasterConfig, RasterScene, render_views};
 use serde::{Deserialize, Serialize};
@@ -61,6 +62,14 @@ pub struct RenderArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Time the whole image under flight conditions (a preset or file): lit shading and
+    /// shadows, then the camera and the air (`ref-sensor`), as `render` makes each image.
+    /// Without it, the rasteriser alone.
+    #[arg(long)]
+    pub conditions: Option<String>,
+    /// Which flight of the preset: reference or query.
+    #[arg(long, default_value = "query", value_parser = ["reference", "query"])]
+    pub flight: String,
     #[command(flatten)]
     pub import: ImportArgs,
 }
@@ -68,6 +77,7 @@ pub struct RenderArgs {
 #[derive(Debug, Serialize)]
 struct Report {
     scene: String,
+    conditions: Option<String>,
     scene_triangles: usize,
     chunks: usize,
     texture_mib: f64,
@@ -131,6 +141,8 @@ fn rig_cameras(bounds: &ref_scene::Bounds, width: u32, height: u32, fov_x_deg: f
         index: 0,
         distance_m: 0.0,
         position: DVec3::new(c.x, f64::from(bounds.max.y) + altitude_m, c.z),
+        pitch_rad: 0.0,
+        roll_rad: 0.0,
         heading_rad: std::f64::consts::FRAC_PI_2,
     };
     let mut rig = ref_rig::Rig::reference();
@@ -187,13 +199,39 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let t = Instant::now();
     let prepared = RasterScene::new(&scene).with_context(|| format!("preparing {}", spec.label()))?;
     let prepare_s = t.elapsed().as_secs_f64();
+    let conditions = match &args.conditions {
+        Some(c) => {
+            let flight = if args.flight == "reference" { Flight::Reference } else { Flight::Query };
+            Some(ref_conditions::resolve(c, flight)?)
+        }
+        None => None,
+    };
+    let procedural = matches!(spec, SceneSpec::City { .. });
+    let draw = || -> anyhow::Result<Vec<ref_raster::Frame>> {
+        match &conditions {
+            None => Ok(render_views(&prepared, &cameras, &config)?),
+            // Developed images carry no counters: the statistics come from a plain render.
+            Some(c) if c.renders_plain() => Ok(render_views(&prepared, &cameras, &config)?),
+            Some(c) => {
+                let velocity = DVec3::new(0.0, 0.0, -c.viewpoint.speed_m_s);
+                let views: Vec<(Camera, DVec3, String)> =
+                    cameras.iter().enumerate().map(|(k, cam)| (*cam, velocity, format!("view{k}"))).collect();
+                let developed = ref_capture::conditions::render_developed(&prepared, &config, c, procedural, &views)?;
+                std::hint::black_box(developed);
+                Ok(Vec::new())
+            }
+        }
+    };
     let t = Instant::now();
-    let warm = render_views(&prepared, &cameras, &config).context("rendering")?;
+    let mut warm = draw().context("rendering")?;
     let warmup_s = t.elapsed().as_secs_f64();
+    if warm.is_empty() {
+        warm = render_views(&prepared, &cameras, &config).context("rendering")?;
+    }
     let mut times = Vec::with_capacity(args.repeats as usize);
     for _ in 0..args.repeats {
         let t = Instant::now();
-        let frames = render_views(&prepared, &cameras, &config).context("rendering")?;
+        let frames = draw().context("rendering")?;
         times.push(t.elapsed().as_secs_f64());
         std::hint::black_box(frames);
     }
@@ -208,6 +246,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let pixels = f64::from(width) * f64::from(height) * views;
     let report = Report {
         scene: spec.label(),
+        conditions: conditions.as_ref().map(|c| c.name.clone()),
         scene_triangles: prepared.triangle_count(),
         chunks: prepared.chunk_count(),
         texture_mib: prepared.texture_bytes() as f64 / (1024.0 * 1024.0),
@@ -245,6 +284,9 @@ fn print_report(r: &Report) {
         "scene        {} ({} triangles, {} chunks, textures {:.1} MiB)",
         r.scene, r.scene_triangles, r.chunks, r.texture_mib
     );
+    if let Some(c) = &r.conditions {
+        println!("conditions   {c} (lit shading, shadows, camera and air as rendered)");
+    }
     println!(
         "rig          {} views of {}x{}, {} samples ({}), {} threads",
         r.views_per_rig_frame, r.width, r.height, r.samples, r.antialiasing, r.threads
