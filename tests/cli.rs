@@ -734,36 +734,27 @@ fn sha256_hex(path: &Path) -> String {
 #[test]
 fn identical_conditions_reproduce_the_plain_images_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    for (sub, extra) in [("default", None), ("identical", Some("identical"))] {
+    let render = |sub: &str, conditions: Option<&str>| {
         let out = dir.path().join(sub).display().to_string();
         let mut args =
             vec!["render", "--traj", "brown", "--cams", "2", "--limit", "1", "--size", "96x72", "--out", &out];
-        if let Some(c) = extra {
+        if let Some(c) = conditions {
             args.extend(["--conditions", c]);
         }
         ok(&args);
-        for (rel, want) in PLAIN_IMAGES_SHA256 {
-            assert_eq!(sha256_hex(&dir.path().join(sub).join(rel)), want, "{sub}: {rel}");
-        }
+        dir.path().join(sub)
+    };
+    let plain = render("identical", Some("identical"));
+    for (rel, want) in PLAIN_IMAGES_SHA256 {
+        assert_eq!(sha256_hex(&plain.join(rel)), want, "{rel}");
     }
-    // Negative control: the lit preset changes the images.
-    let out = dir.path().join("lit").display().to_string();
-    ok(&[
-        "render",
-        "--traj",
-        "brown",
-        "--cams",
-        "2",
-        "--limit",
-        "1",
-        "--size",
-        "96x72",
-        "--conditions",
-        "lit",
-        "--out",
-        &out,
-    ]);
-    assert_ne!(sha256_hex(&dir.path().join("lit").join(PLAIN_IMAGES_SHA256[0].0)), PLAIN_IMAGES_SHA256[0].1);
+    // Negative control: the default (revisit, whose reference flight is lit's) changes them.
+    let default = render("default", None);
+    assert_ne!(sha256_hex(&default.join(PLAIN_IMAGES_SHA256[0].0)), PLAIN_IMAGES_SHA256[0].1);
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(default.join("manifest.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(manifest["trajectories"]["brown"]["conditions"]["name"], "revisit/reference");
 }
 
 #[test]
@@ -855,7 +846,19 @@ fn conditions_are_listed_recorded_and_deterministic() {
     // The query's poses are the flown ones (altitude x1.2, attitude jitter), not the plan.
     let flown = std::fs::read_to_string(a.join("yellow/poses.csv")).unwrap_or_default();
     let plain_dir = dir.path().join("plain").display().to_string();
-    ok(&["render", "--traj", "yellow", "--limit", "1", "--size", "96x72", "--out", &plain_dir]);
+    ok(&[
+        "render",
+        "--traj",
+        "yellow",
+        "--limit",
+        "1",
+        "--size",
+        "96x72",
+        "--conditions",
+        "identical",
+        "--out",
+        &plain_dir,
+    ]);
     let planned = std::fs::read_to_string(dir.path().join("plain/yellow/poses.csv")).unwrap_or_default();
     assert_ne!(flown, planned);
 }

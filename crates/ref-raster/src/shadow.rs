@@ -296,10 +296,8 @@ impl ShadowMap {
         if !(s.is_finite() && t.is_finite() && reference.is_finite()) {
             return 1.0;
         }
-        let mut wx = [0f32; MAX_TAPS];
-        let mut wy = [0f32; MAX_TAPS];
-        let (i0, nx) = axis_taps(s, self.filter_px, &mut wx);
-        let (j0, ny) = axis_taps(t, self.filter_px, &mut wy);
+        let (i0, nx) = axis_span(s, self.filter_px);
+        let (j0, ny) = axis_span(t, self.filter_px);
         let n = self.side as i64;
         let inside = i0 >= 0 && j0 >= 0 && i0 + nx as i64 <= n && j0 + ny as i64 <= n;
         if inside {
@@ -319,6 +317,10 @@ impl ShadowMap {
                 return 0.0;
             }
         }
+        let mut wx = [0f32; MAX_TAPS];
+        let mut wy = [0f32; MAX_TAPS];
+        axis_weights(s, self.filter_px, i0, nx, &mut wx);
+        axis_weights(t, self.filter_px, j0, ny, &mut wy);
         let mut sum = 0.0;
         if inside {
             let (i0, j0) = (i0 as usize, j0 as usize);
@@ -367,22 +369,39 @@ fn tent_integral(x: f32) -> f32 {
 /// of radius `r` over the bilinear (tent) reconstruction: writes them to `w` and returns the
 /// first texel and the tap count. The weights sum to 1.
 #[inline]
+#[cfg(test)]
 fn axis_taps(s: f32, r: f32, w: &mut [f32; MAX_TAPS]) -> (i64, usize) {
+    let (i0, n) = axis_span(s, r);
+    axis_weights(s, r, i0, n, w);
+    (i0, n)
+}
+
+/// The first tap and the number of taps of [`axis_taps`], without the weights (for the
+/// block test that decides most lookups).
+#[inline]
+fn axis_span(s: f32, r: f32) -> (i64, usize) {
     if r < 1e-3 {
-        let i0 = s.floor();
-        let f = s - i0;
-        w[0] = 1.0 - f;
-        w[1] = f;
-        return (i0 as i64, 2);
+        return (s.floor() as i64, 2);
     }
     let i0 = (s - r).floor();
-    let n = (((s + r).ceil() - i0) as usize + 1).min(MAX_TAPS);
+    (i0 as i64, (((s + r).ceil() - i0) as usize + 1).min(MAX_TAPS))
+}
+
+/// The weights of the taps `i0 ..i0 + n` (see [`axis_taps`]).
+#[inline]
+fn axis_weights(s: f32, r: f32, i0: i64, n: usize, w: &mut [f32; MAX_TAPS]) {
+    if r < 1e-3 {
+        let f = s - s.floor();
+        w[0] = 1.0 - f;
+        w[1] = f;
+        return;
+    }
     let inv = 0.5 / r;
+    let i0 = i0 as f32;
     for k in 0..n {
         let c = i0 + k as f32;
         w[k] = (tent_integral(s + r - c) - tent_integral(s - r - c)) * inv;
     }
-    (i0 as i64, n)
 }
 
 #[cfg(test)]

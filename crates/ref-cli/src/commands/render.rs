@@ -14,7 +14,7 @@ use ref_conditions::Flight;
 use ref_raster::RasterConfig;
 
 /// The conditions the README's main job renders under.
-pub const DEFAULT_CONDITIONS: &str = "identical";
+pub const DEFAULT_CONDITIONS: &str = "revisit";
 use ref_rig::Rig;
 use std::path::PathBuf;
 
@@ -121,7 +121,16 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     let (trajectory, source) = flights.resolve(&args.traj)?;
     let reference = flights.reference_of(&trajectory, &source)?;
     let flight = if trajectory.index_from.is_some() { Flight::Query } else { Flight::Reference };
-    let conditions = ref_conditions::resolve(&args.conditions, flight)?;
+    let mut conditions = ref_conditions::resolve(&args.conditions, flight)?;
+    let procedural = matches!(scene.spec, ref_capture::scene::SceneSpec::City { .. });
+    if !procedural && conditions.scene_changes.parked_cars.take().is_some() {
+        // Recorded as applied: a scene file has no parked cars to change.
+        eprintln!(
+            "warning: conditions '{}': parked-car changes apply to the procedural city only; not applied to {}",
+            conditions.name,
+            scene.spec.label()
+        );
+    }
     let rig = rig_for(args, trajectory.index_from.is_some())?;
     let part = shard.map(|s| format!("shard{}of{}", s.index, s.count));
     let _lock = lock(&args.out, part.as_deref(), &format!("ref-dataset render --traj {}", args.traj))?;
@@ -136,7 +145,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
         rig,
         raster,
         conditions,
-        procedural: matches!(scene.spec, ref_capture::scene::SceneSpec::City { .. }),
+        procedural,
         depth: args.depth.into(),
         limit: args.limit,
         shard,
