@@ -30,23 +30,7 @@ use crate::CaptureError;
 use crate::conditions::{Developed, flown_poses, render_developed, velocity_m_s};
 use crate::surface::SurfaceMap;
 
-/// Which part of the poses a run renders.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Shard {
-    /// This shard, from 0.
-    pub index: u32,
-    /// Number of shards.
-    pub count: u32,
-}
-
-impl Shard {
-    /// Parses `I/N` (0 <= I < N).
-    pub fn parse(s: &str) -> Option<Shard> {
-        let (i, n) = s.split_once('/')?;
-        let (index, count) = (i.trim().parse().ok()?, n.trim().parse().ok()?);
-        (count > 0 && index < count).then_some(Shard { index, count })
-    }
-}
+pub use ref_dataset_format::Shard;
 
 /// Progress of a run, reported to the caller (the CLI draws a bar).
 pub trait Progress: Sync {
@@ -313,7 +297,7 @@ pub fn plan_work(job: &RenderJob<'_>) -> Result<Work, CaptureError> {
     let indices = image_indices(traj, &poses, reference_poses.as_deref())?;
     let unit_m = depth_unit(job.depth, &poses, &job.rig, job.surface);
     let limit = job.limit.map_or(poses.len(), |l| (l as usize).min(poses.len()));
-    let wanted: Vec<usize> = (0..limit).filter(|&i| job.shard.is_none_or(|s| i as u32 % s.count == s.index)).collect();
+    let wanted: Vec<usize> = (0..limit).filter(|&i| job.shard.is_none_or(|s| s.owns(i))).collect();
     Ok(Work { name, poses, indices, unit_m, wanted })
 }
 
@@ -398,8 +382,13 @@ fn tagged_json(format: &str, value: &impl Serialize, what: &str) -> Result<Vec<u
     Ok(format!("{{\n  \"format\": {tag}{sep}{fields}").into_bytes())
 }
 
-/// The small files of a trajectory (also proving the folder is writable).
+/// The small files of a trajectory (also proving the folder is writable). Of a sharded run's
+/// shards only shard 0 writes them, so that no two shards ever write one file (the merging
+/// unsharded run writes them again in any case).
 fn write_trajectory_files(job: &RenderJob<'_>, work: &Work) -> Result<BTreeMap<String, FileRecord>, CaptureError> {
+    if job.shard.is_some_and(|s| s.index != 0) {
+        return Ok(BTreeMap::new());
+    }
     let name = &work.name;
     let views = pose_views(name, &job.rig, &work.poses, &work.indices, job.depth);
     let mut files = BTreeMap::new();

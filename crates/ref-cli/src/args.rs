@@ -216,7 +216,22 @@ impl ExtractorArgs {
     pub fn build(&self) -> anyhow::Result<Box<dyn ref_features::FeatureExtractor>> {
         Ok(self.config().build()?)
     }
+
+    /// The configuration `eval --method <this kind>` resolves for the same flags: eval's
+    /// default of [`EVAL_TOP_K`] keypoints and the shipped weights' resolved path, so that
+    /// `extract --cache` fills exactly the feature-cache entries `eval` reads.
+    pub fn eval_config(&self) -> anyhow::Result<ExtractorConfig> {
+        let mut c = self.config();
+        c.top_k = c.top_k.or(Some(EVAL_TOP_K));
+        if c.kind != Kind::Sift && c.weights.is_none() {
+            c.weights = Some(c.resolved_weights()?);
+        }
+        Ok(c)
+    }
 }
+
+/// Keypoints per image `eval` keeps unless told otherwise.
+pub const EVAL_TOP_K: usize = 2048;
 
 /// Methods and the settings they share (`eval`, `match`, `mma`).
 #[derive(Debug, Args, Clone)]
@@ -232,7 +247,7 @@ pub struct MethodArgs {
     #[arg(long)]
     pub weights: Vec<String>,
     /// Keypoints per image (best scores).
-    #[arg(long, default_value_t = 2048)]
+    #[arg(long, default_value_t = EVAL_TOP_K)]
     pub top_k: usize,
     /// R2D2 / ReF: one full-resolution level instead of the official pyramid.
     #[arg(long)]
@@ -256,5 +271,41 @@ impl MethodArgs {
             ref_methods::Overrides { top_k: Some(self.top_k), single_scale: self.single_scale, ..Default::default() }
                 .with_weights(&self.weights);
         ref_methods::MethodSet::build(&configs, &overrides).context("building the methods")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `extract --cache --method K` must fill the very entries `eval --method K` reads: the
+    /// same resolved configuration, hence the same fingerprint.
+    #[test]
+    fn extract_for_the_cache_resolves_what_eval_does() {
+        for (kind, method) in [(KindArg::Sift, "sift"), (KindArg::Ref, "ref"), (KindArg::Rord, "rord")] {
+            let ex = ExtractorArgs {
+                method: kind,
+                weights: None,
+                top_k: None,
+                single_scale: false,
+                unpooled: false,
+                config: None,
+            };
+            let ev = MethodArgs {
+                method: method.into(),
+                weights: Vec::new(),
+                top_k: EVAL_TOP_K,
+                single_scale: false,
+                jobs: None,
+            };
+            let set = ev.build().unwrap_or_else(|e| panic!("{method}: {e:#}"));
+            let mine = ex.eval_config().unwrap_or_else(|e| panic!("{method}: {e:#}"));
+            assert_eq!(mine, set.extractors[0].0, "{method}");
+            let built = mine.build().unwrap_or_else(|e| panic!("{method}: {e}"));
+            assert_eq!(built.fingerprint(), set.extractors[0].1.fingerprint(), "{method}");
+            // A negative control: another keypoint budget is another cache entry.
+            let fewer = ExtractorArgs { top_k: Some(64), ..ex };
+            assert_ne!(fewer.eval_config().ok().map(|c| c.top_k), Some(mine.top_k), "{method}");
+        }
     }
 }

@@ -22,6 +22,8 @@
 //! - [`atomic`]: the one atomic write (temporary name in the same folder, fsync, rename).
 //! - [`dataset`]: a dataset folder opened for reading, checked against its manifest.
 //! - [`lock`]: the lock a run holds on its output folder.
+//! - [`shard`]: one of N parts of a heavy stage (`--shard I/N` or `auto` under Slurm and
+//!   Kubernetes).
 //!
 //! Every JSON file carries a `format` field (`ref-dataset/...` with a version), and
 //! `docs/schemas/` holds a JSON Schema for each.
@@ -36,11 +38,13 @@ pub mod layout;
 pub mod lock;
 pub mod manifest;
 pub mod poses;
+pub mod shard;
 pub mod truth;
 
 pub use atomic::{AtomicFile, temporary_sibling, write_atomic};
 pub use dataset::{Dataset, TrajectoryData, View};
 pub use lock::DirLock;
+pub use shard::{Shard, ShardError};
 
 use std::path::PathBuf;
 

@@ -21,7 +21,7 @@ pub struct FeatureCache {
 }
 
 /// What [`FeatureCache::ensure`] did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CacheStats {
     pub reused: usize,
     pub extracted: usize,
@@ -77,17 +77,29 @@ impl FeatureCache {
         dataset_root: &Path,
         image: &Image,
     ) -> Result<(Features, bool), EvalError> {
-        if let Some(f) = self.get(extractor, &image.sha256)? {
+        self.load_or_extract_file(extractor, dataset_root, &image.path, &image.sha256)
+    }
+
+    /// Features of the image at `path` (relative to `dataset_root`) whose manifest sha256 is
+    /// `image_sha256`, from the cache or extracted (and stored); `true` when extracted.
+    pub fn load_or_extract_file(
+        &self,
+        extractor: &dyn FeatureExtractor,
+        dataset_root: &Path,
+        path: &str,
+        image_sha256: &str,
+    ) -> Result<(Features, bool), EvalError> {
+        if let Some(f) = self.get(extractor, image_sha256)? {
             return Ok((f, false));
         }
-        let path = dataset_root.join(&image.path);
-        let img = read_image(&path)?;
+        let file = dataset_root.join(path);
+        let img = read_image(&file)?;
         let f = extractor.extract(&img).map_err(|e| EvalError::Dataset {
-            path: path.clone(),
+            path: file.clone(),
             problem: format!("{} extraction failed: {e}", extractor.method()),
         })?;
-        let bytes = ref_features::to_bytes(extractor.method(), &extractor.fingerprint(), &image.path, &f)?;
-        ref_dataset_format::write_atomic(&self.entry(extractor, &image.sha256), &bytes)?;
+        let bytes = ref_features::to_bytes(extractor.method(), &extractor.fingerprint(), path, &f)?;
+        ref_dataset_format::write_atomic(&self.entry(extractor, image_sha256), &bytes)?;
         Ok((f, true))
     }
 

@@ -9,7 +9,8 @@
 //! references; [`metrics`] turns rankings into recall with 95 % intervals ([`interval`]);
 //! [`report`], [`plot`] and [`viz`] write
 //! the tables, the recall-versus-angle plot and the match pictures; [`mma`] is the
-//! rotated-pair matching-accuracy study.
+//! rotated-pair matching-accuracy study. [`shard`] scores one shard of the queries and merges
+//! the shards into the result of a whole run.
 //!
 //! This crate reads features through `ref_features::FeatureExtractor` and never depends on
 //! network code.
@@ -24,6 +25,7 @@ pub mod protocol;
 pub mod report;
 pub mod run;
 pub mod score;
+pub mod shard;
 pub mod viz;
 
 pub use config::{EvalConfig, Protocol};

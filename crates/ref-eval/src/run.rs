@@ -67,7 +67,7 @@ pub struct EvalResult {
 }
 
 /// How the run went (`run.json`; not deterministic).
-#[derive(Debug, Clone, Default, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunInfo {
     pub tool: String,
     pub threads: usize,
@@ -75,6 +75,10 @@ pub struct RunInfo {
     pub extract_s: f64,
     pub score_s: f64,
     pub pairs_per_s: f64,
+    /// Shards merged into this result (absent for an unsharded run): their cache statistics
+    /// and timings are summed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shards: Option<u32>,
 }
 
 /// Features of a list of images for every extractor: `[extractor][image]`.
@@ -156,66 +160,73 @@ pub fn evaluate(
     jobs: usize,
     progress: &dyn Progress,
 ) -> Result<(EvalResult, RunInfo), EvalError> {
+    let queries: Vec<&Query> = bench.queries.iter().collect();
+    let (retrievals, pairs, info) = score_queries(bench, spec, cache, cfg, jobs, progress, &queries)?;
+    Ok((assemble(bench, spec, cfg, retrievals, pairs), info))
+}
+
+/// A thread pool of `jobs` threads.
+fn pool_of(jobs: usize) -> Result<rayon::ThreadPool, EvalError> {
+    rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build().map_err(|e| EvalError::Config(e.to_string()))
+}
+
+/// Extracts what `queries` need (their images and every reference) and scores them against
+/// every candidate: their retrievals (angle by angle, queries in the order given, in the
+/// per-angle protocol), the pairs scored, and the timings.
+pub(crate) fn score_queries(
+    bench: &Benchmark,
+    spec: &MethodSpec<'_>,
+    cache: &FeatureCache,
+    cfg: &EvalConfig,
+    jobs: usize,
+    progress: &dyn Progress,
+    queries: &[&Query],
+) -> Result<(Vec<Retrieval>, usize, RunInfo), EvalError> {
     cfg.validate()?;
     if spec.extractors.is_empty() {
         return Err(EvalError::Config(format!("method {} has no extractor", spec.name)));
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| EvalError::Config(e.to_string()))?;
+    let pool = pool_of(jobs)?;
     let mut info = RunInfo { tool: ref_dataset_format::tool(), threads: jobs.max(1), ..RunInfo::default() };
     let t0 = Instant::now();
-    let images = bench.all_images();
+    let mut images: Vec<&Image> = queries.iter().map(|q| &q.image).collect();
+    for a in &bench.angles {
+        images.extend(a.references.iter());
+    }
+    let mut seen = std::collections::HashSet::new();
+    images.retain(|i| seen.insert(i.path.clone()));
     for e in &spec.extractors {
         info.cache.push(cache.ensure(*e, &bench.root, &images, jobs, progress)?);
     }
     info.extract_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let queries: Vec<&Image> = bench.queries.iter().map(|q| &q.image).collect();
+    let query_images: Vec<&Image> = queries.iter().map(|q| &q.image).collect();
     let (retrievals, pairs) = pool.install(|| -> Result<(Vec<Retrieval>, usize), EvalError> {
-        let qf = load_all(cache, spec, bench, &queries)?;
+        let qf = load_all(cache, spec, bench, &query_images)?;
         let mut out = Vec::new();
         let mut pairs = 0;
-        match cfg.protocol {
+        let sets: Vec<(Option<f64>, Vec<&Image>)> = match cfg.protocol {
             Protocol::PerAngle => {
-                let total: usize = bench.angles.iter().map(|a| a.references.len() * queries.len()).sum();
-                progress.start(&format!("match {}", spec.name), total as u64);
-                for a in &bench.angles {
-                    let refs: Vec<&Image> = a.references.iter().collect();
-                    let rf = load_all(cache, spec, bench, &refs)?;
-                    let ranked = rank_all(spec, &qf, &refs, &rf, cfg, progress)?;
-                    pairs += refs.len() * queries.len();
-                    let named = by_name(&refs);
-                    for (q, c) in bench.queries.iter().zip(&ranked) {
-                        out.push(retrieval(
-                            q.image.image_index,
-                            Some(a.yaw_deg),
-                            c,
-                            cfg,
-                            |cam, i| overlap(q, cam, i),
-                            |cam, i| ground_distance(q, &named, cam, i),
-                        ));
-                    }
-                }
+                bench.angles.iter().map(|a| (Some(a.yaw_deg), a.references.iter().collect())).collect()
             }
-            Protocol::Pooled => {
-                let refs: Vec<&Image> = bench.angles.iter().flat_map(|a| a.references.iter()).collect();
-                progress.start(&format!("match {}", spec.name), (refs.len() * queries.len()) as u64);
-                let rf = load_all(cache, spec, bench, &refs)?;
-                let ranked = rank_all(spec, &qf, &refs, &rf, cfg, progress)?;
-                pairs += refs.len() * queries.len();
-                let named = by_name(&refs);
-                for (q, c) in bench.queries.iter().zip(&ranked) {
-                    out.push(retrieval(
-                        q.image.image_index,
-                        None,
-                        c,
-                        cfg,
-                        |cam, i| overlap(q, cam, i),
-                        |cam, i| ground_distance(q, &named, cam, i),
-                    ));
-                }
+            Protocol::Pooled => vec![(None, bench.angles.iter().flat_map(|a| a.references.iter()).collect())],
+        };
+        let total: usize = sets.iter().map(|(_, refs)| refs.len() * queries.len()).sum();
+        progress.start(&format!("match {}", spec.name), total as u64);
+        for (yaw, refs) in &sets {
+            let rf = load_all(cache, spec, bench, refs)?;
+            let ranked = if queries.is_empty() { Vec::new() } else { rank_all(spec, &qf, refs, &rf, cfg, progress)? };
+            pairs += refs.len() * queries.len();
+            let named = by_name(refs);
+            for (q, c) in queries.iter().zip(&ranked) {
+                out.push(retrieval(
+                    q.image.image_index,
+                    *yaw,
+                    c,
+                    cfg,
+                    |cam, i| overlap(q, cam, i),
+                    |cam, i| ground_distance(q, &named, cam, i),
+                ));
             }
         }
         progress.finish();
@@ -223,6 +234,18 @@ pub fn evaluate(
     })?;
     info.score_s = t1.elapsed().as_secs_f64();
     info.pairs_per_s = pairs as f64 / info.score_s.max(1e-9);
+    Ok((retrievals, pairs, info))
+}
+
+/// The result of a method from every query's retrievals (in [`score_queries`]'s order for
+/// all of the benchmark's queries).
+pub(crate) fn assemble(
+    bench: &Benchmark,
+    spec: &MethodSpec<'_>,
+    cfg: &EvalConfig,
+    retrievals: Vec<Retrieval>,
+    pairs: usize,
+) -> EvalResult {
     let mut rows = Vec::new();
     match cfg.protocol {
         Protocol::PerAngle => {
@@ -234,22 +257,25 @@ pub fn evaluate(
         }
         Protocol::Pooled => rows.push(recall_row("pooled", &retrievals.iter().collect::<Vec<_>>(), cfg)),
     }
-    let result = EvalResult {
+    EvalResult {
         format: crate::report::FORMAT.into(),
         method: spec.label.clone(),
         method_config: spec.config.clone(),
         dataset: bench.name.clone(),
         query_trajectory: bench.query_trajectory.clone(),
         reference_trajectory: bench.reference_trajectory.clone(),
-        extractors: spec
-            .extractors
-            .iter()
-            .map(|e| ExtractorRecord { method: e.method().into(), fingerprint: e.fingerprint() })
-            .collect(),
+        extractors: extractor_records(spec),
         config: cfg.clone(),
         rows,
         retrievals,
         pairs_scored: pairs,
-    };
-    Ok((result, info))
+    }
+}
+
+/// The extractors of a method as the results record them.
+pub(crate) fn extractor_records(spec: &MethodSpec<'_>) -> Vec<ExtractorRecord> {
+    spec.extractors
+        .iter()
+        .map(|e| ExtractorRecord { method: e.method().into(), fingerprint: e.fingerprint() })
+        .collect()
 }

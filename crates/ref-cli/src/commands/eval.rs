@@ -6,6 +6,11 @@
 //! (`recall.json`, `recall.csv`, `recall.md`, `run.json`, `matches/`, `strips/`), the plot to
 //! `results/<dataset>/recall_vs_angle.png` (every method found there); features are cached in
 //! `results/<dataset>/cache/` keyed by image and extractor.
+//!
+//! On a cluster: `eval --shard I/N` (or `auto` in a Slurm array or Kubernetes Indexed Job)
+//! scores the queries at positions `k % N == I` and writes `<out>/<method>/shards/part.IofN.json`;
+//! `eval --merge` then writes the tables and the plot, byte-identical to an unsharded run, or
+//! names the shards that are missing, stale or duplicated.
 
 use std::path::{Path, PathBuf};
 
@@ -53,6 +58,15 @@ pub struct EvalArgs {
     /// Skip checking every dataset file against its manifest (sizes and sha256) before scoring.
     #[arg(long)]
     pub no_verify: bool,
+    /// Score only shard I of N of the queries (positions k % N == I), e.g. 0/2, into
+    /// `<out>/<method>/shards/`; `auto` (or `auto/N`) takes it from a Slurm array task or a
+    /// Kubernetes Indexed Job. `--merge` then writes the results.
+    #[arg(long, conflicts_with = "merge")]
+    pub shard: Option<String>,
+    /// Merge the shards written by `--shard` runs into the results of a whole run (the same
+    /// bytes), after checking that every shard is there, once, with these settings.
+    #[arg(long)]
+    pub merge: bool,
     /// Print a JSON summary (each method's rows, folder and timings) instead of the tables.
     #[arg(long)]
     pub json: bool,
@@ -88,6 +102,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         cfg.max_queries = a.max_queries;
     }
     cfg.validate()?;
+    let shard = a.shard.as_deref().map(ref_dataset_format::Shard::resolve).transpose()?;
     let cannot = || format!("{}: cannot evaluate", a.dataset.display());
     let ds = ref_dataset_format::Dataset::open(&a.dataset).with_context(cannot)?;
     if !a.no_verify {
@@ -102,15 +117,48 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         .map(|s| s.parse::<u32>().with_context(|| format!("--viz: `{s}` is not an image_index")))
         .collect::<anyhow::Result<_>>()?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(dataset_name(&a.dataset)));
-    let _lock = crate::args::lock(&out, None, "ref-dataset eval")?;
+    let part = shard.map(|s| format!("eval.{}", s.tag()));
+    let _lock = crate::args::lock(&out, part.as_deref(), "ref-dataset eval")?;
     let cache = FeatureCache::new(a.cache.clone().unwrap_or_else(|| out.join("cache")));
     let jobs = a.methods.jobs.unwrap_or_else(rayon::current_num_threads);
     let progress = bar();
     let mut summary = Vec::new();
     for k in 0..methods.methods.len() {
         let (spec, method_cfg) = methods.spec(k, &cfg);
-        let (result, info) = ref_eval::evaluate(&bench, &spec, &cache, &method_cfg, jobs, &progress)?;
         let dir = out.join(&spec.name);
+        if let Some(shard) = shard {
+            let (path, part) =
+                ref_eval::shard::evaluate_shard(&bench, &spec, &cache, &method_cfg, jobs, &progress, shard, &dir)?;
+            if a.json {
+                summary.push(serde_json::json!({
+                    "method": part.method,
+                    "shard": shard,
+                    "queries": part.queries,
+                    "part": path,
+                    "pairs_scored": part.pairs_scored,
+                    "extract_s": part.run.extract_s,
+                    "score_s": part.run.score_s,
+                }));
+            } else {
+                println!(
+                    "{}: shard {shard}: {} of {} queries, {} pairs scored (extraction {:.1} s, matching {:.1} s); part \
+                     written to {}",
+                    part.method,
+                    part.queries.len(),
+                    part.benchmark_queries,
+                    part.pairs_scored,
+                    part.run.extract_s,
+                    part.run.score_s,
+                    path.display()
+                );
+            }
+            continue;
+        }
+        let (result, info) = if a.merge {
+            ref_eval::shard::merge(&bench, &spec, &method_cfg, &dir)?
+        } else {
+            ref_eval::evaluate(&bench, &spec, &cache, &method_cfg, jobs, &progress)?
+        };
         ref_eval::report::write_results(&dir, &result, &info)?;
         ref_eval::viz::draw_queries(&bench, &spec, &cache, &method_cfg, &result, &dir, &viz, a.strip_k)?;
         if a.json {
@@ -133,6 +181,14 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             info.score_s,
             crate::progress::rate(info.pairs_per_s).replace("/s", " pairs/s")
         );
+    }
+    if shard.is_some() {
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "shards": summary }))?);
+        } else {
+            println!("merge the shards with: ref-dataset eval --merge (and the same settings)");
+        }
+        return Ok(());
     }
     let plot = ref_eval::report::plot_all(&out)?;
     if a.json {

@@ -11,8 +11,14 @@
 //! - `--dataset D`: every image of the dataset (checked against its manifest first), named
 //!   by its path relative to `D` (`<out>/brown/cam3_yaw45/00005.png.<method>.safetensors`).
 //!
-//! A file already there with this extractor's fingerprint is kept, so an interrupted run
-//! resumes.
+//! - `--dataset D --cache C`: every image of the dataset into the feature cache `eval --cache C`
+//!   reads (`results/<dataset>/cache` by default), with the configuration `eval --method
+//!   <method>` resolves for the same flags (eval's 2048 keypoints unless `--top-k`), so that a
+//!   cluster can extract in parallel before the evaluation.
+//!
+//! `--shard I/N` (or `auto` in a Slurm array or Kubernetes Indexed Job) extracts only the
+//! images at positions `k % N == I` of that list; shards write disjoint files. A file already
+//! there with this extractor's fingerprint is kept, so an interrupted run resumes.
 
 use std::path::{Component, PathBuf};
 
@@ -34,8 +40,16 @@ pub struct ExtractArgs {
     #[arg(long, conflicts_with = "images")]
     pub dataset: Option<PathBuf>,
     /// Output folder.
+    #[arg(long, required_unless_present = "cache")]
+    pub out: Option<PathBuf>,
+    /// With --dataset: write into this evaluation feature cache (what `eval --cache` reads,
+    /// `results/<dataset>/cache` by default) instead of --out.
+    #[arg(long, requires = "dataset", conflicts_with = "out")]
+    pub cache: Option<PathBuf>,
+    /// Extract only shard I of N of the images (positions k % N == I), e.g. 0/4; `auto` (or
+    /// `auto/N`) takes it from a Slurm array task or a Kubernetes Indexed Job.
     #[arg(long)]
-    pub out: PathBuf,
+    pub shard: Option<String>,
     /// Print what was written as JSON.
     #[arg(long)]
     pub json: bool,
@@ -50,18 +64,33 @@ fn common_folder(images: &[PathBuf]) -> PathBuf {
     first[..n].iter().collect()
 }
 
-/// `(image, relative name)` of every image to extract.
-fn inputs(a: &ExtractArgs) -> anyhow::Result<Vec<(PathBuf, String)>> {
+/// An image to extract.
+struct Input {
+    path: PathBuf,
+    /// Its name relative to the folder the images share (or the dataset root).
+    name: String,
+    /// Its sha256 in the dataset's manifest (dataset inputs only).
+    sha256: Option<String>,
+}
+
+/// Every image to extract, in order (before sharding).
+fn inputs(a: &ExtractArgs) -> anyhow::Result<Vec<Input>> {
     if let Some(root) = &a.dataset {
         let ds =
             ref_dataset_format::Dataset::open(root).with_context(|| format!("{}: cannot extract", root.display()))?;
         ds.verify().context("the dataset does not match its manifest")?;
-        return Ok(ds
+        return ds
             .trajectories
             .iter()
             .flat_map(|t| &t.views)
-            .map(|v| (root.join(&v.image), v.image.clone()))
-            .collect());
+            .map(|v| {
+                Ok(Input {
+                    path: root.join(&v.image),
+                    name: v.image.clone(),
+                    sha256: Some(ds.sha256(&v.image)?.to_owned()),
+                })
+            })
+            .collect();
     }
     let common = common_folder(&a.images);
     a.images
@@ -72,36 +101,56 @@ fn inputs(a: &ExtractArgs) -> anyhow::Result<Vec<(PathBuf, String)>> {
                 bail!("{}: not a file", p.display());
             }
             let name = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
-            Ok((p.clone(), name))
+            Ok(Input { path: p.clone(), name, sha256: None })
         })
         .collect()
 }
 
 pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
-    let extractor = a.extractor.build()?;
+    let shard = a.shard.as_deref().map(ref_dataset_format::Shard::resolve).transpose()?;
+    let extractor = match &a.cache {
+        Some(_) => a.extractor.eval_config()?.build()?,
+        None => a.extractor.build()?,
+    };
     let method = extractor.method().to_string();
     let fingerprint = extractor.fingerprint();
-    let inputs = inputs(a)?;
+    let mut inputs = inputs(a)?;
+    let listed = inputs.len();
+    if let Some(s) = shard {
+        inputs = inputs.into_iter().enumerate().filter(|(k, _)| s.owns(*k)).map(|(_, i)| i).collect();
+    }
+    let cache = a.cache.as_ref().map(ref_eval::cache::FeatureCache::new);
+    let folder = match (&cache, &a.out) {
+        (Some(c), _) => c.root.clone(),
+        (None, Some(out)) => out.clone(),
+        (None, None) => bail!("give --out (or --cache with --dataset)"),
+    };
     let mut seen = std::collections::BTreeMap::new();
     let mut outputs = Vec::new();
-    for (img, name) in &inputs {
-        let out = a.out.join(format!("{name}.{method}.safetensors"));
-        if let Some(prev) = seen.insert(out.clone(), img.clone()) {
-            bail!("{} and {} would both write {}", prev.display(), img.display(), out.display());
+    for input in &inputs {
+        let out = match (&cache, &input.sha256) {
+            (Some(c), Some(sha)) => c.entry(extractor.as_ref(), sha),
+            _ => folder.join(format!("{}.{method}.safetensors", input.name)),
+        };
+        if let Some(prev) = seen.insert(out.clone(), input.path.clone())
+            && cache.is_none()
+        {
+            bail!("{} and {} would both write {}", prev.display(), input.path.display(), out.display());
         }
         outputs.push(out);
     }
     // A list is read whole first, so that a bad image is reported before any work is done; a
     // dataset's images were just checked against its manifest and are read one at a time.
     let preloaded = match a.dataset {
-        None => Some(inputs.iter().map(|(p, _)| read_image(p)).collect::<Result<Vec<_>, _>>()?),
+        None => Some(inputs.iter().map(|i| read_image(&i.path)).collect::<Result<Vec<_>, _>>()?),
         Some(_) => None,
     };
-    let _lock = crate::args::lock(&a.out, None, "ref-dataset extract")?;
+    let part = shard.map(|s| format!("extract.{method}.{}", s.tag()));
+    let _lock = crate::args::lock(&folder, part.as_deref(), "ref-dataset extract")?;
     let bar = Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {rate}  ETA {eta_precise}");
     bar.begin(inputs.len() as u64, &method);
     let (mut total, mut kept) = (0usize, 0usize);
-    for (k, ((path, _), out)) in inputs.iter().zip(&outputs).enumerate() {
+    for (k, (input, out)) in inputs.iter().zip(&outputs).enumerate() {
         let done = ref_features::read_features(out)
             .ok()
             .filter(|f| f.header.method == method && f.header.fingerprint == fingerprint);
@@ -113,32 +162,38 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
         }
         let image = match &preloaded {
             Some(images) => images[k].clone(),
-            None => read_image(path)?,
+            None => read_image(&input.path)?,
         };
-        let f = extractor.extract(&image).with_context(|| format!("{}: extraction failed", path.display()))?;
+        let f = extractor.extract(&image).with_context(|| format!("{}: extraction failed", input.path.display()))?;
         total += f.len();
-        let bytes = ref_features::to_bytes(&method, &fingerprint, &path.to_string_lossy(), &f)?;
+        // Cache entries record the image by its dataset path, as `eval` writes them.
+        let source = if cache.is_some() { input.name.clone() } else { input.path.to_string_lossy().into_owned() };
+        let bytes = ref_features::to_bytes(&method, &fingerprint, &source, &f)?;
         ref_dataset_format::write_atomic(out, &bytes)?;
         bar.0.inc(1);
     }
     bar.0.finish_and_clear();
+    let shard_text = shard.map(|s| format!(" (shard {s} of {listed} images)")).unwrap_or_default();
     if a.json {
         let report = serde_json::json!({
             "method": method,
             "fingerprint": fingerprint,
+            "shard": shard,
             "images": inputs.len(),
             "extracted": inputs.len() - kept,
             "kept": kept,
             "keypoints": total,
+            "folder": folder,
             "files": outputs,
         });
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "{method}: {} images ({} extracted, {kept} already there), {total} keypoints, written to {}",
+            "{method}: {} images{shard_text} ({} extracted, {kept} already there), {total} keypoints, written to {}{}",
             inputs.len(),
             inputs.len() - kept,
-            a.out.display()
+            folder.display(),
+            if cache.is_some() { " (evaluation cache)" } else { "" }
         );
     }
     Ok(())

@@ -46,7 +46,9 @@ pub struct RenderArgs {
     /// Render only the first N poses.
     #[arg(long)]
     pub limit: Option<u32>,
-    /// Render only shard I of N (poses with index % N == I), e.g. 0/4.
+    /// Render only shard I of N (poses with index % N == I), e.g. 0/4; `auto` (or `auto/N`)
+    /// takes it from a Slurm array task or a Kubernetes Indexed Job. A run without --shard
+    /// afterwards merges the shards (verifying their images, not rendering them again).
     #[arg(long)]
     pub shard: Option<String>,
     /// Depth storage.
@@ -99,7 +101,7 @@ fn rig_for(args: &RenderArgs, is_query: bool) -> anyhow::Result<Rig> {
 
 pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     let shard = match &args.shard {
-        Some(s) => Some(Shard::parse(s).with_context(|| format!("--shard '{s}': expected I/N with 0 <= I < N"))?),
+        Some(s) => Some(Shard::resolve(s)?),
         None => None,
     };
     if args.limit == Some(0) {
@@ -132,7 +134,8 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
         );
     }
     let rig = rig_for(args, trajectory.index_from.is_some())?;
-    let part = shard.map(|s| format!("shard{}of{}", s.index, s.count));
+    // Shards of the reference and the query flights may run at once: each locks its own part.
+    let part = shard.map(|s| format!("{}.{}", trajectory.name, s.tag()));
     let _lock = lock(&args.out, part.as_deref(), &format!("ref-dataset render --traj {}", args.traj))?;
     let changed = scene.changed_for(&conditions)?;
     let job = RenderJob {
