@@ -353,17 +353,27 @@ impl ConditionsFile {
     }
 }
 
+impl ConditionsFile {
+    /// What a `--conditions` argument names: a preset (as a pair), else a conditions file (an
+    /// existing path, or one ending in `.toml` or `.json`, read and checked); any other word is
+    /// an unknown preset. The one rule every command uses.
+    pub fn from_arg(arg: &str) -> Result<ConditionsFile, ConditionsError> {
+        if let Some(p) = find(arg) {
+            return Ok(ConditionsFile::Pair(Box::new(p)));
+        }
+        let path = Path::new(arg);
+        let named_as_file =
+            path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml") || e.eq_ignore_ascii_case("json"));
+        if !named_as_file && !path.exists() {
+            return Err(ConditionsError::Unknown(arg.to_owned()));
+        }
+        ConditionsFile::load(path)
+    }
+}
+
 /// Resolves a `--conditions` argument (a preset name, or a `.toml`/`.json` file) for a flight.
 pub fn resolve(arg: &str, flight: Flight) -> Result<Conditions, ConditionsError> {
-    if let Some(p) = find(arg) {
-        return Ok(p.for_flight(flight).clone());
-    }
-    let path = Path::new(arg);
-    let is_file = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml") || e.eq_ignore_ascii_case("json"));
-    if !is_file {
-        return Err(ConditionsError::Unknown(arg.to_owned()));
-    }
-    Ok(ConditionsFile::load(path)?.for_flight(flight))
+    Ok(ConditionsFile::from_arg(arg)?.for_flight(flight))
 }
 
 #[cfg(test)]

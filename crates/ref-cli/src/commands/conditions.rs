@@ -2,8 +2,7 @@
 //! resolved for both flights (`show`).
 
 use clap::{Args, Subcommand};
-use ref_conditions::{Conditions, ConditionsFile, Flight, Preset, find, presets};
-use std::path::Path;
+use ref_conditions::{Conditions, ConditionsFile, Flight, Preset, presets};
 
 #[derive(Debug, Subcommand)]
 pub enum ConditionsCommand {
@@ -30,14 +29,7 @@ pub struct ShowArgs {
 }
 
 fn resolve_pair(arg: &str) -> anyhow::Result<Preset> {
-    if let Some(p) = find(arg) {
-        return Ok(p);
-    }
-    let path = Path::new(arg);
-    if !path.exists() {
-        anyhow::bail!(ref_conditions::ConditionsError::Unknown(arg.to_owned()));
-    }
-    Ok(match ConditionsFile::load(path)? {
+    Ok(match ConditionsFile::from_arg(arg)? {
         ConditionsFile::Pair(p) => *p,
         single @ ConditionsFile::Single(_) => Preset {
             name: arg.to_owned(),

@@ -110,20 +110,13 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     let raster = RasterConfig { samples: args.samples, antialiasing: args.aa.into(), ..RasterConfig::default() };
     raster.validate().context("render")?;
     // Conditions files are checked before anything is loaded or written.
-    if ref_conditions::find(&args.conditions).is_none() {
-        let path = std::path::Path::new(&args.conditions);
-        if path.exists() || args.conditions.ends_with(".toml") || args.conditions.ends_with(".json") {
-            ref_conditions::ConditionsFile::load(path)?;
-        } else {
-            bail!(ref_conditions::ConditionsError::Unknown(args.conditions.clone()));
-        }
-    }
+    let conditions_file = ref_conditions::ConditionsFile::from_arg(&args.conditions)?;
     let scene = prepare_scene(&args.scene, &args.import)?;
     let flights = Flights::new(&scene);
     let (trajectory, source) = flights.resolve(&args.traj)?;
     let reference = flights.reference_of(&trajectory, &source)?;
     let flight = if trajectory.index_from.is_some() { Flight::Query } else { Flight::Reference };
-    let mut conditions = ref_conditions::resolve(&args.conditions, flight)?;
+    let mut conditions = conditions_file.for_flight(flight);
     let procedural = matches!(scene.spec, ref_capture::scene::SceneSpec::City { .. });
     if !procedural && conditions.scene_changes.parked_cars.take().is_some() {
         // Recorded as applied: a scene file has no parked cars to change.
