@@ -46,7 +46,8 @@ pub struct EvalArgs {
     /// Evaluate only the first N queries.
     #[arg(long)]
     pub max_queries: Option<usize>,
-    /// Queries (image_index) to draw match pictures and retrieval strips for.
+    /// Queries (image_index) to draw match pictures and retrieval strips for (with --shard:
+    /// drawn by --merge).
     #[arg(long, value_delimiter = ',', default_value = "")]
     pub viz: Vec<String>,
     /// Candidates in each retrieval strip.
