@@ -4,31 +4,17 @@
 //! writing a partial table.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Stdio;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ref-dataset"))
-}
-
-fn run(args: &[&str]) -> Output {
-    bin()
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run ref-dataset: {e}"))
-}
+const BIN: &str = env!("CARGO_BIN_EXE_ref-dataset");
 
 fn ok(args: &[&str]) -> String {
-    let o = run(args);
-    assert!(o.status.success(), "ref-dataset {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
+    ref_testkit::cli::ok(BIN, args)
 }
 
 /// The error of a run that must fail (exit 2).
 fn fails(args: &[&str]) -> String {
-    let o = run(args);
-    assert_eq!(o.status.code(), Some(2), "ref-dataset {args:?} should fail with exit 2");
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    ref_testkit::cli::fails(BIN, args)
 }
 
 fn s(p: &Path) -> String {
@@ -69,7 +55,7 @@ fn sharded_extraction_and_evaluation_merge_to_the_bytes_of_a_whole_run() {
     let mut listed = 0;
     for i in 0..3 {
         let shard = format!("{i}/3");
-        let mut cmd = bin();
+        let mut cmd = ref_testkit::cli::command(BIN, &[]);
         cmd.args(["extract", "--dataset", &d, "--cache", &cache, "--json"]).args(SIFT);
         if i == 2 {
             cmd.args(["--shard", "auto"]).env("SLURM_ARRAY_TASK_ID", "2").env("SLURM_ARRAY_TASK_COUNT", "3");
@@ -87,14 +73,16 @@ fn sharded_extraction_and_evaluation_merge_to_the_bytes_of_a_whole_run() {
     // Three evaluation shards at once: separate locks, separate part files.
     let children: Vec<_> = (0..3)
         .map(|i| {
-            bin()
-                .env_remove("SLURM_ARRAY_TASK_ID")
+            ref_testkit::cli::command(BIN, &[])
                 .args(eval_args(&d, &sharded, &["--shard", &format!("{i}/3"), "--json"]))
-                .output()
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap_or_else(|e| panic!("cannot start eval shard {i}: {e}"))
         })
         .collect();
     for (i, c) in children.into_iter().enumerate() {
-        let o = c.unwrap_or_else(|e| panic!("{e}"));
+        let o = c.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
         assert!(o.status.success(), "eval shard {i}: {}", String::from_utf8_lossy(&o.stderr));
     }
     for i in 0..3 {
@@ -146,7 +134,7 @@ fn a_merge_names_missing_stale_duplicated_and_mismatched_shards() {
     okv(with(&["--shard", "0/3"]));
     okv(with(&["--shard", "2/3"]));
     let e = failv(with(&["--merge"]));
-    assert!(e.contains("missing shard 1/3 of 3"), "{e}");
+    assert!(e.contains("missing shard 1/3: run `eval --shard 1/3`"), "{e}");
     assert!(!tmp.path().join("r/sift/recall.json").exists(), "no partial table");
 
     // Shard 1 scored with other settings (fewer keypoints: another extractor fingerprint).

@@ -9,12 +9,15 @@
 //!
 //! | scheduler | index | count |
 //! |---|---|---|
-//! | Slurm array job | `SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN` | `SLURM_ARRAY_TASK_COUNT` |
-//! | Kubernetes Indexed Job | `JOB_COMPLETION_INDEX` | stated: `auto/N` (the Job's `completions`) |
+//! | Slurm array job, `auto` | `SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN` | `SLURM_ARRAY_TASK_COUNT` |
+//! | Slurm array job, `auto/N` | `SLURM_ARRAY_TASK_ID` | `N` |
+//! | Kubernetes Indexed Job, `auto/N` | `JOB_COMPLETION_INDEX` | `N` (the Job's `completions`) |
 //!
-//! `auto/N` also works under Slurm, and is then checked against `SLURM_ARRAY_TASK_COUNT`.
-//! Slurm arrays with a step (`--array=0-6:2`) or a list (`--array=1,5`) do not number their
-//! tasks `0..N` and are refused with a message saying so.
+//! `auto` suits a whole array (`--array=0-3` or `1-4`). `auto/N` takes the task id as the
+//! shard itself, so one failed shard can be rerun alone: `sbatch --array=1 ...` with
+//! `--shard auto/4` is shard 1 of 4. Under `auto`, arrays with a step (`--array=0-6:2`) or a
+//! list (`--array=1,5`) do not number their tasks contiguously and are refused with a message
+//! saying so.
 
 use std::fmt;
 
@@ -92,23 +95,25 @@ impl Shard {
             }
         };
         if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
+            if let Some(count) = stated {
+                return Shard::parse(&format!("{id}/{count}")).ok_or_else(|| {
+                    fail(format!(
+                        "SLURM_ARRAY_TASK_ID {id} is not a shard of {count}: submit --array with ids 0 to {}",
+                        count - 1
+                    ))
+                });
+            }
             let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
             let max = number("SLURM_ARRAY_TASK_MAX")?;
-            let count = number("SLURM_ARRAY_TASK_COUNT")?;
-            let count = match (count, stated) {
-                (Some(c), Some(s)) if c != s => {
-                    return Err(fail(format!("the Slurm array has {c} tasks (SLURM_ARRAY_TASK_COUNT), not {s}")));
-                }
-                (Some(c), _) => c,
-                (None, Some(s)) => s,
-                (None, None) => return Err(fail("SLURM_ARRAY_TASK_COUNT is not set; give auto/N".into())),
+            let Some(count) = number("SLURM_ARRAY_TASK_COUNT")? else {
+                return Err(fail("SLURM_ARRAY_TASK_COUNT is not set; give auto/N".into()));
             };
             if let Some(max) = max
                 && max.checked_sub(min).and_then(|d| d.checked_add(1)) != Some(count)
             {
                 return Err(fail(format!(
                     "the Slurm array {min}-{max} has {count} tasks: not numbered {min}..{min}+{count}-1 (a step or a \
-                     list of indices); submit --array={min}-{} instead",
+                     list of indices); submit --array={min}-{} or use auto/N with ids 0..N-1",
                     u64::from(min) + u64::from(count) - 1
                 )));
             }
@@ -169,9 +174,17 @@ mod tests {
             ("SLURM_ARRAY_TASK_COUNT", "4"),
         ];
         assert_eq!(Shard::resolve_with("auto", env(&slurm)), Ok(Shard { index: 2, count: 4 }));
-        assert_eq!(Shard::resolve_with("auto/4", env(&slurm)), Ok(Shard { index: 2, count: 4 }));
+        // auto/N: the task id is the shard, so one shard reruns alone (`sbatch --array=1`).
+        assert_eq!(Shard::resolve_with("auto/5", env(&slurm)), Ok(Shard { index: 3, count: 5 }));
+        let rerun = [
+            ("SLURM_ARRAY_TASK_ID", "1"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_MAX", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "1"),
+        ];
+        assert_eq!(Shard::resolve_with("auto/4", env(&rerun)), Ok(Shard { index: 1, count: 4 }));
         let e = Shard::resolve_with("auto/3", env(&slurm)).err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(e.contains("has 4 tasks"), "{e}");
+        assert!(e.contains("not a shard of 3"), "{e}");
         // A stepped array (0-6:2: tasks 0, 2, 4, 6) is refused rather than leaving holes.
         let stepped = [
             ("SLURM_ARRAY_TASK_ID", "2"),

@@ -175,13 +175,14 @@ pub fn merge(
         .map(|s| s.to_string())
         .collect();
     if !missing.is_empty() {
+        let runs: Vec<String> = missing.iter().map(|s| format!("`eval --shard {s}`")).collect();
         return Err(refuse(
             &dir,
             format!(
-                "missing shard{} {} of {count}: run `eval --shard I/{count}` for {} before merging",
+                "missing shard{} {}: run {} (with the same settings) before merging",
                 if missing.len() == 1 { "" } else { "s" },
                 missing.join(", "),
-                if missing.len() == 1 { "it" } else { "them" }
+                runs.join(", ")
             ),
         ));
     }

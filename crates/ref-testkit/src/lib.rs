@@ -5,6 +5,7 @@
 //!   skip/require rule (`REF_REQUIRE_SHARED=1` turns a missing folder into a failure).
 //! - [`python`]: a Python interpreter with the modules a peer check needs, and the helper
 //!   scripts under `tests/helpers/` (`REF_REQUIRE_PEERS=1` turns a missing one into a failure).
+//! - [`cli`]: running the `ref-dataset` binary from an integration test.
 //! - [`bad_cases`]: damaged scene files every loader must reject with one clear error.
 //! - [`fixture`]: the tiny textured scene with its planned trajectories and render jobs, and
 //!   [`fixture::tiny_dataset`], a complete rendered dataset of it.
@@ -16,6 +17,7 @@
 #![allow(missing_debug_implementations, clippy::unwrap_used, clippy::expect_used)]
 
 pub mod bad_cases;
+pub mod cli;
 pub mod fixture;
 pub mod matching;
 pub mod python;
