@@ -74,8 +74,15 @@ impl MatchConfig {
 /// Mutual nearest neighbours between the descriptors of two images.
 ///
 /// See [`mutual_nearest_neighbours`]; this checks that both feature sets have the same
-/// descriptor dimension and one descriptor per keypoint.
+/// descriptor dimension and one descriptor per keypoint. An image without keypoints (whatever
+/// dimension its empty descriptor array states) matches nothing.
 pub fn match_features(query: &Features, reference: &Features, config: &MatchConfig) -> Result<Vec<Match>, Error> {
+    if (query.keypoints.is_empty() && query.descriptors.is_empty())
+        || (reference.keypoints.is_empty() && reference.descriptors.is_empty())
+    {
+        config.validate()?;
+        return Ok(Vec::new());
+    }
     if query.dim != reference.dim {
         return Err(Error::Shape {
             what: format!("query descriptors have dimension {}, reference {}", query.dim, reference.dim),
@@ -482,6 +489,25 @@ mod tests {
                 assert!(got.windows(2).all(|w| w[0].query < w[1].query));
             }
         }
+    }
+
+    #[test]
+    fn an_image_without_keypoints_matches_nothing_and_a_real_mismatch_is_refused() {
+        let feats = |n: usize, dim: usize| Features {
+            image_size: [8, 8],
+            keypoints: (0..n).map(|i| ref_features::Keypoint { x: i as f32, y: 0.0, scale: 1.0 }).collect(),
+            scores: vec![1.0; n],
+            descriptors: vec![1.0 / (dim.max(1) as f32).sqrt(); n * dim],
+            dim,
+            orientations_deg: Vec::new(),
+            octaves: Vec::new(),
+        };
+        let cfg = MatchConfig::default();
+        // A tiny image where a network found no keypoints states dimension 0.
+        assert_eq!(match_features(&feats(0, 0), &feats(3, 32), &cfg).ok(), Some(Vec::new()));
+        assert_eq!(match_features(&feats(3, 32), &feats(0, 0), &cfg).ok(), Some(Vec::new()));
+        // A negative control: two non-empty sets of different dimensions are an error.
+        assert!(match_features(&feats(2, 16), &feats(3, 32), &cfg).is_err());
     }
 
     #[test]
