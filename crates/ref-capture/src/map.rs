@@ -62,13 +62,66 @@ pub fn draw_map(
     tracks: &[MapTrack<'_>],
     config: &MapConfig,
 ) -> Result<Vec<u8>, CaptureError> {
+    draw_map_over(scene, bounds, tracks, config, None)
+}
+
+/// A per-cell score drawn under the tracks: `nx * nz` values in 0..1 over the scene's bounds
+/// (as [`crate::plan::content_scores`] gives for a height map), tinted from magenta (0)
+/// through grey to green (1).
+#[derive(Clone, Copy, Debug)]
+pub struct ScoreLayer<'a> {
+    /// The scores, row-major (rows along +Z).
+    pub scores: &'a [f32],
+    /// Columns.
+    pub nx: usize,
+    /// Rows.
+    pub nz: usize,
+}
+
+/// Weight of the score tint over the scene.
+const SCORE_TINT_PERCENT: f32 = 45.0;
+
+fn score_tint(score: f32) -> [f32; 3] {
+    let t = score.clamp(0.0, 1.0);
+    // magenta (poor) -> green (rich)
+    [200.0 * (1.0 - t) + 40.0 * t, 40.0 * (1.0 - t) + 190.0 * t, 200.0 * (1.0 - t) + 60.0 * t]
+}
+
+/// [`draw_map`] with an optional score drawn under the tracks.
+pub fn draw_map_over(
+    scene: &RasterScene,
+    bounds: &Bounds,
+    tracks: &[MapTrack<'_>],
+    config: &MapConfig,
+    layer: Option<ScoreLayer<'_>>,
+) -> Result<Vec<u8>, CaptureError> {
     validate(tracks, config)?;
+    if let Some(l) = layer
+        && (l.nx == 0 || l.nz == 0 || l.scores.len() != l.nx * l.nz)
+    {
+        return Err(CaptureError::invalid(
+            "map",
+            format!("score layer of {} values for {}x{}", l.scores.len(), l.nx, l.nz),
+        ));
+    }
     let camera = top_down_camera(bounds, config.max_side_px);
     let frame = render(scene, &camera, &RasterConfig { samples: config.samples, ..RasterConfig::default() })?;
     let mut rgba = Vec::with_capacity(frame.rgb.len() / 3 * 4);
-    for (px, &depth_m) in frame.rgb.chunks_exact(3).zip(&frame.depth_m) {
+    let (w, h) = (frame.width as usize, frame.height as usize);
+    for (k, (px, &depth_m)) in frame.rgb.chunks_exact(3).zip(&frame.depth_m).enumerate() {
         let lit = |v: u8| (u32::from(v) + ((255 - u32::from(v)) * LIGHTEN_PERCENT + 50) / 100) as u8;
-        let rgb = if depth_m > 0.0 { [lit(px[0]), lit(px[1]), lit(px[2])] } else { SKY };
+        let mut rgb = if depth_m > 0.0 { [lit(px[0]), lit(px[1]), lit(px[2])] } else { SKY };
+        if let Some(l) = layer
+            && depth_m > 0.0
+        {
+            let (x, y) = (k % w, k / w);
+            let (i, j) = ((x * l.nx / w.max(1)).min(l.nx - 1), (y * l.nz / h.max(1)).min(l.nz - 1));
+            let tint = score_tint(l.scores[j * l.nx + i]);
+            let a = SCORE_TINT_PERCENT / 100.0;
+            for c in 0..3 {
+                rgb[c] = (f32::from(rgb[c]) * (1.0 - a) + tint[c] * a).round().clamp(0.0, 255.0) as u8;
+            }
+        }
         rgba.extend_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
     }
     let mut pixmap = IntSize::from_wh(frame.width, frame.height)

@@ -1,10 +1,12 @@
 //! Scenes for capture: a scene argument parsed, loaded (or generated), hashed and prepared for
 //! the rasteriser, with its height map.
 //!
-//! A scene argument is a `.gltf`, `.glb` or `.obj` path, or `city` / `city:SEED` for the
-//! procedural city generated in memory (deterministic; `city` is seed 0, the default scene).
+//! A scene argument is a `.gltf`, `.glb` or `.obj` path; many tiles (a folder, a glob, a
+//! comma-separated list or `@list.txt`, or a ContextCapture/Metashape export folder with its
+//! `metadata.xml`: `ref_import::tiled`); or `city` / `city:SEED` for the procedural city
+//! generated in memory (deterministic; `city` is seed 0, the default scene).
 
-use ref_dataset_format::manifest::SceneRecord;
+use ref_dataset_format::manifest::{FrameRecord, SceneRecord, TileRecord};
 use ref_import::ImportOptions;
 use ref_raster::RasterScene;
 use ref_scene::{Bounds, Scene};
@@ -16,6 +18,9 @@ use crate::surface::SurfaceMap;
 /// The name of the embedded default scene.
 pub const DEFAULT_SCENE: &str = "city";
 
+/// What a tiled scene adds to its record: its frame and its tiles.
+pub type TiledParts = (FrameRecord, Vec<TileRecord>);
+
 /// A parsed scene argument.
 #[derive(Clone, Debug, PartialEq)]
 pub enum SceneSpec {
@@ -26,6 +31,10 @@ pub enum SceneSpec {
     },
     /// A file.
     File(PathBuf),
+    /// Many tiles: a folder, a glob or a list, as given.
+    Tiles(String),
+    /// An OGC 3D Tiles tileset (`tileset.json`, or a folder holding one).
+    Tileset(PathBuf),
 }
 
 impl SceneSpec {
@@ -40,6 +49,12 @@ impl SceneSpec {
             })?;
             return Ok(SceneSpec::City { seed });
         }
+        if ref_tiles::is_tileset(Path::new(arg)) {
+            return Ok(SceneSpec::Tileset(arg.into()));
+        }
+        if ref_import::tiled::is_tiled(arg) {
+            return Ok(SceneSpec::Tiles(arg.to_owned()));
+        }
         Ok(SceneSpec::File(arg.into()))
     }
 
@@ -50,12 +65,90 @@ impl SceneSpec {
 
     /// Loads (or generates) the scene.
     pub fn load(&self, options: &ImportOptions) -> Result<Scene, CaptureError> {
+        Ok(self.load_with_tiles(options)?.0)
+    }
+
+    /// Loads (or generates) the scene, with the frame and tiles of a tiled scene.
+    pub fn load_with_tiles(&self, options: &ImportOptions) -> Result<(Scene, Option<TiledParts>), CaptureError> {
         match self {
             SceneSpec::City { seed } => {
                 let config = ref_synth::CityConfig { seed: *seed, ..ref_synth::CityConfig::default() };
-                ref_synth::generate(&config).map_err(|source| CaptureError::Synth { seed: *seed, source })
+                let scene =
+                    ref_synth::generate(&config).map_err(|source| CaptureError::Synth { seed: *seed, source })?;
+                Ok((scene, None))
             }
-            SceneSpec::File(path) => Ok(ref_import::load(Path::new(path), options)?),
+            SceneSpec::File(path) => Ok((ref_import::load(Path::new(path), options)?, None)),
+            SceneSpec::Tiles(arg) => {
+                let list = ref_import::tiled::discover(arg, options.lod)?;
+                let tiled = ref_import::tiled::load_tiles(&list, options)?;
+                let f = tiled.frame;
+                let frame = FrameRecord {
+                    srs: f.srs,
+                    srs_origin: f.srs_origin,
+                    source_up: match f.source_up {
+                        ref_import::UpAxis::Y => "y".into(),
+                        ref_import::UpAxis::Z => "z".into(),
+                    },
+                    srs_from_scene: f.srs_from_scene,
+                };
+                let tiles = tiled
+                    .tiles
+                    .iter()
+                    .map(|t| TileRecord {
+                        name: t.name.clone(),
+                        files: t.files.iter().map(|p| p.to_string_lossy().into_owned()).collect(),
+                        lod: t.lod,
+                        triangles: t.triangles as u64,
+                    })
+                    .collect();
+                Ok((tiled.scene, Some((frame, tiles))))
+            }
+            SceneSpec::Tileset(path) => {
+                let sel = options.tileset;
+                let opts = ref_tiles::TilesOptions {
+                    distance_m: sel.distance_m,
+                    max_sse_px: sel.max_sse_px,
+                    finest: sel.finest,
+                    ..ref_tiles::TilesOptions::default()
+                };
+                let (mut scene, report) = ref_tiles::load_tileset(path, &opts)
+                    .map_err(|e| CaptureError::invalid(path.display().to_string(), e.to_string()))?;
+                for w in &report.warnings {
+                    if !scene.warnings.iter().any(|x| &x.message == w) {
+                        let kind = ref_scene::WarningKind::IgnoredFeature;
+                        scene.warnings.push(ref_scene::Warning { kind, message: w.clone() });
+                    }
+                }
+                let frame = match &report.origin {
+                    Some(o) => FrameRecord {
+                        srs: Some("EPSG:4978".into()),
+                        srs_origin: o.ecef_m,
+                        source_up: "z".into(),
+                        srs_from_scene: format!(
+                            "ecef = srs_origin + R * (x, -z, y), R the east-north-up axes at lon {:.7}, lat {:.7} \
+                             (WGS84, height {:.3} m): scene x east, y up, z south",
+                            o.lon_deg, o.lat_deg, o.height_m
+                        ),
+                    },
+                    None => FrameRecord {
+                        srs: None,
+                        srs_origin: [0.0; 3],
+                        source_up: "z".into(),
+                        srs_from_scene: "tileset = (x, -z, y): the tileset's own Z-up frame".into(),
+                    },
+                };
+                let tiles = report
+                    .tiles
+                    .iter()
+                    .map(|t| TileRecord {
+                        name: t.uri.clone(),
+                        files: vec![t.uri.clone()],
+                        lod: Some(t.level),
+                        triangles: t.triangles as u64,
+                    })
+                    .collect();
+                Ok((scene, Some((frame, tiles))))
+            }
         }
     }
 
@@ -64,6 +157,8 @@ impl SceneSpec {
         match self {
             SceneSpec::City { seed } => format!("procedural city (seed {seed})"),
             SceneSpec::File(p) => p.display().to_string(),
+            SceneSpec::Tiles(arg) => format!("tiles {arg}"),
+            SceneSpec::Tileset(p) => format!("3D Tiles {}", p.display()),
         }
     }
 }
@@ -121,9 +216,13 @@ impl PreparedScene {
     /// stage failed.
     pub fn prepare(scene_arg: &str, options: &ImportOptions) -> Result<PreparedScene, (PrepareStage, CaptureError)> {
         let spec = SceneSpec::parse(scene_arg).map_err(|e| (PrepareStage::Load, e))?;
-        let scene = spec.load(options).map_err(|e| (PrepareStage::Load, e))?;
+        let (scene, tiled) = spec.load_with_tiles(options).map_err(|e| (PrepareStage::Load, e))?;
         let mut prepared = PreparedScene::from_scene(spec, scene_arg, scene)?;
         prepared.record.source = scene_arg.to_owned();
+        if let Some((frame, tiles)) = tiled {
+            prepared.record.frame = Some(frame);
+            prepared.record.tiles = tiles;
+        }
         Ok(prepared)
     }
 
@@ -142,9 +241,11 @@ impl PreparedScene {
             hash: ref_dataset_format::hash::scene_hash(&scene),
             seed: match spec {
                 SceneSpec::City { seed } => Some(seed),
-                SceneSpec::File(_) => None,
+                SceneSpec::File(_) | SceneSpec::Tiles(_) | SceneSpec::Tileset(_) => None,
             },
             triangles: scene.meshes.iter().map(|m| m.triangles.len() as u64).sum(),
+            frame: None,
+            tiles: Vec::new(),
         };
         let raster = RasterScene::new(&scene).map_err(|e| (PrepareStage::Raster, e.into()))?;
         drop(scene);

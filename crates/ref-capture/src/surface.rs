@@ -48,6 +48,11 @@ pub struct SurfaceMap {
     pub ground_y: Vec<f32>,
     /// Radius of the ground filter, metres.
     pub ground_radius_m: f64,
+    /// Texture seen from above per cell: the magnitude of the luminance gradient of the
+    /// top-down colour render (sRGB luminance in 0..1 per cell, central differences); 0 where
+    /// nothing or only one side is covered. What a local-feature detector has to work with
+    /// at the map's scale: near 0 over water, bare void and flat paint.
+    pub texture: Vec<f32>,
 }
 
 /// Cell size of the height map capture and training use, metres.
@@ -87,6 +92,7 @@ impl SurfaceMap {
         let cell = cell_x.max(cell_z);
         let radius_cells = (ground_radius_m / cell).round().max(0.0) as usize;
         let ground_y = min_filter(&top_y, nx, nz, radius_cells);
+        let texture = gradient_magnitude(&frame.rgb, &top_y, nx, nz);
         Ok(SurfaceMap {
             origin_x: f64::from(bounds.min.x),
             origin_z: f64::from(bounds.min.z),
@@ -96,6 +102,7 @@ impl SurfaceMap {
             top_y,
             ground_y,
             ground_radius_m,
+            texture,
         })
     }
 
@@ -144,6 +151,31 @@ impl SurfaceMap {
         let z = self.origin_z + (j as f64 + 0.5) * self.cell_m;
         Vec3::new(x as f32, self.top_y[j * self.nx + i], z as f32)
     }
+}
+
+/// Luminance gradient magnitude per pixel of an sRGB image (central differences, in luminance
+/// units per pixel), 0 where the pixel or a neighbour used shows nothing (`top_y` NaN).
+fn gradient_magnitude(rgb: &[u8], top_y: &[f32], nx: usize, nz: usize) -> Vec<f32> {
+    let lum: Vec<f32> = rgb
+        .chunks_exact(3)
+        .map(|p| (0.2126 * f32::from(p[0]) + 0.7152 * f32::from(p[1]) + 0.0722 * f32::from(p[2])) / 255.0)
+        .collect();
+    let mut out = vec![0.0f32; nx * nz];
+    if lum.len() != nx * nz {
+        return out;
+    }
+    for j in 1..nz.saturating_sub(1) {
+        for i in 1..nx.saturating_sub(1) {
+            let k = j * nx + i;
+            let used = [k, k - 1, k + 1, k - nx, k + nx];
+            if used.iter().all(|&c| top_y[c].is_finite()) {
+                let gx = 0.5 * (lum[k + 1] - lum[k - 1]);
+                let gz = 0.5 * (lum[k + nx] - lum[k - nx]);
+                out[k] = gx.hypot(gz);
+            }
+        }
+    }
+    out
 }
 
 /// Separable sliding-window minimum over a square of side `2r + 1`, NaN treated as missing.

@@ -41,22 +41,58 @@ pub enum ObjMaterialsArg {
 /// Options shared by every command that loads a scene.
 #[derive(Debug, Args)]
 pub struct ImportArgs {
-    /// Up axis of OBJ files.
-    #[arg(long, value_enum, default_value = "y")]
-    pub up: UpArg,
+    /// Up axis of OBJ files [default: z for a photogrammetry export (a folder with a
+    /// metadata.xml, or tiles inside one), y otherwise].
+    #[arg(long, value_enum)]
+    pub up: Option<UpArg>,
     /// Shading of OBJ materials.
     #[arg(long, value_enum, default_value = "auto")]
     pub obj_materials: ObjMaterialsArg,
+    /// Level of detail of each tile of a tiled scene: `finest`, `coarsest` or a level number
+    /// (the nearest level each tile has).
+    #[arg(long, default_value = "finest", value_parser = parse_lod)]
+    pub lod: ref_import::tiled::Lod,
+    /// 3D Tiles: refine tiles as the default camera sees them from this distance, metres (the
+    /// flight's height above the content).
+    #[arg(long, default_value_t = ref_import::TilesetSelection::default().distance_m)]
+    pub tiles_distance_m: f64,
+    /// 3D Tiles: largest screen-space error of a selected tile, pixels (Cesium's 16).
+    #[arg(long, default_value_t = ref_import::TilesetSelection::default().max_sse_px)]
+    pub tiles_sse_px: f64,
+    /// 3D Tiles: every leaf tile, whatever its error.
+    #[arg(long)]
+    pub tiles_finest: bool,
+}
+
+fn parse_lod(s: &str) -> Result<ref_import::tiled::Lod, String> {
+    use ref_import::tiled::Lod;
+    match s {
+        "finest" => Ok(Lod::Finest),
+        "coarsest" => Ok(Lod::Coarsest),
+        n => n.parse().map(Lod::Level).map_err(|_| format!("`{n}`: expected finest, coarsest or a level number")),
+    }
 }
 
 impl ImportArgs {
-    pub fn options(&self) -> ImportOptions {
+    /// The import settings for `scene_arg` (its up axis when `--up` is not given).
+    pub fn options(&self, scene_arg: &str) -> ImportOptions {
+        let up = match self.up {
+            Some(up) => up.into(),
+            None if ref_import::tiled::is_export(scene_arg) => UpAxis::Z,
+            None => UpAxis::Y,
+        };
         ImportOptions {
-            up: self.up.into(),
+            up,
             obj_materials: match self.obj_materials {
                 ObjMaterialsArg::Auto => ObjMaterialMode::Auto,
                 ObjMaterialsArg::Lit => ObjMaterialMode::Lit,
                 ObjMaterialsArg::Unlit => ObjMaterialMode::Unlit,
+            },
+            lod: self.lod,
+            tileset: ref_import::TilesetSelection {
+                distance_m: self.tiles_distance_m,
+                max_sse_px: self.tiles_sse_px,
+                finest: self.tiles_finest,
             },
         }
     }
@@ -123,7 +159,7 @@ pub fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>
 /// which stage failed.
 pub fn prepare_scene(scene_arg: &str, import: &ImportArgs) -> anyhow::Result<PreparedScene> {
     let label = ref_capture::scene::SceneSpec::parse(scene_arg).map(|s| s.label()).unwrap_or_else(|_| scene_arg.into());
-    let prepared = PreparedScene::prepare(scene_arg, &import.options()).map_err(|(stage, e)| {
+    let prepared = PreparedScene::prepare(scene_arg, &import.options(scene_arg)).map_err(|(stage, e)| {
         let what = match stage {
             PrepareStage::Load => format!("loading {label}"),
             PrepareStage::Empty => return anyhow::anyhow!("{label}: the scene has no geometry"),

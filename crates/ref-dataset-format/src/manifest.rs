@@ -39,6 +39,43 @@ pub struct SceneRecord {
     pub seed: Option<u64>,
     /// Triangles in the scene.
     pub triangles: u64,
+    /// Scenes made of tiles: how the scene frame maps to the source's spatial reference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<FrameRecord>,
+    /// Scenes made of tiles: each tile loaded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tiles: Vec<TileRecord>,
+}
+
+/// How a tiled scene's frame relates to its source's spatial reference system, so poses can be
+/// turned back into the SRS's coordinates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameRecord {
+    /// The SRS (`metadata.xml`'s `<SRS>`, e.g. `EPSG:3879+5773`), when the source states one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub srs: Option<String>,
+    /// SRS coordinates of the source frame's origin (`<SRSOrigin>`; zeros when none).
+    pub srs_origin: [f64; 3],
+    /// Up axis the tiles were read with: `y` or `z`.
+    pub source_up: String,
+    /// The mapping in words, e.g. `srs = srs_origin + (x, -z, y)`.
+    pub srs_from_scene: String,
+}
+
+/// One tile of a tiled scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TileRecord {
+    /// Its name.
+    pub name: String,
+    /// The files loaded, as given or found.
+    pub files: Vec<String>,
+    /// The level of detail taken, when the tile has levels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lod: Option<u32>,
+    /// Triangles.
+    pub triangles: u64,
 }
 
 /// How a trajectory was rendered.

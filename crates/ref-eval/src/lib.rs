@@ -10,7 +10,9 @@
 //! [`report`], [`plot`] and [`viz`] write
 //! the tables, the recall-versus-angle plot and the match pictures; [`mma`] is the
 //! rotated-pair matching-accuracy study. [`shard`] scores one shard of the queries and merges
-//! the shards into the result of a whole run.
+//! the shards into the result of a whole run. [`source`] evaluates stored features (hloc's
+//! `features.h5`, a folder of our feature files) and stored matches (hloc's `matches.h5`)
+//! through the same scoring and results.
 //!
 //! This crate reads features through `ref_features::FeatureExtractor` and never depends on
 //! network code.
@@ -26,6 +28,7 @@ pub mod report;
 pub mod run;
 pub mod score;
 pub mod shard;
+pub mod source;
 pub mod viz;
 
 pub use config::{EvalConfig, Protocol};
@@ -45,6 +48,9 @@ pub enum EvalError {
     Features(#[from] ref_features::Error),
     #[error(transparent)]
     Match(#[from] ref_match::Error),
+    /// An hloc features or matches file that cannot be read.
+    #[error(transparent)]
+    Hloc(#[from] ref_hloc::Error),
     #[error("{path}: {problem}")]
     Io { path: PathBuf, problem: String },
     /// Settings that cannot be used.

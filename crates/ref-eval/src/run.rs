@@ -9,16 +9,23 @@ use ref_features::{FeatureExtractor, Features};
 use crate::cache::{CacheStats, FeatureCache};
 use crate::metrics::{RecallRow, Retrieval, mean_row, rank, recall_row, retrieval};
 use crate::protocol::{Benchmark, Image, Query};
-use crate::score::score_pair;
+use crate::score::{PairResult, score_matches, score_pair};
+use crate::source::{FeatureStore, MatchStore};
 use crate::{EvalConfig, EvalError, Progress, Protocol};
 
-/// A method: one extractor, or several whose matches are pooled (the ensemble).
+/// A method: one extractor, or several whose matches are pooled (the ensemble), or stored
+/// features (and matches) read from files instead of extractors.
 pub struct MethodSpec<'a> {
     /// Name of the results folder.
     pub name: String,
     /// The full name tables and `recall.json` carry (`ensemble(ref+rord-style)`).
     pub label: String,
     pub extractors: Vec<&'a dyn FeatureExtractor>,
+    /// Stored features used instead of `extractors` (which are then empty), scored with MNN
+    /// and RANSAC, or with `matches` when given.
+    pub store: Option<&'a dyn FeatureStore>,
+    /// Stored matches of every pair, verified by RANSAC instead of MNN (with `store`).
+    pub matches: Option<&'a dyn MatchStore>,
     /// The method's resolved configuration, recorded in `recall.json`.
     pub config: Option<serde_json::Value>,
 }
@@ -27,13 +34,80 @@ impl<'a> MethodSpec<'a> {
     /// A method named `name` (folder and label alike) with no recorded configuration.
     pub fn new(name: impl Into<String>, extractors: Vec<&'a dyn FeatureExtractor>) -> MethodSpec<'a> {
         let name = name.into();
-        MethodSpec { label: name.clone(), name, extractors, config: None }
+        MethodSpec { label: name.clone(), name, extractors, store: None, matches: None, config: None }
+    }
+
+    /// A method of stored features (and matches) named `name` (the results folder) and
+    /// `label`, recording what it reads as its configuration.
+    pub fn stored(
+        name: impl Into<String>,
+        label: impl Into<String>,
+        store: &'a dyn FeatureStore,
+        matches: Option<&'a dyn MatchStore>,
+        cfg: &EvalConfig,
+    ) -> MethodSpec<'a> {
+        let mut config = serde_json::json!({ "features": store.describe(), "verification": cfg.ransac });
+        match matches {
+            Some(m) => config["matches"] = m.describe(),
+            None => config["matching"] = serde_json::to_value(cfg.matching).unwrap_or_default(),
+        }
+        MethodSpec {
+            name: name.into(),
+            label: label.into(),
+            extractors: Vec::new(),
+            store: Some(store),
+            matches,
+            config: Some(config),
+        }
+    }
+
+    /// The features of `image` for each of the method's extractors (or its store): from the
+    /// store, or from the cache (extracted when missing).
+    pub(crate) fn features(
+        &self,
+        cache: &FeatureCache,
+        bench: &Benchmark,
+        image: &Image,
+    ) -> Result<Vec<Features>, EvalError> {
+        if let Some(s) = self.store {
+            return Ok(vec![s.features(&image.path)?]);
+        }
+        self.extractors.iter().map(|e| cache.load_or_extract(*e, &bench.root, image).map(|f| f.0)).collect()
+    }
+
+    /// Scores one pair: the stored matches when the method has them, else MNN (or the
+    /// ensemble) on `parts`, then RANSAC.
+    pub(crate) fn score(
+        &self,
+        parts: &[(&Features, &Features)],
+        query: &str,
+        reference: &str,
+        cfg: &EvalConfig,
+        keep_details: bool,
+    ) -> Result<PairResult, EvalError> {
+        match (self.matches, parts) {
+            (Some(m), [(q, r)]) => {
+                let matches = m.matches(query, reference, q.len(), r.len())?;
+                score_matches(q, r, &matches, cfg, keep_details)
+            }
+            (Some(_), _) => {
+                Err(EvalError::Config(format!("method {}: stored matches need one feature set", self.name)))
+            }
+            (None, _) => score_pair(parts, cfg, keep_details),
+        }
+    }
+
+    /// How many feature sets each image has (extractors, or the one store).
+    fn parts(&self) -> usize {
+        if self.store.is_some() { 1 } else { self.extractors.len() }
     }
 }
 
 impl std::fmt::Debug for MethodSpec<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let m: Vec<&str> = self.extractors.iter().map(|e| e.method()).collect();
+        let mut m: Vec<&str> = self.extractors.iter().map(|e| e.method()).collect();
+        m.extend(self.store.map(|s| s.method()));
+        m.extend(self.matches.map(|s| s.method()));
         write!(f, "MethodSpec({}: {m:?})", self.name)
     }
 }
@@ -81,13 +155,16 @@ pub struct RunInfo {
     pub shards: Option<u32>,
 }
 
-/// Features of a list of images for every extractor: `[extractor][image]`.
+/// Features of a list of images for every extractor (or the store): `[extractor][image]`.
 fn load_all(
     cache: &FeatureCache,
     spec: &MethodSpec<'_>,
     bench: &Benchmark,
     images: &[&Image],
 ) -> Result<Vec<Vec<Features>>, EvalError> {
+    if let Some(s) = spec.store {
+        return Ok(vec![images.par_iter().map(|img| s.features(&img.path)).collect::<Result<Vec<_>, _>>()?]);
+    }
     spec.extractors
         .iter()
         .map(|e| {
@@ -119,6 +196,7 @@ type Ranked = Vec<(String, u32, u32)>;
 /// Scores `queries x references` and returns each query's ranked candidates.
 fn rank_all(
     spec: &MethodSpec<'_>,
+    queries: &[&Image],
     qf: &[Vec<Features>],
     refs: &[&Image],
     rf: &[Vec<Features>],
@@ -130,9 +208,8 @@ fn rank_all(
     let scores: Vec<u32> = pairs
         .par_iter()
         .map(|&(q, r)| {
-            let parts: Vec<(&Features, &Features)> =
-                (0..spec.extractors.len()).map(|e| (&qf[e][q], &rf[e][r])).collect();
-            let s = score_pair(&parts, cfg, false).map(|p| p.inliers);
+            let parts: Vec<(&Features, &Features)> = (0..spec.parts()).map(|e| (&qf[e][q], &rf[e][r])).collect();
+            let s = spec.score(&parts, &queries[q].path, &refs[r].path, cfg, false).map(|p| p.inliers);
             progress.inc(1);
             s
         })
@@ -183,8 +260,11 @@ pub(crate) fn score_queries(
     queries: &[&Query],
 ) -> Result<(Vec<Retrieval>, usize, RunInfo), EvalError> {
     cfg.validate()?;
-    if spec.extractors.is_empty() {
+    if spec.extractors.is_empty() && spec.store.is_none() {
         return Err(EvalError::Config(format!("method {} has no extractor", spec.name)));
+    }
+    if spec.matches.is_some() && spec.store.is_none() {
+        return Err(EvalError::Config(format!("method {}: stored matches need stored features", spec.name)));
     }
     let pool = pool_of(jobs)?;
     let mut info = RunInfo { tool: ref_dataset_format::tool(), threads: jobs.max(1), ..RunInfo::default() };
@@ -197,6 +277,22 @@ pub(crate) fn score_queries(
     images.retain(|i| seen.insert(i.path.clone()));
     for e in &spec.extractors {
         info.cache.push(cache.ensure(*e, &bench.root, &images, jobs, progress)?);
+    }
+    if let Some(store) = spec.store {
+        // Every image and pair is looked up before anything is scored.
+        let names: Vec<&str> = images.iter().map(|i| i.path.as_str()).collect();
+        let pairs: Vec<(&str, &str)> = match spec.matches {
+            None => Vec::new(),
+            Some(_) => {
+                // Both protocols score each query against every reference of every angle.
+                let refs: Vec<&Image> = bench.angles.iter().flat_map(|a| &a.references).collect();
+                queries
+                    .iter()
+                    .flat_map(|q| refs.iter().map(move |r| (q.image.path.as_str(), r.path.as_str())))
+                    .collect()
+            }
+        };
+        crate::source::check(store, spec.matches, &names, &pairs)?;
     }
     info.extract_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
@@ -215,7 +311,11 @@ pub(crate) fn score_queries(
         progress.start(&format!("match {}", spec.name), total as u64);
         for (yaw, refs) in &sets {
             let rf = load_all(cache, spec, bench, refs)?;
-            let ranked = if queries.is_empty() { Vec::new() } else { rank_all(spec, &qf, refs, &rf, cfg, progress)? };
+            let ranked = if queries.is_empty() {
+                Vec::new()
+            } else {
+                rank_all(spec, &query_images, &qf, refs, &rf, cfg, progress)?
+            };
             pairs += refs.len() * queries.len();
             let named = by_name(refs);
             for (q, c) in queries.iter().zip(&ranked) {
@@ -274,8 +374,12 @@ pub(crate) fn assemble(
 
 /// The extractors of a method as the results record them.
 pub(crate) fn extractor_records(spec: &MethodSpec<'_>) -> Vec<ExtractorRecord> {
-    spec.extractors
+    let mut out: Vec<ExtractorRecord> = spec
+        .extractors
         .iter()
         .map(|e| ExtractorRecord { method: e.method().into(), fingerprint: e.fingerprint() })
-        .collect()
+        .collect();
+    out.extend(spec.store.map(|s| ExtractorRecord { method: s.method().into(), fingerprint: s.fingerprint() }));
+    out.extend(spec.matches.map(|m| ExtractorRecord { method: m.method().into(), fingerprint: m.fingerprint() }));
+    out
 }

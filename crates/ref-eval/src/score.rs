@@ -36,6 +36,24 @@ pub fn score_pair(
             parts.iter().zip(&lists).map(|((q, r), m)| EnsemblePart::new(q, r, m)).collect::<Result<Vec<_>, _>>()?;
         ensemble(&ep, cfg.ensemble_keep_fraction).iter().map(|p| p.correspondence()).collect()
     };
+    verified(corr, cfg, keep_details)
+}
+
+/// Scores a pair from given matches (a stored matcher's, [`crate::source::MatchStore`])
+/// instead of MNN: RANSAC on the matched keypoints.
+pub fn score_matches(
+    query: &Features,
+    reference: &Features,
+    matches: &[ref_match::Match],
+    cfg: &EvalConfig,
+    keep_details: bool,
+) -> Result<PairResult, EvalError> {
+    let corr = correspondences(matches, query, reference)?;
+    verified(corr, cfg, keep_details)
+}
+
+/// RANSAC on a pair's correspondences: the inlier count, with the details when asked for.
+fn verified(corr: Vec<Correspondence>, cfg: &EvalConfig, keep_details: bool) -> Result<PairResult, EvalError> {
     let v = verify(&corr, &cfg.ransac)?;
     let inliers = v.as_ref().map_or(0, |v| v.inliers.len() as u32);
     let matches = corr.len();

@@ -217,12 +217,9 @@ pub fn draw_queries(
                 let Some(img) = angle.and_then(|a| a.references.iter().find(|i| i.image_index == idx)) else {
                     continue;
                 };
-                let load = |image: &crate::protocol::Image| -> Result<Vec<ref_features::Features>, EvalError> {
-                    spec.extractors.iter().map(|e| cache.load_or_extract(*e, &bench.root, image).map(|f| f.0)).collect()
-                };
-                let (qf, rf) = (load(&q.image)?, load(img)?);
+                let (qf, rf) = (spec.features(cache, bench, &q.image)?, spec.features(cache, bench, img)?);
                 let parts: Vec<_> = qf.iter().zip(&rf).collect();
-                let pr = crate::score::score_pair(&parts, cfg, true)?;
+                let pr = spec.score(&parts, &q.image.path, &img.path, cfg, true)?;
                 let inl = pr.verification.as_ref().map(|v| v.inliers.clone()).unwrap_or_default();
                 let title = format!(
                     "{} QUERY {qi} VS {} {idx}: {} INLIERS OF {} MATCHES",

@@ -22,6 +22,8 @@ mod obj_export;
 pub use decode::{MAX_IMAGE_BYTES, MAX_IMAGE_SIDE, decode_image};
 pub use error::ImportError;
 pub use gltf::SUPPORTED_REQUIRED as SUPPORTED_GLTF_EXTENSIONS;
+pub mod tiled;
+
 pub use obj::ObjMaterialMode;
 pub use obj_export::{ObjExportError, ObjExportOptions, write_obj};
 
@@ -47,6 +49,29 @@ pub struct ImportOptions {
     pub up: UpAxis,
     /// How OBJ materials are shaded.
     pub obj_materials: ObjMaterialMode,
+    /// Which level of detail of each tile a tiled scene takes.
+    pub lod: tiled::Lod,
+    /// How tiles of an OGC 3D Tiles tileset are chosen (read by `ref-tiles`).
+    pub tileset: TilesetSelection,
+}
+
+/// Tile selection of a 3D Tiles tileset: refine while a tile's screen-space error, seen by
+/// the default camera from `distance_m`, exceeds `max_sse_px`; or every leaf (`finest`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TilesetSelection {
+    /// Distance from the camera to the content, metres (the flight's altitude above it).
+    pub distance_m: f64,
+    /// Largest screen-space error a selected tile may have, pixels.
+    pub max_sse_px: f64,
+    /// Every leaf, whatever its error.
+    pub finest: bool,
+}
+
+impl Default for TilesetSelection {
+    fn default() -> Self {
+        TilesetSelection { distance_m: 120.0, max_sse_px: 16.0, finest: false }
+    }
 }
 
 /// Scene file formats.

@@ -301,6 +301,8 @@ impl MethodSet {
             name: m.folder.clone(),
             label: m.label.clone(),
             extractors: m.extractors.iter().map(|&i| self.extractors[i].1.as_ref()).collect(),
+            store: None,
+            matches: None,
             config: serde_json::to_value(&config).ok(),
         };
         (spec, cfg)

@@ -42,6 +42,31 @@ pub fn dataset_card(ds: &Dataset, source: &SourceInfo, results: &[(String, Strin
     );
     push(&mut s, &format!("- Content hash (sha256 of the loaded geometry and pixels): `{}`", m.scene.hash));
     push(&mut s, &format!("- Triangles: {}", m.scene.triangles));
+    if !m.scene.tiles.is_empty() {
+        let names: Vec<String> = m
+            .scene
+            .tiles
+            .iter()
+            .map(|t| match t.lod {
+                Some(l) => format!("`{}` (level {l}, {} triangles)", t.name, t.triangles),
+                None => format!("`{}` ({} triangles)", t.name, t.triangles),
+            })
+            .collect();
+        push(&mut s, &format!("- Tiles ({}): {}", names.len(), names.join(", ")));
+    }
+    if let Some(f) = &m.scene.frame {
+        push(
+            &mut s,
+            &format!(
+                "- Frame: SRS {}, origin ({}, {}, {}); {}",
+                f.srs.as_deref().unwrap_or("not stated"),
+                f.srs_origin[0],
+                f.srs_origin[1],
+                f.srs_origin[2],
+                f.srs_from_scene
+            ),
+        );
+    }
     let procedural = m.scene.seed.is_some();
     let licence = source.licence.clone().unwrap_or_else(|| {
         if procedural {

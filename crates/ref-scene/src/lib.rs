@@ -184,6 +184,30 @@ impl Scene {
         meshes + images
     }
 
+    /// Moves every mesh, material, texture, image and warning of `other` into this scene
+    /// (indices renumbered, mesh ids reassigned): the union of two scenes in one frame, as a
+    /// scene made of tiles is built.
+    pub fn append(&mut self, other: Scene) {
+        let (materials, textures, images) = (self.materials.len(), self.textures.len(), self.images.len());
+        let offset = |base: usize, i: u32| u32::try_from(base).unwrap_or(u32::MAX).saturating_add(i);
+        for mut m in other.materials {
+            if let Some(t) = &mut m.base_color_texture {
+                t.texture = offset(textures, t.texture);
+            }
+            self.materials.push(m);
+        }
+        for mut t in other.textures {
+            t.image = offset(images, t.image);
+            self.textures.push(t);
+        }
+        self.images.extend(other.images);
+        for mut mesh in other.meshes {
+            mesh.material = offset(materials, mesh.material);
+            self.push_mesh(mesh);
+        }
+        self.warnings.extend(other.warnings);
+    }
+
     /// Appends a mesh, assigning its id, and returns the id.
     pub fn push_mesh(&mut self, mut mesh: Mesh) -> u32 {
         let id = u32::try_from(self.meshes.len()).unwrap_or(u32::MAX);

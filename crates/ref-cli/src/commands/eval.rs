@@ -11,6 +11,13 @@
 //! scores the queries at positions `k % N == I` and writes `<out>/<method>/shards/part.IofN.json`;
 //! `eval --merge` then writes the tables and the plot, byte-identical to an unsharded run, or
 //! names the shards that are missing, stale or duplicated.
+//!
+//! Any method, through hloc's exchange files: `eval --features features.h5` scores stored
+//! features (hloc's layout, image names relative to the dataset root; or a folder of our
+//! feature files as `extract --dataset D --out DIR` writes) with our MNN and RANSAC as the
+//! method `external(features.h5)` (results in `<out>/external-features/`); `--matches
+//! matches.h5` adds stored matches, verified by our RANSAC instead of MNN. Every image and
+//! pair is looked up before scoring starts. See docs/your-method.md.
 
 use std::path::{Path, PathBuf};
 
@@ -19,7 +26,8 @@ use clap::Args;
 use ref_dataset_format::write_atomic;
 use ref_eval::cache::{FeatureCache, read_image};
 use ref_eval::protocol::Benchmark;
-use ref_eval::{EvalConfig, Protocol};
+use ref_eval::source::{FeatureFolder, FeatureStore, HlocFeatures, HlocMatches, MatchStore};
+use ref_eval::{EvalConfig, MethodSpec, Protocol};
 
 use crate::args::{MethodArgs, read_config};
 use crate::progress::Bar;
@@ -71,6 +79,71 @@ pub struct EvalArgs {
     /// Print a JSON summary (each method's rows, folder and timings) instead of the tables.
     #[arg(long)]
     pub json: bool,
+    /// Stored features to evaluate instead of --method: an hloc `features.h5` (one group per
+    /// image named by its path relative to the dataset root, e.g. `brown/cam3_yaw45/00005.png`,
+    /// with `keypoints` N x 2, `descriptors` D x N, `scores`) or a folder of our feature files
+    /// (`extract --dataset D --out DIR`). Scored with MNN and RANSAC as `external(<file>)`,
+    /// used as stored (no --top-k).
+    #[arg(long)]
+    pub features: Option<PathBuf>,
+    /// Stored matches of every query-reference pair (an hloc `matches.h5`, `matches0` per
+    /// pair, hloc's current or old pair names, either order) for --features' keypoints:
+    /// verified with RANSAC instead of MNN.
+    #[arg(long, requires = "features")]
+    pub matches: Option<PathBuf>,
+}
+
+/// A method of stored features (and matches) opened from --features / --matches.
+struct Stored {
+    features: Box<dyn FeatureStore>,
+    matches: Option<Box<dyn MatchStore>>,
+    /// The results folder: `external-<stem>` of the matches file, else of the features.
+    folder: String,
+    /// `external(features.h5)` or `external(features.h5+matches.h5)`.
+    label: String,
+}
+
+fn file_label(p: &Path) -> String {
+    p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned())
+}
+
+/// `external-<stem>`, with anything but letters, digits, `-`, `_` and `.` made `-`.
+fn folder_of(p: &Path) -> String {
+    let stem = if p.is_dir() { p.file_name() } else { p.file_stem() };
+    let stem = stem.map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "features".into());
+    let clean: String =
+        stem.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '-' }).collect();
+    format!("external-{clean}")
+}
+
+fn is_h5(p: &Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("h5") || e.eq_ignore_ascii_case("hdf5"))
+}
+
+fn open_stored(a: &EvalArgs) -> anyhow::Result<Option<Stored>> {
+    let Some(fp) = &a.features else { return Ok(None) };
+    let features: Box<dyn FeatureStore> = if fp.is_dir() {
+        Box::new(FeatureFolder::open(fp).with_context(|| format!("--features {}", fp.display()))?)
+    } else if is_h5(fp) {
+        Box::new(HlocFeatures::open(fp).with_context(|| format!("--features {}", fp.display()))?)
+    } else {
+        bail!("--features {}: give an hloc features file (.h5) or a folder of feature files", fp.display());
+    };
+    let matches: Option<Box<dyn MatchStore>> = match &a.matches {
+        Some(mp) if is_h5(mp) => {
+            Some(Box::new(HlocMatches::open(mp).with_context(|| format!("--matches {}", mp.display()))?))
+        }
+        Some(mp) => bail!("--matches {}: give an hloc matches file (.h5)", mp.display()),
+        None => None,
+    };
+    let label = match &a.matches {
+        Some(mp) => format!("external({}+{})", file_label(fp), file_label(mp)),
+        None => format!("external({})", file_label(fp)),
+    };
+    let folder = folder_of(a.matches.as_deref().unwrap_or(fp));
+    Ok(Some(Stored { features, matches, folder, label }))
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -110,7 +183,16 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         ds.verify().context("the dataset does not match its manifest (pass --no-verify to evaluate it as it is)")?;
     }
     let bench = Benchmark::from_dataset(&ds, &cfg).with_context(cannot)?;
-    let methods = a.methods.build()?;
+    let stored = open_stored(a)?;
+    let methods = if stored.is_some() { None } else { Some(a.methods.build()?) };
+    let specs: Vec<(MethodSpec<'_>, EvalConfig)> = match (&stored, &methods) {
+        (Some(s), _) => vec![(
+            MethodSpec::stored(&s.folder, &s.label, s.features.as_ref(), s.matches.as_deref(), &cfg),
+            cfg.clone(),
+        )],
+        (None, Some(m)) => (0..m.methods.len()).map(|k| m.spec(k, &cfg)).collect(),
+        (None, None) => Vec::new(),
+    };
     let viz: Vec<u32> = a
         .viz
         .iter()
@@ -124,12 +206,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let jobs = a.methods.jobs.unwrap_or_else(rayon::current_num_threads);
     let progress = bar();
     let mut summary = Vec::new();
-    for k in 0..methods.methods.len() {
-        let (spec, method_cfg) = methods.spec(k, &cfg);
+    for (spec, method_cfg) in &specs {
+        let (spec, method_cfg) = (spec, method_cfg.clone());
         let dir = out.join(&spec.name);
         if let Some(shard) = shard {
             let (path, part) =
-                ref_eval::shard::evaluate_shard(&bench, &spec, &cache, &method_cfg, jobs, &progress, shard, &dir)?;
+                ref_eval::shard::evaluate_shard(&bench, spec, &cache, &method_cfg, jobs, &progress, shard, &dir)?;
             if a.json {
                 summary.push(serde_json::json!({
                     "method": part.method,
@@ -156,12 +238,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             continue;
         }
         let (result, info) = if a.merge {
-            ref_eval::shard::merge(&bench, &spec, &method_cfg, &dir)?
+            ref_eval::shard::merge(&bench, spec, &method_cfg, &dir)?
         } else {
-            ref_eval::evaluate(&bench, &spec, &cache, &method_cfg, jobs, &progress)?
+            ref_eval::evaluate(&bench, spec, &cache, &method_cfg, jobs, &progress)?
         };
         ref_eval::report::write_results(&dir, &result, &info)?;
-        ref_eval::viz::draw_queries(&bench, &spec, &cache, &method_cfg, &result, &dir, &viz, a.strip_k)?;
+        ref_eval::viz::draw_queries(&bench, spec, &cache, &method_cfg, &result, &dir, &viz, a.strip_k)?;
         if a.json {
             summary.push(serde_json::json!({
                 "method": result.method,

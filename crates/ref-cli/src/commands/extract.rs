@@ -16,6 +16,12 @@
 //!   <method>` resolves for the same flags (eval's 2048 keypoints unless `--top-k`), so that a
 //!   cluster can extract in parallel before the evaluation.
 //!
+//! - `--out features.h5` (a name ending in `.h5`): one hloc features file for every image
+//!   instead (`ref_hloc::features`: a group per image named as above, relative to the dataset
+//!   root with `--dataset`; keypoints N x 2, descriptors D x N, scores, scales, image_size;
+//!   float32), which hloc's matchers and `eval --features` read. It is written whole (no
+//!   resume, no `--shard`).
+//!
 //! `--shard I/N` (or `auto` in a Slurm array or Kubernetes Indexed Job) extracts only the
 //! images at positions `k % N == I` of that list; shards write disjoint files. A file already
 //! there with this extractor's fingerprint is kept, so an interrupted run resumes.
@@ -106,7 +112,69 @@ fn inputs(a: &ExtractArgs) -> anyhow::Result<Vec<Input>> {
         .collect()
 }
 
+fn is_h5(p: &std::path::Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("h5") || e.eq_ignore_ascii_case("hdf5"))
+}
+
+/// `--out features.h5`: every image's features into one hloc features file.
+fn run_h5(a: &ExtractArgs, out: &std::path::Path) -> anyhow::Result<()> {
+    if a.shard.is_some() {
+        bail!("--out {}: an hloc file is written whole; --shard writes feature files (give a folder)", out.display());
+    }
+    let extractor = a.extractor.build()?;
+    let method = extractor.method().to_string();
+    let inputs = inputs(a)?;
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(dup) = inputs.iter().find(|i| !seen.insert(i.name.as_str())) {
+        bail!("two images are both named {} in {}", dup.name, out.display());
+    }
+    // A list is read whole first, so that a bad image is reported before any work is done.
+    let preloaded = match a.dataset {
+        None => Some(inputs.iter().map(|i| read_image(&i.path)).collect::<Result<Vec<_>, _>>()?),
+        Some(_) => None,
+    };
+    let mut writer = ref_hloc::FeaturesWriter::create(out)?;
+    let bar = Bar::new("{msg:>8} [{bar:30}] {pos}/{len} images  {rate}  ETA {eta_precise}");
+    bar.begin(inputs.len() as u64, &method);
+    let mut total = 0usize;
+    for (k, input) in inputs.iter().enumerate() {
+        let image = match &preloaded {
+            Some(images) => images[k].clone(),
+            None => read_image(&input.path)?,
+        };
+        let f = extractor.extract(&image).with_context(|| format!("{}: extraction failed", input.path.display()))?;
+        total += f.len();
+        writer.write(&input.name, &f)?;
+        bar.0.inc(1);
+    }
+    let written = writer.finish()?;
+    bar.0.finish_and_clear();
+    if a.json {
+        let report = serde_json::json!({
+            "method": method,
+            "fingerprint": extractor.fingerprint(),
+            "images": inputs.len(),
+            "extracted": inputs.len(),
+            "keypoints": total,
+            "file": written,
+        });
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "{method}: {} images, {total} keypoints, written to {} (hloc features)",
+            inputs.len(),
+            written.display()
+        );
+    }
+    Ok(())
+}
+
 pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
+    if let Some(out) = a.out.as_deref().filter(|o| is_h5(o)) {
+        return run_h5(a, out);
+    }
     let shard = a.shard.as_deref().map(ref_dataset_format::Shard::resolve).transpose()?;
     let extractor = match &a.cache {
         Some(_) => a.extractor.eval_config()?.build()?,

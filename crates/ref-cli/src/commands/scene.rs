@@ -83,6 +83,12 @@ struct Info<'a> {
     load_seconds: f64,
     /// Peak resident memory of this process so far (Linux `VmHWM`), when available.
     peak_rss_bytes: Option<u64>,
+    /// A tiled scene's frame (its SRS and origin).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    frame: Option<ref_dataset_format::manifest::FrameRecord>,
+    /// A tiled scene's tiles.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    tiles: Vec<ref_dataset_format::manifest::TileRecord>,
 }
 
 /// Peak resident set size of this process (Linux `/proc/self/status` `VmHWM`).
@@ -99,6 +105,8 @@ fn describe(label: String, scene: &Scene, load_seconds: f64) -> Info<'_> {
         summary: ref_scene::summary::SceneSummary::of(scene),
         load_seconds,
         peak_rss_bytes: peak_rss_bytes(),
+        frame: None,
+        tiles: Vec::new(),
     }
 }
 
@@ -109,14 +117,35 @@ fn mib(bytes: usize) -> String {
 fn info(args: &InfoArgs) -> anyhow::Result<()> {
     let spec = SceneSpec::parse(&args.scene)?;
     let start = Instant::now();
-    let scene = spec.load(&args.import.options())?;
+    let (scene, tiled) = spec.load_with_tiles(&args.import.options(&args.scene))?;
     let seconds = start.elapsed().as_secs_f64();
-    let info = describe(spec.label(), &scene, seconds);
+    let mut info = describe(spec.label(), &scene, seconds);
+    if let Some((frame, tiles)) = tiled {
+        info.frame = Some(frame);
+        info.tiles = tiles;
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&info)?);
         return Ok(());
     }
     println!("scene      {}", info.scene);
+    if !info.tiles.is_empty() {
+        println!("tiles      {}", info.tiles.len());
+        for t in &info.tiles {
+            let lod = t.lod.map(|l| format!(", level {l}")).unwrap_or_default();
+            println!("  {}: {} triangles from {} file(s){lod}", t.name, t.triangles, t.files.len());
+        }
+    }
+    if let Some(f) = &info.frame {
+        println!(
+            "frame      SRS {} origin ({}, {}, {}); {}",
+            f.srs.as_deref().unwrap_or("(none stated)"),
+            f.srs_origin[0],
+            f.srs_origin[1],
+            f.srs_origin[2],
+            f.srs_from_scene
+        );
+    }
     println!("meshes     {}", info.summary.meshes);
     println!("triangles  {}", info.summary.triangles);
     println!("vertices   {}", info.summary.vertices);

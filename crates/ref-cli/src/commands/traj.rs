@@ -3,8 +3,8 @@
 use anyhow::{Context as _, bail};
 use clap::{Args, Subcommand};
 use ref_capture::dataset::{image_indices, sample_checked};
-use ref_capture::map::{MapConfig, MapTrack, draw_map};
-use ref_capture::plan::{PlanConfig, plan};
+use ref_capture::map::{MapConfig, MapTrack};
+use ref_capture::plan::{PlanConfig, Prefer, plan};
 use std::path::PathBuf;
 
 use ref_capture::flights::Flights;
@@ -51,8 +51,33 @@ pub struct PlanArgs {
     /// Heading offset of the queries, degrees.
     #[arg(long, default_value_t = PlanConfig::default().query_heading_offset_deg)]
     pub query_heading_offset_deg: f64,
+    /// Where the reference path flies: `content` (the survey window whose views see the most
+    /// texture and structure, never void), `cover` (the content's whole bounding box),
+    /// `straight` (one leg over the most content), `auto` (`cover` where that sees content
+    /// everywhere, as on the procedural city, else `content`).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub prefer: PreferArg,
     #[command(flatten)]
     pub import: ImportArgs,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PreferArg {
+    Auto,
+    Content,
+    Cover,
+    Straight,
+}
+
+impl From<PreferArg> for Prefer {
+    fn from(p: PreferArg) -> Prefer {
+        match p {
+            PreferArg::Auto => Prefer::Auto,
+            PreferArg::Content => Prefer::Content,
+            PreferArg::Cover => Prefer::Cover,
+            PreferArg::Straight => Prefer::Straight,
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -72,6 +97,10 @@ pub struct ShowArgs {
     /// Label every n-th reference pose.
     #[arg(long, default_value_t = 10)]
     pub label_every: u32,
+    /// Tint the map with the planner's content score (magenta: nothing a detector can use,
+    /// such as water or void; green: texture on relief), as `traj plan --prefer content` sees it.
+    #[arg(long)]
+    pub content: bool,
     #[command(flatten)]
     pub import: ImportArgs,
 }
@@ -96,6 +125,7 @@ fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
         query_positions,
         query_offset_m: args.query_offset_m,
         query_heading_offset_deg: args.query_heading_offset_deg,
+        prefer: args.prefer.into(),
         ..PlanConfig::default()
     };
     let planned = plan(&scene.surface, &config).with_context(|| format!("planning over {}", scene.spec.label()))?;
@@ -110,14 +140,18 @@ fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
     }
     let step = planned.reference.length_m() / f64::from(config.reference_positions.max(2) - 1);
     println!(
-        "{}: {} poses over {:.0} m ({} legs, a pose every {:.1} m), {:.0} m above ground, margin {:.0} m",
+        "{}: {} poses over {:.0} m ({} legs, a pose every {:.1} m), {:.0} m above ground, margin {:.0} m; {:?}: \
+         content score {:.2}, footprints at least {:.0} % over content",
         planned.reference.name,
         brown.len(),
         planned.reference.length_m(),
         planned.legs,
         step,
         planned.altitude_m,
-        planned.margin_m
+        planned.margin_m,
+        planned.prefer,
+        planned.content_score,
+        100.0 * planned.min_coverage
     );
     println!(
         "{}: {} queries, {:.1} m beside and {:.1} degrees off {}, image indices {}",
@@ -170,7 +204,14 @@ fn show(args: &ShowArgs) -> anyhow::Result<()> {
         })
         .collect();
     let config = MapConfig { max_side_px: args.size, ..MapConfig::default() };
-    let png = draw_map(&scene.raster, &scene.bounds, &tracks, &config).context("drawing the map")?;
+    let scores = args.content.then(|| ref_capture::plan::content_scores(&scene.surface));
+    let layer = scores.as_deref().map(|scores| ref_capture::map::ScoreLayer {
+        scores,
+        nx: scene.surface.nx,
+        nz: scene.surface.nz,
+    });
+    let png = ref_capture::map::draw_map_over(&scene.raster, &scene.bounds, &tracks, &config, layer)
+        .context("drawing the map")?;
     write_atomic(&args.out, &png)?;
     println!("wrote {}", args.out.display());
     Ok(())

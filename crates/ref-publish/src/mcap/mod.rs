@@ -212,7 +212,14 @@ mod tests {
         let manifest = Manifest {
             format: ref_dataset_format::manifest::FORMAT.into(),
             tool: ref_dataset_format::tool(),
-            scene: SceneRecord { source: "test".into(), hash: "0123abcd".into(), seed: None, triangles: 0 },
+            scene: SceneRecord {
+                source: "test".into(),
+                hash: "0123abcd".into(),
+                seed: None,
+                triangles: 0,
+                frame: None,
+                tiles: Vec::new(),
+            },
             raster: ref_raster::RasterConfig::default(),
             trajectories: BTreeMap::from([("t".to_owned(), record.clone())]),
             files,

@@ -177,7 +177,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let config = RasterConfig { samples, antialiasing: args.aa.into(), ..RasterConfig::default() };
     config.validate().context("bench render")?;
     let spec = SceneSpec::parse(&scene_arg)?;
-    let scene = spec.load(&args.import.options()).with_context(|| format!("loading {}", spec.label()))?;
+    let scene = spec.load(&args.import.options(&scene_arg)).with_context(|| format!("loading {}", spec.label()))?;
     let bounds = scene.bounds().with_context(|| format!("{}: the scene has no geometry", spec.label()))?;
     let cameras = match &views {
         Some((file, _)) => file
@@ -355,7 +355,7 @@ fn write_views(
 ) -> anyhow::Result<()> {
     let scene_path = match spec {
         SceneSpec::File(p) => std::fs::canonicalize(p).with_context(|| format!("{}: cannot resolve", p.display()))?,
-        SceneSpec::City { .. } => {
+        SceneSpec::City { .. } | SceneSpec::Tiles(_) | SceneSpec::Tileset(_) => {
             let glb = path.with_extension("glb");
             let options = ref_import::export::ExportOptions {
                 generator: format!("ref-dataset {}", env!("CARGO_PKG_VERSION")),
