@@ -5,8 +5,12 @@ against the dataset's poses.csv.
 Usage: python3 tests/helpers/check_colmap.py MODEL_DIR DATASET_DIR
 
 Checks: pycolmap loads the model; every image has a camera of the right size; every camera
-centre (-R^T t) equals the poses.csv translation of that image within 1e-6 m. Prints one JSON
-line; exits 1 with the problem otherwise.
+centre (-R^T t) equals the poses.csv translation of that image within 1e-6 m. With a rig
+(rigs.txt, frames.txt): every image belongs to a frame of the rig of its trajectory, a frame's
+images are one pose's (one image index), and the camera poses pycolmap composes from the frame
+and the rig (cam_from_world = sensor_from_rig * rig_from_world) are the ones checked above.
+Prints one JSON line (rigs with their sensor counts, frames); exits 1 with the problem
+otherwise.
 """
 import csv
 import glob
@@ -46,8 +50,23 @@ def main():
     if worst > 1e-6:
         print(f"camera centres differ from poses.csv by up to {worst} m")
         return 1
+    rigs = {}
+    if os.path.exists(os.path.join(model, "rigs.txt")):
+        for rig_id, rig in sorted(rec.rigs.items()):
+            rigs[str(rig_id)] = rig.num_sensors()
+        for frame in rec.frames.values():
+            names = [rec.images[d.id].name for d in frame.data_ids]
+            trajectories = {n.split("/")[0] for n in names}
+            indices = {n.rsplit("/", 1)[1] for n in names}
+            if len(trajectories) != 1 or len(indices) != 1:
+                print(f"frame {frame.frame_id} mixes images of several poses: {names}")
+                return 1
+        for image in rec.images.values():
+            if not image.has_frame_id():
+                print(f"{image.name}: in no frame")
+                return 1
     print(json.dumps({"pycolmap": pycolmap.__version__, "images": len(rec.images), "cameras": len(rec.cameras),
-                      "max_centre_error_m": worst}))
+                      "rigs": rigs, "frames": len(rec.frames), "max_centre_error_m": worst}))
     return 0
 
 

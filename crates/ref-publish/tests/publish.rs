@@ -122,7 +122,31 @@ fn colmap_and_pairs_exports() {
     let dir = tmp();
     let ds = dataset(&dir.path().join("ds"));
     let out = dir.path().join("colmap");
-    ref_publish::export::export_colmap(&ds, &[], &out).unwrap_or_else(|e| panic!("{e}"));
+    ref_publish::export::export_colmap(&ds, &[], true, &out).unwrap_or_else(|e| panic!("{e}"));
+    let rigs = std::fs::read_to_string(out.join("rigs.txt")).unwrap_or_default();
+    let rig_lines: Vec<&str> = rigs.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(rig_lines.len(), 2, "one rig per trajectory: {rigs}");
+    assert!(rig_lines[0].starts_with("1 8 CAMERA 1 CAMERA 2 1 "), "{rigs}");
+    assert_eq!(rig_lines[1], "2 1 CAMERA 9 ", "yellow's one camera, no other sensor: {rigs}");
+    let frames = std::fs::read_to_string(out.join("frames.txt")).unwrap_or_default();
+    let frame_lines: Vec<&str> = frames.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(frame_lines.len(), 30 + 4, "a frame per pose");
+    assert!(
+        frame_lines[0]
+            .ends_with(" 8 CAMERA 1 1 CAMERA 2 2 CAMERA 3 3 CAMERA 4 4 CAMERA 5 5 CAMERA 6 6 CAMERA 7 7 CAMERA 8 8"),
+        "{}",
+        frame_lines[0]
+    );
+    // Negative control: a camera that moves against camera 0 at one pose is not a rig.
+    let mut moved = ds.clone();
+    let brown = moved.trajectories.iter_mut().find(|t| t.name == "brown").unwrap_or_else(|| panic!("brown"));
+    brown.views[8 * 3 + 2].world_from_camera.translation.x += 0.01;
+    let e =
+        ref_publish::export::export_colmap(&moved, &[], true, &dir.path().join("moved")).err().map(|e| e.to_string());
+    assert!(e.as_deref().unwrap_or("").contains("camera cam2_yaw30 moves against camera 0 at pose 3"), "{e:?}");
+    let plain = dir.path().join("plain");
+    let files = ref_publish::export::export_colmap(&moved, &[], false, &plain).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(files.len(), 3, "no rig: cameras, images, points");
     let cameras = std::fs::read_to_string(out.join("cameras.txt")).unwrap_or_default();
     assert_eq!(cameras.lines().filter(|l| !l.starts_with('#')).count(), 9, "8 brown + 1 yellow camera");
     assert!(cameras.contains("1 PINHOLE 64 48 40.000"), "{cameras}");
@@ -140,6 +164,9 @@ fn colmap_and_pairs_exports() {
     if let Some(python) = python_with(&["pycolmap", "numpy"]) {
         let report = run_helper(&python, "check_colmap.py", &[&out, &dir.path().join("ds")]);
         assert!(report.contains("\"images\": 244"), "{report}");
+        // The rig: brown's 8 cameras on one drone, yellow's one; a frame per pose.
+        assert!(report.contains("\"rigs\": {\"1\": 8, \"2\": 1}"), "{report}");
+        assert!(report.contains("\"frames\": 34"), "{report}");
     }
 
     let pairs = dir.path().join("pairs");

@@ -51,7 +51,8 @@ pub struct VerifyArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum ExportCommand {
-    /// A COLMAP text model (cameras.txt, images.txt, empty points3D.txt) of the poses.
+    /// A COLMAP text model of the poses: cameras.txt, images.txt, empty points3D.txt, and the
+    /// rig (rigs.txt, frames.txt: one rig per trajectory, one frame per pose).
     Colmap(ColmapArgs),
     /// hloc-style pair lists (query, reference) for the evaluation protocol.
     Pairs(PairsArgs),
@@ -68,6 +69,10 @@ pub struct ColmapArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Leave out rigs.txt and frames.txt (a model for COLMAP before 3.12: every camera on its
+    /// own).
+    #[arg(long)]
+    pub no_rig: bool,
     /// Print the files written as JSON.
     #[arg(long)]
     pub json: bool,
@@ -215,7 +220,7 @@ pub fn verify(args: &VerifyArgs) -> anyhow::Result<()> {
 
 pub fn export(command: &ExportCommand) -> anyhow::Result<()> {
     let (files, json) = match command {
-        ExportCommand::Colmap(a) => (export_colmap(&open_verified(&a.dataset)?, &a.trajs, &a.out)?, a.json),
+        ExportCommand::Colmap(a) => (export_colmap(&open_verified(&a.dataset)?, &a.trajs, !a.no_rig, &a.out)?, a.json),
         ExportCommand::Pairs(a) => (export_pairs(&open_verified(&a.dataset)?, a.positives_only, &a.out)?, a.json),
     };
     if json {
