@@ -303,7 +303,7 @@ fn place(
     file: &Path,
     warnings: &mut Vec<String>,
 ) -> Result<(), TilesError> {
-    let content::Part { scene: model, tile_from_gltf } = part;
+    let content::Part { scene: mut model, tile_from_gltf } = part;
     let copies = tile_from_gltf.len();
     let added = model.triangle_count().saturating_mul(copies);
     if scene.triangle_count().saturating_add(added) > options.max_triangles {
@@ -321,29 +321,19 @@ fn place(
     for w in &model.warnings {
         warnings.push(format!("{uri}: {}", w.message));
     }
-    let offset = |base: usize, i: u32| u32::try_from(base).unwrap_or(u32::MAX).saturating_add(i);
-    let (materials, textures, images) = (scene.materials.len(), scene.textures.len(), scene.images.len());
-    for mut m in model.materials {
-        if let Some(t) = &mut m.base_color_texture {
-            t.texture = offset(textures, t.texture);
-        }
-        scene.materials.push(m);
-    }
-    for mut t in model.textures {
-        t.image = offset(images, t.image);
-        scene.textures.push(t);
-    }
-    scene.images.extend(model.images);
+    // The model's meshes are replaced by their placed copies; Scene::append then renumbers
+    // materials, textures and images once for all copies. Its warnings went to `warnings`.
+    model.warnings.clear();
+    let meshes = std::mem::take(&mut model.meshes);
     for (copy, tile_from_gltf) in tile_from_gltf.iter().enumerate() {
         let m = *out_from_tile * *tile_from_gltf;
         let linear = DMat3::from_mat4(m);
         let normal_matrix = linear.inverse().transpose();
         let mirrored = linear.determinant() < 0.0;
-        for mesh in &model.meshes {
+        for mesh in &meshes {
             let mut out = mesh.clone();
             out.name =
                 if copies > 1 { format!("{uri}#{copy}: {}", mesh.name) } else { format!("{uri}: {}", mesh.name) };
-            out.material = offset(materials, mesh.material);
             for p in &mut out.positions {
                 *p = m.transform_point3(p.as_dvec3()).as_vec3();
             }
@@ -358,9 +348,10 @@ fn place(
                     t.swap(1, 2);
                 }
             }
-            scene.push_mesh(out);
+            model.meshes.push(out);
         }
     }
+    scene.append(model);
     Ok(())
 }
 
