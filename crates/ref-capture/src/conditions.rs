@@ -8,7 +8,9 @@ use glam::{DMat3, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use ref_conditions::Conditions;
-use ref_raster::{Camera, Illumination, RasterConfig, RasterScene, SunLight, render_views, render_views_lit};
+use ref_raster::{Camera, Illumination, RasterConfig, SunLight, render_views, render_views_lit};
+
+use crate::stream::Scenery;
 use ref_rig::{DronePose, Trajectory};
 use ref_sensor::{Exposure, Pinhole};
 
@@ -118,7 +120,7 @@ pub struct Developed {
 /// rasteriser's frames unchanged. With lens distortion each view is rendered as a larger
 /// pinhole canvas and warped (`ref_sensor::lens`).
 pub fn render_developed(
-    scene: &RasterScene,
+    scene: &Scenery,
     raster: &RasterConfig,
     conditions: &Conditions,
     procedural: bool,
@@ -127,7 +129,7 @@ pub fn render_developed(
     let what = || format!("conditions '{}'", conditions.name);
     if conditions.renders_plain() {
         let cameras: Vec<Camera> = views.iter().map(|v| v.0).collect();
-        return Ok(render_views(scene, &cameras, raster)?
+        return Ok(render_views(&*scene.view(&cameras)?, &cameras, raster)?
             .into_iter()
             .map(|f| Developed { width: f.width, height: f.height, rgb: f.rgb, depth_m: f.depth_m })
             .collect());
@@ -171,7 +173,8 @@ pub fn render_developed(
         }
     }
     let sun = sun_light(conditions, procedural)?;
-    let frames = render_views_lit(scene, &rendered, raster, &Illumination { sun: sun.as_ref(), keep_linear: true })?;
+    let illum = Illumination { sun: sun.as_ref(), keep_linear: true };
+    let frames = render_views_lit(&*scene.view(&rendered)?, &rendered, raster, &illum)?;
     use rayon::prelude::*;
     frames
         .into_par_iter()

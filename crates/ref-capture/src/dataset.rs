@@ -20,7 +20,9 @@ use ref_dataset_format::manifest::{
 };
 use ref_dataset_format::poses::View;
 use ref_dataset_format::write_atomic;
-use ref_raster::{Camera, RasterConfig, RasterScene};
+use ref_raster::{Camera, RasterConfig};
+
+use crate::stream::Scenery;
 use ref_rig::{DronePose, Rig, Trajectory};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -58,7 +60,7 @@ pub struct RenderJob<'a> {
     /// Dataset folder.
     pub out_dir: PathBuf,
     /// The prepared scene.
-    pub scene: &'a RasterScene,
+    pub scene: &'a Scenery,
     /// Where the scene came from and its hash.
     pub scene_record: SceneRecord,
     /// Its height map (trajectory checks, ground height).
@@ -109,6 +111,9 @@ pub struct RenderReport {
     pub warnings: Vec<String>,
     /// The manifest written.
     pub manifest: PathBuf,
+    /// What the tile cache did, for a streamed tiled scene (counted from when it was opened).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tile_cache: Option<crate::stream::StreamStats>,
 }
 
 /// Poses of `trajectory` over `surface`, checked: each inside the scene's extent and above
@@ -568,6 +573,7 @@ pub fn render_trajectory(job: &RenderJob<'_>, progress: &dyn Progress) -> Result
         render_s: started.elapsed().as_secs_f64(),
         warnings: rec.map(|r| r.warnings).unwrap_or_default(),
         manifest: saver.path.clone(),
+        tile_cache: job.scene.stream_stats(),
     })
 }
 

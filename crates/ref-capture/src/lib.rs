@@ -25,6 +25,7 @@ pub mod flights;
 pub mod map;
 pub mod plan;
 pub mod scene;
+pub mod stream;
 pub mod surface;
 pub mod truth;
 

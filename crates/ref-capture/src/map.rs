@@ -6,7 +6,9 @@
 //! uses tiny-skia and is deterministic: the same inputs give the same PNG bytes.
 
 use glam::{DVec2, DVec3};
-use ref_raster::{Camera, MAX_IMAGE_SIDE, RasterConfig, RasterScene, render};
+use ref_raster::{Camera, MAX_IMAGE_SIDE, RasterConfig};
+
+use crate::stream::Scenery;
 use ref_rig::DronePose;
 use ref_scene::Bounds;
 use tiny_skia::{FillRule, IntSize, LineCap, LineJoin, Paint, Path, PathBuilder, Pixmap, Rect, Stroke, Transform};
@@ -57,7 +59,7 @@ const LABEL_DIRECTIONS: [(f32, f32); 4] = [(-1.0, -1.0), (1.0, 1.0), (1.0, -1.0)
 
 /// Renders the scene from above and draws the tracks; returns PNG bytes (8-bit RGBA).
 pub fn draw_map(
-    scene: &RasterScene,
+    scene: &Scenery,
     bounds: &Bounds,
     tracks: &[MapTrack<'_>],
     config: &MapConfig,
@@ -89,7 +91,7 @@ fn score_tint(score: f32) -> [f32; 3] {
 
 /// [`draw_map`] with an optional score drawn under the tracks.
 pub fn draw_map_over(
-    scene: &RasterScene,
+    scene: &Scenery,
     bounds: &Bounds,
     tracks: &[MapTrack<'_>],
     config: &MapConfig,
@@ -105,7 +107,7 @@ pub fn draw_map_over(
         ));
     }
     let camera = top_down_camera(bounds, config.max_side_px);
-    let frame = render(scene, &camera, &RasterConfig { samples: config.samples, ..RasterConfig::default() })?;
+    let frame = scene.render_picture(&camera, &RasterConfig { samples: config.samples, ..RasterConfig::default() })?;
     let mut rgba = Vec::with_capacity(frame.rgb.len() / 3 * 4);
     let (w, h) = (frame.width as usize, frame.height as usize);
     for (k, (px, &depth_m)) in frame.rgb.chunks_exact(3).zip(&frame.depth_m).enumerate() {
@@ -327,7 +329,7 @@ mod tests {
     use super::*;
 
     /// A 100 m green ground quad at y = 0 and its bounds.
-    fn ground() -> (RasterScene, Bounds) {
+    fn ground() -> (Scenery, Bounds) {
         let mut scene = Scene::default();
         scene.materials.push(Material {
             unlit: true,
@@ -345,7 +347,7 @@ mod tests {
             ..Mesh::default()
         });
         let bounds = Bounds { min: Vec3::new(-50.0, 0.0, -50.0), max: Vec3::new(50.0, 0.0, 50.0) };
-        (RasterScene::new(&scene).unwrap_or_else(|e| panic!("scene: {e}")), bounds)
+        (ref_raster::RasterScene::new(&scene).unwrap_or_else(|e| panic!("scene: {e}")).into(), bounds)
     }
 
     /// Poses along +X in the lower half of the map (away from the legend), heading +X.

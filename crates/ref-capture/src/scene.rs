@@ -13,6 +13,7 @@ use ref_scene::{Bounds, Scene};
 use std::path::{Path, PathBuf};
 
 use crate::CaptureError;
+use crate::stream::{OpenedScene, Scenery, TileMemory, TileStream};
 use crate::surface::SurfaceMap;
 
 /// The name of the embedded default scene.
@@ -81,27 +82,7 @@ impl SceneSpec {
             SceneSpec::Tiles(arg) => {
                 let list = ref_import::tiled::discover(arg, options.lod)?;
                 let tiled = ref_import::tiled::load_tiles(&list, options)?;
-                let f = tiled.frame;
-                let frame = FrameRecord {
-                    srs: f.srs,
-                    srs_origin: f.srs_origin,
-                    source_up: match f.source_up {
-                        ref_import::UpAxis::Y => "y".into(),
-                        ref_import::UpAxis::Z => "z".into(),
-                    },
-                    srs_from_scene: f.srs_from_scene,
-                };
-                let tiles = tiled
-                    .tiles
-                    .iter()
-                    .map(|t| TileRecord {
-                        name: t.name.clone(),
-                        files: t.files.iter().map(|p| p.to_string_lossy().into_owned()).collect(),
-                        lod: t.lod,
-                        triangles: t.triangles as u64,
-                    })
-                    .collect();
-                Ok((tiled.scene, Some((frame, tiles))))
+                Ok((tiled.scene, Some((frame_record(tiled.frame), tile_records(&tiled.tiles)))))
             }
             SceneSpec::Tileset(path) => {
                 let sel = options.tileset;
@@ -163,6 +144,30 @@ impl SceneSpec {
     }
 }
 
+fn frame_record(f: ref_import::tiled::SceneFrame) -> FrameRecord {
+    FrameRecord {
+        srs: f.srs,
+        srs_origin: f.srs_origin,
+        source_up: match f.source_up {
+            ref_import::UpAxis::Y => "y".into(),
+            ref_import::UpAxis::Z => "z".into(),
+        },
+        srs_from_scene: f.srs_from_scene,
+    }
+}
+
+fn tile_records(tiles: &[ref_import::tiled::TileSummary]) -> Vec<TileRecord> {
+    tiles
+        .iter()
+        .map(|t| TileRecord {
+            name: t.name.clone(),
+            files: t.files.iter().map(|p| p.to_string_lossy().into_owned()).collect(),
+            lod: t.lod,
+            triangles: t.triangles as u64,
+        })
+        .collect()
+}
+
 /// A scene ready for capture.
 #[derive(Debug)]
 pub struct PreparedScene {
@@ -170,8 +175,8 @@ pub struct PreparedScene {
     pub spec: SceneSpec,
     /// Source, hash, seed (as the manifest records them).
     pub record: SceneRecord,
-    /// For the rasteriser.
-    pub raster: RasterScene,
+    /// For the rasteriser: prepared whole, or a tiled scene streamed tile by tile.
+    pub raster: Scenery,
     /// Bounds of the geometry.
     pub bounds: Bounds,
     /// Height map.
@@ -184,7 +189,7 @@ impl PreparedScene {
     /// The scene a flight under `conditions` sees, when it differs from this one: the
     /// procedural city with its parked cars changed (`conditions.scene_changes`). `None` when
     /// the flight sees this scene; an error when changes are asked of a scene file.
-    pub fn changed_for(&self, conditions: &ref_conditions::Conditions) -> Result<Option<RasterScene>, CaptureError> {
+    pub fn changed_for(&self, conditions: &ref_conditions::Conditions) -> Result<Option<Scenery>, CaptureError> {
         let Some(changes) = conditions.scene_changes.parked_cars else { return Ok(None) };
         let SceneSpec::City { seed } = self.spec else {
             return Err(CaptureError::invalid(
@@ -194,7 +199,7 @@ impl PreparedScene {
         };
         let config = ref_synth::CityConfig { seed, car_changes: Some(changes), ..ref_synth::CityConfig::default() };
         let scene = ref_synth::generate(&config).map_err(|source| CaptureError::Synth { seed, source })?;
-        Ok(Some(RasterScene::new(&scene)?))
+        Ok(Some(Scenery::Whole(RasterScene::new(&scene)?)))
     }
 }
 
@@ -213,10 +218,45 @@ pub enum PrepareStage {
 
 impl PreparedScene {
     /// Loads and prepares `scene_arg` (`city`, `city:SEED` or a path). The error says which
-    /// stage failed.
+    /// stage failed. A tiled scene is merged (see [`PreparedScene::prepare_with`]).
     pub fn prepare(scene_arg: &str, options: &ImportOptions) -> Result<PreparedScene, (PrepareStage, CaptureError)> {
+        PreparedScene::prepare_with(scene_arg, options, TileMemory::All)
+    }
+
+    /// [`PreparedScene::prepare`], with a tiled scene (a folder, glob or list of tiles) merged
+    /// only when it fits `memory`, and streamed otherwise ([`crate::stream`]: the same
+    /// frames, hash and height map, with only the tiles a view may see in memory).
+    pub fn prepare_with(
+        scene_arg: &str,
+        options: &ImportOptions,
+        memory: TileMemory,
+    ) -> Result<PreparedScene, (PrepareStage, CaptureError)> {
         let spec = SceneSpec::parse(scene_arg).map_err(|e| (PrepareStage::Load, e))?;
-        let (scene, tiled) = spec.load_with_tiles(options).map_err(|e| (PrepareStage::Load, e))?;
+        let (scene, tiled) = match &spec {
+            SceneSpec::Tiles(arg) => {
+                let load = |e| (PrepareStage::Load, e);
+                let list = ref_import::tiled::discover(arg, options.lod).map_err(|e| load(e.into()))?;
+                let frame = frame_record(ref_import::tiled::frame_of(&list, options.up));
+                let opened = TileStream::open(list, options, memory).map_err(load)?;
+                let tiles = tile_records(&opened.tiles);
+                match opened.scene {
+                    OpenedScene::Merged(scene) => (scene, Some((frame, tiles))),
+                    OpenedScene::Streamed { stream, hash, bounds, surface, triangles, warnings } => {
+                        let record = SceneRecord {
+                            source: scene_arg.to_owned(),
+                            hash,
+                            seed: None,
+                            triangles,
+                            frame: Some(frame),
+                            tiles,
+                        };
+                        let raster = Scenery::Streamed(stream);
+                        return Ok(PreparedScene { spec, record, raster, bounds, surface, warnings });
+                    }
+                }
+            }
+            _ => spec.load_with_tiles(options).map_err(|e| (PrepareStage::Load, e))?,
+        };
         let mut prepared = PreparedScene::from_scene(spec, scene_arg, scene)?;
         prepared.record.source = scene_arg.to_owned();
         if let Some((frame, tiles)) = tiled {
@@ -250,6 +290,6 @@ impl PreparedScene {
         let raster = RasterScene::new(&scene).map_err(|e| (PrepareStage::Raster, e.into()))?;
         drop(scene);
         let surface = SurfaceMap::for_scene(&raster, &bounds).map_err(|e| (PrepareStage::Surface, e))?;
-        Ok(PreparedScene { spec, record, raster, bounds, surface, warnings })
+        Ok(PreparedScene { spec, record, raster: Scenery::Whole(raster), bounds, surface, warnings })
     }
 }

@@ -2,7 +2,7 @@
 //! square cells, rendered by the rasteriser from far above with a nadir camera.
 
 use glam::{DVec3, Vec3};
-use ref_raster::{Camera, RasterConfig, RasterScene, render};
+use ref_raster::{Camera, Frame, RasterConfig, RasterScene, render};
 use ref_scene::Bounds;
 
 use crate::CaptureError;
@@ -77,12 +77,26 @@ impl SurfaceMap {
         if !(cell_m.is_finite() && cell_m > 0.0) {
             return Err(CaptureError::invalid("surface map", format!("cell size {cell_m} m must be positive")));
         }
+        SurfaceMap::render_with(bounds, cell_m, ground_radius_m, |camera, config| Ok(render(scene, camera, config)?))
+    }
+
+    /// [`SurfaceMap::new`] with the top-down view drawn by `draw` (given the camera and the
+    /// rasteriser settings: one sample per pixel), for a scene that is not whole in memory.
+    pub fn render_with(
+        bounds: &Bounds,
+        cell_m: f64,
+        ground_radius_m: f64,
+        draw: impl FnOnce(&Camera, &RasterConfig) -> Result<Frame, CaptureError>,
+    ) -> Result<SurfaceMap, CaptureError> {
+        if !(cell_m.is_finite() && cell_m > 0.0) {
+            return Err(CaptureError::invalid("surface map", format!("cell size {cell_m} m must be positive")));
+        }
         let size = bounds.size().as_dvec3();
         let side = size.x.max(size.z);
         let px = ((side / cell_m).ceil() as u32).clamp(16, 4096);
         let camera = top_down_camera(bounds, px);
         let config = RasterConfig { samples: 1, ..RasterConfig::default() };
-        let frame = render(scene, &camera, &config)?;
+        let frame = draw(&camera, &config)?;
         let eye_y = camera.world_from_camera.translation.y;
         let top_y: Vec<f32> =
             frame.depth_m.iter().map(|&d| if d > 0.0 { (eye_y - f64::from(d)) as f32 } else { f32::NAN }).collect();

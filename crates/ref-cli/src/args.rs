@@ -62,6 +62,11 @@ pub struct ImportArgs {
     /// 3D Tiles: every leaf tile, whatever its error.
     #[arg(long)]
     pub tiles_finest: bool,
+    /// Memory for a tiled scene's tiles, MiB, or `all`: tiles that fit are merged into one
+    /// scene; larger scenes are streamed, each view loading only the tiles it may see, with
+    /// prepared tiles cached up to this size (the images are the same either way).
+    #[arg(long, default_value = "2048", value_parser = ref_capture::stream::TileMemory::parse)]
+    pub tile_memory: ref_capture::stream::TileMemory,
 }
 
 fn parse_lod(s: &str) -> Result<ref_import::tiled::Lod, String> {
@@ -159,15 +164,17 @@ pub fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>
 /// which stage failed.
 pub fn prepare_scene(scene_arg: &str, import: &ImportArgs) -> anyhow::Result<PreparedScene> {
     let label = ref_capture::scene::SceneSpec::parse(scene_arg).map(|s| s.label()).unwrap_or_else(|_| scene_arg.into());
-    let prepared = PreparedScene::prepare(scene_arg, &import.options(scene_arg)).map_err(|(stage, e)| {
-        let what = match stage {
-            PrepareStage::Load => format!("loading {label}"),
-            PrepareStage::Empty => return anyhow::anyhow!("{label}: the scene has no geometry"),
-            PrepareStage::Raster => format!("preparing {label}"),
-            PrepareStage::Surface => format!("height map of {label}"),
-        };
-        anyhow::Error::new(e).context(what)
-    })?;
+    let prepared = PreparedScene::prepare_with(scene_arg, &import.options(scene_arg), import.tile_memory).map_err(
+        |(stage, e)| {
+            let what = match stage {
+                PrepareStage::Load => format!("loading {label}"),
+                PrepareStage::Empty => return anyhow::anyhow!("{label}: the scene has no geometry"),
+                PrepareStage::Raster => format!("preparing {label}"),
+                PrepareStage::Surface => format!("height map of {label}"),
+            };
+            anyhow::Error::new(e).context(what)
+        },
+    )?;
     for w in &prepared.warnings {
         eprintln!("warning: {label}: {w}");
     }

@@ -59,33 +59,76 @@ fn hex(bytes: &[u8]) -> String {
 /// files that load to the same scene hash the same; any change to geometry or pixels changes
 /// it.
 pub fn scene_hash(scene: &ref_scene::Scene) -> String {
-    let mut h = Sha256::new();
-    let mut put = |tag: &str, bytes: &[u8]| {
-        h.update(tag.as_bytes());
-        h.update((bytes.len() as u64).to_le_bytes());
-        h.update(bytes);
-    };
+    let mut h = SceneHasher::default();
     for m in &scene.meshes {
-        put("mesh", m.name.as_bytes());
-        put("material", &m.material.to_le_bytes());
-        put("positions", &floats(m.positions.iter().flat_map(|p| p.to_array())));
-        put("normals", &floats(m.normals.iter().flatten().flat_map(|p| p.to_array())));
-        put("uvs", &floats(m.uvs.iter().flatten().flat_map(|p| p.to_array())));
-        put("colors", &floats(m.colors.iter().flatten().flat_map(|p| p.to_array())));
-        let tris: Vec<u8> = m.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
-        put("triangles", &tris);
+        h.mesh(m, m.material);
     }
     for m in &scene.materials {
-        put("material", format!("{m:?}").as_bytes());
+        h.material(m);
     }
     for t in &scene.textures {
-        put("texture", format!("{t:?}").as_bytes());
+        h.texture(t);
     }
     for i in &scene.images {
-        put("image", format!("{} {}x{} {:?}", i.name, i.width, i.height, i.format).as_bytes());
-        put("pixels", &i.pixels);
+        h.image(i);
     }
-    hex(&h.finalize())
+    h.finish()
+}
+
+/// [`scene_hash`] fed piece by piece, for a scene that is never whole in memory (tiles
+/// streamed one at a time): give every mesh, then every material, every texture and every
+/// image, each in the whole scene's order and with the whole scene's indices, and the hash is
+/// the whole scene's.
+#[derive(Default)]
+pub struct SceneHasher {
+    h: Sha256,
+}
+
+impl std::fmt::Debug for SceneHasher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("SceneHasher")
+    }
+}
+
+impl SceneHasher {
+    fn put(&mut self, tag: &str, bytes: &[u8]) {
+        self.h.update(tag.as_bytes());
+        self.h.update((bytes.len() as u64).to_le_bytes());
+        self.h.update(bytes);
+    }
+
+    /// A mesh, with its material index in the whole scene.
+    pub fn mesh(&mut self, m: &ref_scene::Mesh, material: u32) {
+        self.put("mesh", m.name.as_bytes());
+        self.put("material", &material.to_le_bytes());
+        self.put("positions", &floats(m.positions.iter().flat_map(|p| p.to_array())));
+        self.put("normals", &floats(m.normals.iter().flatten().flat_map(|p| p.to_array())));
+        self.put("uvs", &floats(m.uvs.iter().flatten().flat_map(|p| p.to_array())));
+        self.put("colors", &floats(m.colors.iter().flatten().flat_map(|p| p.to_array())));
+        let tris: Vec<u8> = m.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
+        self.put("triangles", &tris);
+    }
+
+    /// A material (its texture index the whole scene's).
+    pub fn material(&mut self, m: &ref_scene::Material) {
+        self.put("material", format!("{m:?}").as_bytes());
+    }
+
+    /// A texture (its image index the whole scene's).
+    pub fn texture(&mut self, t: &ref_scene::Texture) {
+        self.put("texture", format!("{t:?}").as_bytes());
+    }
+
+    /// An image.
+    pub fn image(&mut self, i: &ref_scene::Image) {
+        self.put("image", format!("{} {}x{} {:?}", i.name, i.width, i.height, i.format).as_bytes());
+        self.put("pixels", &i.pixels);
+    }
+
+    /// The hash, hex.
+    pub fn finish(self) -> String {
+        hex(&self.h.finalize())
+    }
 }
 
 fn floats(v: impl Iterator<Item = f32>) -> Vec<u8> {

@@ -381,30 +381,40 @@ pub fn frame_of(list: &TileList, up: UpAxis) -> SceneFrame {
     SceneFrame { srs, srs_origin, source_up: up, srs_from_scene }
 }
 
-/// Loads every tile of `list` into one scene. Material names are prefixed with the tile's
-/// name so that messages name the tile.
+/// Loads one tile on its own: every file of its level in one scene, material names prefixed
+/// with the tile's name so that messages name the tile, checked. [`load_tiles`] appends these
+/// in list order; a renderer that streams tiles loads them one by one with this.
+pub fn load_tile(tile: &TileSource, options: &ImportOptions) -> Result<(Scene, TileSummary), ImportError> {
+    let mut part = Scene::default();
+    for f in &tile.files {
+        let s = crate::load(f, options)?;
+        part.append(s);
+    }
+    for m in &mut part.materials {
+        m.name = format!("{}/{}", tile.name, m.name);
+    }
+    let where_ = tile.files.first().map_or_else(|| PathBuf::from(&tile.name), Clone::clone);
+    part.validate().map_err(|e| bad(&where_, e.to_string()))?;
+    let summary = TileSummary {
+        name: tile.name.clone(),
+        files: tile.files.clone(),
+        lod: tile.lod,
+        levels: tile.levels.clone(),
+        triangles: part.triangle_count(),
+        vertices: part.vertex_count(),
+        texture_bytes: part.images.iter().map(|i| i.pixels.len()).sum(),
+        bounds_m: part.bounds().map(|b| [b.min.to_array(), b.max.to_array()]),
+    };
+    Ok((part, summary))
+}
+
+/// Loads every tile of `list` into one scene ([`load_tile`] each, appended in list order).
 pub fn load_tiles(list: &TileList, options: &ImportOptions) -> Result<TiledScene, ImportError> {
     let mut scene = Scene::default();
     let mut tiles = Vec::new();
     for tile in &list.tiles {
-        let mut part = Scene::default();
-        for f in &tile.files {
-            let s = crate::load(f, options)?;
-            part.append(s);
-        }
-        for m in &mut part.materials {
-            m.name = format!("{}/{}", tile.name, m.name);
-        }
-        tiles.push(TileSummary {
-            name: tile.name.clone(),
-            files: tile.files.clone(),
-            lod: tile.lod,
-            levels: tile.levels.clone(),
-            triangles: part.triangle_count(),
-            vertices: part.vertex_count(),
-            texture_bytes: part.images.iter().map(|i| i.pixels.len()).sum(),
-            bounds_m: part.bounds().map(|b| [b.min.to_array(), b.max.to_array()]),
-        });
+        let (part, summary) = load_tile(tile, options)?;
+        tiles.push(summary);
         scene.append(part);
     }
     scene.validate().map_err(|e| bad(Path::new("tiles"), e.to_string()))?;

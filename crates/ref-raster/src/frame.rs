@@ -22,7 +22,8 @@ pub struct FrameStats {
 }
 
 impl FrameStats {
-    pub(crate) fn add(&mut self, o: &FrameStats) {
+    /// Adds `o`'s counters to these.
+    pub fn add(&mut self, o: &FrameStats) {
         self.chunks += o.chunks;
         self.chunks_drawn += o.chunks_drawn;
         self.triangles_submitted += o.triangles_submitted;

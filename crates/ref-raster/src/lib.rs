@@ -76,6 +76,6 @@ pub use config::{AntiAliasing, CullMode, FilterPolicy, RasterConfig};
 pub use error::RasterError;
 pub use frame::{Frame, FrameStats};
 pub use light::{Illumination, MAX_SHADOW_FILTER_PX, SHADOW_MAP_PX_RANGE, SunLight};
-pub use pipeline::{render, render_lit, render_views, render_views_lit};
-pub use scene::{CHUNK_TRIANGLES, RasterScene};
+pub use pipeline::{may_see, render, render_lit, render_views, render_views_lit};
+pub use scene::{CHUNK_TRIANGLES, ComposePart, RasterScene};
 pub use texture::{MipTexture, SampleParams};

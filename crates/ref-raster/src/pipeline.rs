@@ -130,6 +130,16 @@ pub fn render_views_lit(
         .collect())
 }
 
+/// Whether `camera` may see anything inside the box `min..max` (world frame): `false` only
+/// when the box lies wholly outside one plane of the view frustum, the test the rasteriser
+/// culls chunks with. A box that contains a chunk's box is rejected only if the chunk's is,
+/// so parts of a scene whose bounds `camera` cannot see can be left out of a
+/// [`RasterScene::compose`]d scene without changing the frame. Pad the box by a little to
+/// stay clear of rounding at its corners.
+pub fn may_see(camera: &Camera, min: Vec3, max: Vec3) -> bool {
+    !view_transform(camera, &RasterConfig::default()).rejects_box(min, max)
+}
+
 fn render_illuminated(scene: &RasterScene, camera: &Camera, config: &RasterConfig, illum: &Illumination<'_>) -> Frame {
     let light = illum.sun.map(|sun| view_light(scene, camera, config, sun));
     render_valid(scene, camera, config, light.as_ref().map(|l| (l, sun_dir(illum))), illum.keep_linear)

@@ -57,7 +57,7 @@ impl<'a> TriShader<'a> {
         let draw = &scene.draws[tri.mesh as usize];
         let material = &scene.materials[draw.material as usize];
         let texture = match material.texture {
-            Some(t) if draw.has_uvs => scene.textures.get(t as usize),
+            Some(t) if draw.has_uvs => scene.textures.get(t as usize).map(|t| &**t),
             _ => None,
         };
         let light = light.filter(|_| !material.unlit);

@@ -184,6 +184,16 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
             crate::progress::rate(per_s).replace("/s", " images/s"),
             if report.complete { "; complete" } else { "; incomplete (run again to continue)" }
         );
+        if let Some(c) = &report.tile_cache {
+            println!(
+                "tiles streamed: {} loads, {} cache hits, {} evictions, cache peak {:.0} MiB, {:.1} s loading",
+                c.loads,
+                c.hits,
+                c.evictions,
+                c.peak_cached_bytes as f64 / f64::from(1u32 << 20),
+                c.load_s
+            );
+        }
         println!("manifest {}", report.manifest.display());
         for t in &truths {
             println!("ground truth {}", t.display());

@@ -66,6 +66,11 @@ pub struct SynthArgs {
     /// Up axis of an `.obj` output.
     #[arg(long, value_enum, default_value = "y")]
     pub up: UpArg,
+    /// With `--kind tile`: a city of N x N tiles side by side, written into the folder
+    /// `--out` as `Tile_+00I_+00J/Tile_+00I_+00J.obj` (a tiled scene, as photogrammetry
+    /// exports are), each its own seed (`--seed` plus its index) and texture.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub grid: Option<u32>,
 }
 
 pub fn run(command: SceneCommand) -> anyhow::Result<()> {
@@ -194,7 +199,69 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `scene synth --kind tile --grid N`: N x N tiles into a new folder.
+fn synth_grid(args: &SynthArgs, n: u32) -> anyhow::Result<()> {
+    if !matches!(args.kind, SynthKind::Tile) {
+        anyhow::bail!("--grid makes a tiled scene of benchmark tiles: give it with --kind tile");
+    }
+    if args.out.extension().is_some() || args.out.exists() {
+        anyhow::bail!("--out {}: with --grid give a new folder (no extension) for the tiles", args.out.display());
+    }
+    let d = ref_synth::TileConfig::default();
+    let size_m = args.size_m.unwrap_or(d.size_m);
+    let tmp = ref_dataset_format::temporary_sibling(&args.out)?;
+    let options = ref_import::ObjExportOptions { up: args.up.into(), jpeg_quality: args.jpeg };
+    let result = (|| -> anyhow::Result<(u64, u64)> {
+        let (mut triangles, mut bytes) = (0u64, 0u64);
+        for j in 0..n {
+            for i in 0..n {
+                let config = ref_synth::TileConfig {
+                    seed: args.seed.wrapping_add(u64::from(j * n + i)),
+                    triangles: args.triangles,
+                    texture_px: args.texture_px.unwrap_or(d.texture_px),
+                    size_m,
+                };
+                let mut scene = ref_synth::tile(&config).context("generating a benchmark tile")?;
+                let centre = |k: u32| (k as f32 + 0.5 - n as f32 / 2.0) * size_m;
+                let offset = glam::Vec3::new(centre(i), 0.0, centre(j));
+                for mesh in &mut scene.meshes {
+                    for p in &mut mesh.positions {
+                        *p += offset;
+                    }
+                }
+                let name = format!("Tile_+{i:03}_+{j:03}");
+                let dir = tmp.join(&name);
+                std::fs::create_dir_all(&dir).with_context(|| format!("{}: cannot create folder", dir.display()))?;
+                ref_import::write_obj(&scene, &dir.join(format!("{name}.obj")), &options)?;
+                triangles += scene.triangle_count() as u64;
+                for entry in std::fs::read_dir(&dir).with_context(|| format!("{}: cannot list", dir.display()))? {
+                    bytes += entry?.metadata()?.len();
+                }
+                eprint!("\rscene synth: tile {} of {}", j * n + i + 1, n * n);
+            }
+        }
+        eprintln!();
+        std::fs::rename(&tmp, &args.out)
+            .with_context(|| format!("{}: cannot move the tiles into place", args.out.display()))?;
+        Ok((triangles, bytes))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    let (triangles, bytes) = result?;
+    println!(
+        "wrote {} ({} tiles, {triangles} triangles, {:.1} MiB)",
+        args.out.display(),
+        n * n,
+        bytes as f64 / (1024.0 * 1024.0)
+    );
+    Ok(())
+}
+
 fn synth(args: &SynthArgs) -> anyhow::Result<()> {
+    if let Some(n) = args.grid {
+        return synth_grid(args, n);
+    }
     let ext = args.out.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     if ext != "glb" && ext != "obj" {
         anyhow::bail!(

@@ -207,6 +207,8 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         None => None,
     };
     let procedural = matches!(spec, SceneSpec::City { .. });
+    // Shares the prepared chunks and textures (a clone copies only per-mesh records).
+    let scenery = ref_capture::stream::Scenery::Whole(prepared.clone());
     let draw = || -> anyhow::Result<Vec<ref_raster::Frame>> {
         match &conditions {
             None => Ok(render_views(&prepared, &cameras, &config)?),
@@ -216,7 +218,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
                 let velocity = DVec3::new(0.0, 0.0, -c.viewpoint.speed_m_s);
                 let views: Vec<(Camera, DVec3, String)> =
                     cameras.iter().enumerate().map(|(k, cam)| (*cam, velocity, format!("view{k}"))).collect();
-                let developed = ref_capture::conditions::render_developed(&prepared, &config, c, procedural, &views)?;
+                let developed = ref_capture::conditions::render_developed(&scenery, &config, c, procedural, &views)?;
                 std::hint::black_box(developed);
                 Ok(Vec::new())
             }
