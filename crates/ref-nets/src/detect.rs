@@ -151,10 +151,25 @@ pub fn extract_multiscale(net: &dyn ConfidenceNet, image: &RgbImage, cfg: &Pyram
     if h < 4 || w < 4 {
         return Err(Error::Image { width: image.width, height: image.height, reason: "too small (under 4 px)".into() });
     }
-    let mut level_input = net.preprocess(image);
     let mut found: Vec<(f32, Keypoint, Vec<f32>)> = Vec::new();
     let mut dim = 0;
     let levels = pyramid_levels(h, w, cfg);
+    if !levels.iter().any(|l| l.3) {
+        return Err(Error::Image {
+            width: image.width,
+            height: image.height,
+            reason: format!(
+                "no pyramid level is processed (min_size {} px, max_size {} px, scales {}..{} against a longer side \
+                 of {} px); render larger images or lower the method's pyramid min_size",
+                cfg.min_size,
+                cfg.max_size,
+                cfg.min_scale,
+                cfg.max_scale,
+                h.max(w)
+            ),
+        });
+    }
+    let mut level_input = net.preprocess(image);
     for (i, &(s, nh, nw, used)) in levels.iter().enumerate() {
         if i > 0 {
             level_input = bilinear(&level_input, nh, nw, false);
@@ -189,6 +204,23 @@ pub fn extract_multiscale(net: &dyn ConfidenceNet, image: &RgbImage, cfg: &Pyram
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_image_below_the_pyramids_min_size_is_refused_not_given_no_keypoints() {
+        struct Never;
+        impl ConfidenceNet for Never {
+            fn preprocess(&self, _: &RgbImage) -> Dense {
+                panic!("no level should be computed")
+            }
+            fn forward(&self, _: &Dense) -> Result<DenseOutput, Error> {
+                panic!("no level should be computed")
+            }
+        }
+        let image = RgbImage::new(160, 120, vec![0; 160 * 120 * 3]).unwrap_or_else(|| panic!("image"));
+        let e = extract_multiscale(&Never, &image, &PyramidConfig::default()).err().map(|e| e.to_string());
+        let e = e.unwrap_or_default();
+        assert!(e.contains("160x120") && e.contains("min_size 256") && e.contains("longer side of 160"), "{e}");
+    }
 
     #[test]
     fn pyramid_matches_the_golden_readme() {
