@@ -264,3 +264,36 @@ fn three_d_tiles_load_through_every_command_with_their_frame() {
         .unwrap_or_default();
     assert!(tiles.contains(&"building.b3dm"), "{tiles:?}");
 }
+
+#[test]
+fn the_gsd_level_of_detail_takes_the_coarsest_level_fine_enough() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tmp.path().join("lod").join("Tile_+000_+000");
+    // A 60 m tile: level 16 with a 64 px texture (0.94 m texels), level 17 with 128 px (0.47 m).
+    for (level, px) in [(16, "64"), (17, "128")] {
+        let out = dir.join(format!("Tile_+000_+000_L{level}.obj")).to_string_lossy().into_owned();
+        ok(&[
+            "scene",
+            "synth",
+            "--kind",
+            "tile",
+            "--texture-px",
+            px,
+            "--triangles",
+            "200",
+            "--size-m",
+            "60",
+            "--out",
+            &out,
+        ]);
+    }
+    let scene = tmp.path().join("lod").to_string_lossy().into_owned();
+    for (lod, want) in [("gsd:1.0", 16), ("gsd:0.5", 17), ("gsd:0.1", 17), ("finest", 17), ("coarsest", 16)] {
+        let info = json(&ok(&["scene", "info", "--json", &scene, "--lod", lod]));
+        assert_eq!(info["tiles"][0]["lod"].as_u64(), Some(want), "--lod {lod}: {}", info["tiles"]);
+    }
+    for bad in ["gsd:0", "gsd:x", "gsd:-1"] {
+        let e = fails(&["scene", "info", &scene, "--lod", bad]);
+        assert!(e.contains("gsd:METRES_PER_PIXEL"), "{bad}: {e}");
+    }
+}

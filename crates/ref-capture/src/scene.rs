@@ -80,7 +80,7 @@ impl SceneSpec {
             }
             SceneSpec::File(path) => Ok((ref_import::load(Path::new(path), options)?, None)),
             SceneSpec::Tiles(arg) => {
-                let list = ref_import::tiled::discover(arg, options.lod)?;
+                let list = ref_import::tiled::discover_with(arg, options.lod, options.up)?;
                 let tiled = ref_import::tiled::load_tiles(&list, options)?;
                 Ok((tiled.scene, Some((frame_record(tiled.frame), tile_records(&tiled.tiles)))))
             }
@@ -235,7 +235,8 @@ impl PreparedScene {
         let (scene, tiled) = match &spec {
             SceneSpec::Tiles(arg) => {
                 let load = |e| (PrepareStage::Load, e);
-                let list = ref_import::tiled::discover(arg, options.lod).map_err(|e| load(e.into()))?;
+                let list =
+                    ref_import::tiled::discover_with(arg, options.lod, options.up).map_err(|e| load(e.into()))?;
                 let frame = frame_record(ref_import::tiled::frame_of(&list, options.up));
                 let opened = TileStream::open(list, options, memory).map_err(load)?;
                 let tiles = tile_records(&opened.tiles);

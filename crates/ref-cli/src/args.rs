@@ -48,8 +48,10 @@ pub struct ImportArgs {
     /// Shading of OBJ materials.
     #[arg(long, value_enum, default_value = "auto")]
     pub obj_materials: ObjMaterialsArg,
-    /// Level of detail of each tile of a tiled scene: `finest`, `coarsest` or a level number
-    /// (the nearest level each tile has).
+    /// Level of detail of each tile of a tiled scene: `finest`, `coarsest`, a level number
+    /// (the nearest level each tile has), or `gsd:M`, the coarsest level whose texels are no
+    /// larger than M metres (the rig's ground sampling distance: altitude x 2 tan(fov/2) /
+    /// width, e.g. gsd:0.19 at 60 m with 90 degrees over 640 px).
     #[arg(long, default_value = "finest", value_parser = parse_lod)]
     pub lod: ref_import::tiled::Lod,
     /// 3D Tiles: refine tiles as the default camera sees them from this distance, metres (the
@@ -71,10 +73,19 @@ pub struct ImportArgs {
 
 fn parse_lod(s: &str) -> Result<ref_import::tiled::Lod, String> {
     use ref_import::tiled::Lod;
+    if let Some(g) = s.strip_prefix("gsd:") {
+        return match g.parse::<f64>() {
+            Ok(m) if m.is_finite() && (0.001..=1000.0).contains(&m) => Ok(Lod::Gsd((m * 1000.0).round() as u32)),
+            _ => Err(format!("`{s}`: expected gsd:METRES_PER_PIXEL between 0.001 and 1000, e.g. gsd:0.1")),
+        };
+    }
     match s {
         "finest" => Ok(Lod::Finest),
         "coarsest" => Ok(Lod::Coarsest),
-        n => n.parse().map(Lod::Level).map_err(|_| format!("`{n}`: expected finest, coarsest or a level number")),
+        n => n
+            .parse()
+            .map(Lod::Level)
+            .map_err(|_| format!("`{n}`: expected finest, coarsest, a level number or gsd:METRES_PER_PIXEL")),
     }
 }
 

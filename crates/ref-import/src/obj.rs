@@ -91,6 +91,54 @@ fn prefetch_textures(obj_path: &Path, dir: &Path) -> BTreeMap<PathBuf, Image> {
     files.into_par_iter().filter_map(|f| read_texture(obj_path, &f).ok().map(|img| (f, img))).collect()
 }
 
+/// What sets an OBJ tile's ground metres per texel, read without decoding anything: the area
+/// of its horizontal extent (from its `v` lines, `up` the vertical axis), m^2, and the pixel
+/// count of the `map_Kd` textures its `mtllib`s name (from the image headers). `None` when it
+/// has no vertices or no readable texture.
+pub(crate) fn texel_area_and_pixels(path: &Path, up: crate::UpAxis) -> Option<(f64, f64)> {
+    use std::io::BufRead as _;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let file = std::fs::File::open(path).ok()?;
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let mut textures = Vec::new();
+    for line in std::io::BufReader::new(file).lines() {
+        let line = line.ok()?;
+        let line = line.trim_start();
+        if let Some(v) = line.strip_prefix("v ") {
+            let c: Vec<f64> = v.split_whitespace().take(3).filter_map(|t| t.parse().ok()).collect();
+            if let [x, y, z] = c[..] {
+                let h = match up {
+                    crate::UpAxis::Y => [x, z],
+                    crate::UpAxis::Z => [x, y],
+                };
+                for k in 0..2 {
+                    lo[k] = lo[k].min(h[k]);
+                    hi[k] = hi[k].max(h[k]);
+                }
+            }
+        } else if let Some(name) = line.strip_prefix("mtllib ") {
+            let mtl = dir.join(name.trim());
+            let Ok((materials, _)) = tobj::load_mtl(&mtl) else { continue };
+            let mtl_dir = [mtl.parent().unwrap_or(dir).to_owned()];
+            for m in materials {
+                if let Some(map_kd) = &m.diffuse_texture {
+                    let f = texture_path(&mtl_dir, dir, map_kd);
+                    if !textures.contains(&f) {
+                        textures.push(f);
+                    }
+                }
+            }
+        }
+    }
+    let pixels: f64 = textures
+        .iter()
+        .filter_map(|f| image::ImageReader::open(f).ok()?.with_guessed_format().ok()?.into_dimensions().ok())
+        .map(|(w, h)| f64::from(w) * f64::from(h))
+        .sum();
+    let area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
+    (pixels > 0.0 && area.is_finite() && area > 0.0).then_some((area, pixels))
+}
+
 pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError> {
     let file = std::fs::File::open(path).map_err(|e| ImportError::io(path, e))?;
     let mut reader = BufReader::with_capacity(1 << 20, file);

@@ -42,6 +42,12 @@ pub enum Lod {
     Coarsest,
     /// This level, or the nearest one a tile has (ties: the finer).
     Level(u32),
+    /// The level that matches a camera of this ground sampling distance, in millimetres per
+    /// pixel: the coarsest level whose texels are no larger (estimated from each level's
+    /// extent and its textures' sizes, read from the OBJ and the image headers without
+    /// decoding), else the finest. Levels without an estimate (glTF files, untextured) are
+    /// passed over.
+    Gsd(u32),
 }
 
 /// A ContextCapture / Metashape `metadata.xml`.
@@ -291,6 +297,39 @@ fn files_of(arg: &str) -> Result<Vec<PathBuf>, ImportError> {
 
 /// Resolves a tiled scene argument (see the module docs) to its tiles, one level each.
 pub fn discover(arg: &str, lod: Lod) -> Result<TileList, ImportError> {
+    discover_with(arg, lod, UpAxis::Y)
+}
+
+/// The level [`Lod::Gsd`] takes of a tile: `files` are its `(level, file)`s.
+fn level_for_gsd(files: &[(Option<u32>, PathBuf)], levels: &[u32], gsd_mm: u32, up: UpAxis) -> Option<u32> {
+    let gsd_m = f64::from(gsd_mm) / 1000.0;
+    // A level's texel: the square root of its files' area over their pixels (a level split
+    // in parts covers the tile together).
+    let texel = |level: u32| -> Option<f64> {
+        let (mut area, mut pixels) = (0.0, 0.0);
+        for (_, p) in files.iter().filter(|(l, _)| *l == Some(level)) {
+            let obj = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj"));
+            if let Some((a, px)) = obj.then(|| crate::obj::texel_area_and_pixels(p, up)).flatten() {
+                area += a;
+                pixels += px;
+            }
+        }
+        (pixels > 0.0).then(|| (area / pixels).sqrt())
+    };
+    let known: Vec<(u32, f64)> = levels.iter().filter_map(|&l| texel(l).map(|t| (l, t))).collect();
+    // Coarsest level fine enough; else the finest known; else the finest.
+    known
+        .iter()
+        .filter(|(_, t)| *t <= gsd_m * (1.0 + 1e-9))
+        .min_by_key(|(l, _)| *l)
+        .or_else(|| known.iter().max_by_key(|(l, _)| *l))
+        .map(|(l, _)| *l)
+        .or_else(|| levels.last().copied())
+}
+
+/// [`discover`], reading files with `up` as the vertical axis (used by [`Lod::Gsd`]'s
+/// estimate of each level's texel size).
+pub fn discover_with(arg: &str, lod: Lod, up: UpAxis) -> Result<TileList, ImportError> {
     let files = files_of(arg)?;
     let what = Path::new(arg.strip_prefix('@').unwrap_or(arg));
     if files.is_empty() {
@@ -352,6 +391,7 @@ pub fn discover(arg: &str, lod: Lod) -> Result<TileList, ImportError> {
             (Lod::Finest, _, Some(&hi)) => Some(hi),
             (Lod::Coarsest, Some(&lo), _) => Some(lo),
             (Lod::Level(want), _, _) => levels.iter().copied().min_by_key(|&l| (l.abs_diff(want), u32::MAX - l)),
+            (Lod::Gsd(mm), _, _) => level_for_gsd(&files, &levels, mm, up),
         };
         let taken: Vec<PathBuf> = match chosen {
             Some(l) => files.iter().filter(|(fl, _)| *fl == Some(l)).map(|(_, p)| p.clone()).collect(),
