@@ -207,6 +207,35 @@ fn the_benchmark_runs_on_the_real_helsinki_block() {
         let r1 = r["recall_at"]["1"].as_f64().unwrap_or(-1.0);
         assert!((0.0..=100.0).contains(&r1), "{r}");
     }
+
+    // The real tiles streamed (256 MiB holds about two of the seven, textures and mip chains):
+    // the same images as the merged scene.
+    let streamed = tmp.path().join("ds-streamed").to_string_lossy().into_owned();
+    let t = format!("{plans}/brown.json");
+    let mut a = vec!["render", "--traj", t.as_str(), "--limit", "8", "--tile-memory", "256", "--json"];
+    a.extend(common);
+    let n = a.len();
+    a[n - 1] = streamed.as_str();
+    let report = json(&ok(&a));
+    // Streamed: every tile read on both opening passes, and more when views need them.
+    assert!(report["tile_cache"]["loads"].as_u64().is_some_and(|n| n > 14), "{report}");
+    let images = Path::new(&streamed).join("brown");
+    let mut compared = 0;
+    for cam in std::fs::read_dir(&images).unwrap_or_else(|e| panic!("{e}")) {
+        let cam = cam.unwrap_or_else(|e| panic!("{e}")).path();
+        if !cam.is_dir() {
+            continue;
+        }
+        for f in std::fs::read_dir(&cam).unwrap_or_else(|e| panic!("{e}")) {
+            let f = f.unwrap_or_else(|e| panic!("{e}")).path();
+            let rel = f.strip_prefix(&streamed).unwrap_or_else(|e| panic!("{e}"));
+            let merged = Path::new(&ds).join(rel);
+            let same = std::fs::read(&f).ok() == std::fs::read(&merged).ok();
+            assert!(same, "{} differs between the merged and the streamed block", rel.display());
+            compared += 1;
+        }
+    }
+    assert!(compared >= 8 * 8, "{compared} files compared");
 }
 
 #[test]
