@@ -2,9 +2,10 @@
 //!
 //! A cache entry is `<root>/<method>/<sha256(fingerprint)[..16]>/<key>.safetensors` with
 //! `key = sha256(image sha256, extractor fingerprint)`: a change of the image, the weights or
-//! any setting gives another key. Entries are ordinary feature files (`ref_features::file`);
-//! one whose header names another method or fingerprint is refused, one that cannot be read is
-//! recomputed.
+//! any setting gives another key. Entries are ordinary feature files (`ref_features::file`)
+//! that record the image's sha256 and a checksum of their content; one whose header names
+//! another method or fingerprint is refused, one that cannot be read, fails its checksum or
+//! holds another image's features is recomputed (counted as repaired).
 
 use std::path::{Path, PathBuf};
 
@@ -55,7 +56,11 @@ impl FeatureCache {
         if !p.is_file() {
             return Ok(None);
         }
+        // Unreadable, damaged (its checksum) or another image's: recomputed.
         let Ok(f) = ref_features::read_features(&p) else { return Ok(None) };
+        if f.header.image_sha256.as_deref().is_some_and(|s| s != image_sha256) {
+            return Ok(None);
+        }
         if f.header.method != extractor.method() || f.header.fingerprint != extractor.fingerprint() {
             return Err(EvalError::Dataset {
                 path: p,
@@ -98,7 +103,8 @@ impl FeatureCache {
             path: file.clone(),
             problem: format!("{} extraction failed: {e}", extractor.method()),
         })?;
-        let bytes = ref_features::to_bytes(extractor.method(), &extractor.fingerprint(), path, &f)?;
+        let bytes =
+            ref_features::to_bytes_of(extractor.method(), &extractor.fingerprint(), path, Some(image_sha256), &f)?;
         ref_dataset_format::write_atomic(&self.entry(extractor, image_sha256), &bytes)?;
         Ok((f, true))
     }

@@ -91,6 +91,17 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
     let (r2, info2) = evaluate(&bench, &single, &cache, &cfg, 1, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(info2.cache[0].extracted, 0);
     assert_eq!(info2.cache[0].reused, 4 + 8 * 30);
+    // Damaged entries are recomputed, not used: a flipped byte in one (its checksum), another
+    // image's entry copied over a second (its image sha256), and the results are unchanged.
+    let entry = |k: usize| cache.entry(&a, &bench.queries[k].image.sha256);
+    let mut bytes = std::fs::read(entry(0)).unwrap_or_else(|e| panic!("{e}"));
+    let k = bytes.len() - 5;
+    bytes[k] ^= 0x10;
+    std::fs::write(entry(0), &bytes).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::copy(entry(1), entry(2)).unwrap_or_else(|e| panic!("{e}"));
+    let (r3, info3) = evaluate(&bench, &single, &cache, &cfg, 1, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((info3.cache[0].repaired, info3.cache[0].extracted), (2, 2), "{:?}", info3.cache[0]);
+    assert_eq!(r3.rows, r2.rows);
     let out1 = tmp.path().join("r1");
     let out2 = tmp.path().join("r2");
     ref_eval::report::write_results(&out1, &r1, &info1).unwrap_or_else(|e| panic!("{e}"));

@@ -39,6 +39,28 @@ pub struct FeatureHeader {
     pub height: u32,
     pub count: usize,
     pub dim: usize,
+    /// The sha256 of the image's file, when the writer knew it (the feature cache does): a
+    /// reader that expects features of a given image can tell another image's file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image_sha256: Option<String>,
+    /// Checksum of the file's content: [`crate::fingerprint_hash`] over this header's JSON
+    /// (without this field) and every tensor's bytes in name order. Verified on reading when
+    /// present, so flipped bytes anywhere are refused; files written before it existed have
+    /// none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksum: Option<String>,
+}
+
+/// The checksum of a header (its `checksum` left out) and the tensors' bytes.
+fn checksum_of(header: &FeatureHeader, tensors: &[(&str, &[u8])]) -> Result<String, Error> {
+    let bare = FeatureHeader { checksum: None, ..header.clone() };
+    let json = serde_json::to_string(&bare).map_err(|e| Error::Shape(e.to_string()))?;
+    let mut parts: Vec<&[u8]> = vec![json.as_bytes()];
+    for (name, bytes) in tensors {
+        parts.push(name.as_bytes());
+        parts.push(bytes);
+    }
+    Ok(crate::fingerprint_hash(&parts))
 }
 
 /// A feature file: header plus features.
@@ -54,9 +76,20 @@ fn f32_bytes(v: impl IntoIterator<Item = f32>) -> Vec<u8> {
 
 /// Serialises features to safetensors bytes.
 pub fn to_bytes(method: &str, fingerprint: &str, image: &str, f: &Features) -> Result<Vec<u8>, Error> {
+    to_bytes_of(method, fingerprint, image, None, f)
+}
+
+/// [`to_bytes`], recording the sha256 of the image's file in the header.
+pub fn to_bytes_of(
+    method: &str,
+    fingerprint: &str,
+    image: &str,
+    image_sha256: Option<&str>,
+    f: &Features,
+) -> Result<Vec<u8>, Error> {
     f.validate()?;
     let n = f.len();
-    let header = FeatureHeader {
+    let mut header = FeatureHeader {
         format: FORMAT.into(),
         method: method.into(),
         fingerprint: fingerprint.into(),
@@ -65,6 +98,8 @@ pub fn to_bytes(method: &str, fingerprint: &str, image: &str, f: &Features) -> R
         height: f.image_size[1],
         count: n,
         dim: f.dim,
+        image_sha256: image_sha256.map(str::to_owned),
+        checksum: None,
     };
     let kp = f32_bytes(f.keypoints.iter().flat_map(|k| [k.x, k.y, k.scale]));
     let sc = f32_bytes(f.scores.iter().copied());
@@ -83,6 +118,15 @@ pub fn to_bytes(method: &str, fingerprint: &str, image: &str, f: &Features) -> R
     if !f.octaves.is_empty() {
         tensors.push(("octaves", TensorView::new(Dtype::I32, vec![n], &oc).map_err(shape_err)?));
     }
+    let mut named: Vec<(&str, &[u8])> = vec![("descriptors", &de), ("keypoints", &kp), ("scores", &sc)];
+    if !f.orientations_deg.is_empty() {
+        named.push(("orientations_deg", &or));
+    }
+    if !f.octaves.is_empty() {
+        named.push(("octaves", &oc));
+    }
+    named.sort_by_key(|t| t.0);
+    header.checksum = Some(checksum_of(&header, &named)?);
     let json = serde_json::to_string(&header).map_err(|e| Error::Shape(e.to_string()))?;
     let meta = HashMap::from([(META_KEY.to_string(), json)]);
     safetensors::serialize(tensors, Some(meta)).map_err(shape_err)
@@ -114,6 +158,14 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<FeatureFile, Error> {
         return Err(bad(format!("format `{}`, this build reads `{FORMAT}`", header.format)));
     }
     let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
+    if let Some(want) = &header.checksum {
+        let mut named = st.tensors();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let refs: Vec<(&str, &[u8])> = named.iter().map(|(n, t)| (n.as_str(), t.data())).collect();
+        if checksum_of(&header, &refs)? != *want {
+            return Err(bad("checksum mismatch: the file is damaged".into()));
+        }
+    }
     let (n, d) = (header.count, header.dim);
     let kp = f32_tensor(path, &st, "keypoints", &[n, 3])?;
     let scores = f32_tensor(path, &st, "scores", &[n])?;
@@ -172,6 +224,20 @@ mod tests {
         assert_eq!(back.features, f);
         assert_eq!(back.header.method, "r2d2");
         assert_eq!(to_bytes("r2d2", "fp", "img.png", &f).unwrap_or_default(), b1, "the same bytes every time");
+        // Any changed byte is refused by the checksum: in the header (a name that still
+        // parses), in a tensor.
+        let at = b1.windows(7).position(|w| w == b"img.png").unwrap_or_else(|| panic!("name in the header"));
+        let mut named = b1.clone();
+        named[at + 6] = b'x';
+        let e = from_bytes(Path::new("n"), &named).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("checksum mismatch"), "{e}");
+        let mut flipped = b1.clone();
+        let last = flipped.len() - 1;
+        flipped[last] ^= 1;
+        let e = from_bytes(Path::new("t"), &flipped).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("checksum mismatch"), "{e}");
+        let recorded = String::from_utf8_lossy(&b1).contains("\\\"checksum\\\"");
+        assert!(recorded, "the header records its checksum");
     }
 
     #[test]

@@ -15,7 +15,7 @@
 pub mod file;
 pub mod image;
 
-pub use file::{FeatureFile, FeatureHeader, read_features, to_bytes};
+pub use file::{FeatureFile, FeatureHeader, read_features, to_bytes, to_bytes_of};
 pub use image::RgbImage;
 
 /// One detected keypoint.
