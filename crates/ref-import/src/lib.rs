@@ -15,6 +15,7 @@
 mod decode;
 mod error;
 pub mod export;
+pub mod files;
 mod gltf;
 mod obj;
 mod obj_export;
@@ -107,7 +108,7 @@ pub fn load(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError> 
     });
     match format {
         Some(Format::Gltf | Format::Glb) => {
-            let bytes = std::fs::read(path).map_err(|e| ImportError::io(path, e))?;
+            let bytes = files::read_regular(path, files::MAX_SCENE_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
             gltf::import(path, &bytes)
         }
         Some(Format::Obj) => obj::import(path, options),

@@ -50,10 +50,12 @@ fn texture_path(mtl_dirs: &[PathBuf], obj_dir: &Path, map_kd: &str) -> PathBuf {
 
 fn read_texture(obj_path: &Path, file: &Path) -> Result<Image, ImportError> {
     let label = file.display().to_string();
-    let bytes = std::fs::read(file).map_err(|source| ImportError::Image {
-        path: obj_path.to_owned(),
-        image: label.clone(),
-        problem: format!("cannot read texture file: {source}"),
+    let bytes = crate::files::read_regular(file, crate::files::MAX_TEXTURE_FILE_BYTES).map_err(|source| {
+        ImportError::Image {
+            path: obj_path.to_owned(),
+            image: label.clone(),
+            problem: format!("cannot read texture file: {source}"),
+        }
     })?;
     decode_image(&label, &bytes).map_err(|problem| ImportError::Image {
         path: obj_path.to_owned(),
@@ -77,6 +79,9 @@ fn prefetch_textures(obj_path: &Path, dir: &Path) -> BTreeMap<PathBuf, Image> {
     for line in text.lines() {
         let Some(name) = line.trim_start().strip_prefix("mtllib ") else { continue };
         let mtl = dir.join(name.trim());
+        if crate::files::regular_file(&mtl, crate::files::MAX_SCENE_FILE_BYTES).is_err() {
+            continue;
+        }
         let Ok((materials, _)) = tobj::load_mtl(&mtl) else { continue };
         let mtl_dir = [mtl.parent().unwrap_or(dir).to_owned()];
         for m in materials {
@@ -98,6 +103,7 @@ fn prefetch_textures(obj_path: &Path, dir: &Path) -> BTreeMap<PathBuf, Image> {
 pub(crate) fn texel_area_and_pixels(path: &Path, up: crate::UpAxis) -> Option<(f64, f64)> {
     use std::io::BufRead as _;
     let dir = path.parent().unwrap_or(Path::new("."));
+    crate::files::regular_file(path, crate::files::MAX_SCENE_FILE_BYTES).ok()?;
     let file = std::fs::File::open(path).ok()?;
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     let mut textures = Vec::new();
@@ -118,6 +124,9 @@ pub(crate) fn texel_area_and_pixels(path: &Path, up: crate::UpAxis) -> Option<(f
             }
         } else if let Some(name) = line.strip_prefix("mtllib ") {
             let mtl = dir.join(name.trim());
+            if crate::files::regular_file(&mtl, crate::files::MAX_SCENE_FILE_BYTES).is_err() {
+                continue;
+            }
             let Ok((materials, _)) = tobj::load_mtl(&mtl) else { continue };
             let mtl_dir = [mtl.parent().unwrap_or(dir).to_owned()];
             for m in materials {
@@ -140,6 +149,7 @@ pub(crate) fn texel_area_and_pixels(path: &Path, up: crate::UpAxis) -> Option<(f
 }
 
 pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError> {
+    crate::files::regular_file(path, crate::files::MAX_SCENE_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
     let file = std::fs::File::open(path).map_err(|e| ImportError::io(path, e))?;
     let mut reader = BufReader::with_capacity(1 << 20, file);
     let dir = path.parent().unwrap_or_else(|| Path::new(".")).to_owned();
@@ -154,7 +164,8 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
         || {
             tobj::load_obj_buf(&mut reader, &load_options, |mtl: &Path| {
                 let full = dir.join(mtl);
-                let result = std::fs::File::open(&full)
+                let result = crate::files::regular_file(&full, crate::files::MAX_SCENE_FILE_BYTES)
+                    .and_then(|_| std::fs::File::open(&full))
                     .map_err(|source| ImportError::Reference {
                         path: path.to_owned(),
                         element: format!("mtllib {}", mtl.display()),

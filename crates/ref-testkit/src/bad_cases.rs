@@ -356,5 +356,62 @@ pub fn cases() -> Vec<Case> {
             expect: &["non-finite position"],
         },
         Case { name: "obj with no faces", write: |d| obj(d, "v 0 0 0\nv 1 0 0\n", None), expect: &["empty"] },
+        // Special files (and links to them) are refused before anything is read: read, they
+        // would never end.
+        Case {
+            name: "gltf buffer is a link to /dev/zero",
+            write: |d| {
+                let (json, bin) = triangle();
+                let p = write_gltf(d, &json, &bin);
+                std::fs::remove_file(d.join("tri.bin")).unwrap_or_else(|e| panic!("{e}"));
+                zero_link(&d.join("tri.bin"));
+                p
+            },
+            expect: &["tri.bin", "not a regular file"],
+        },
+        Case {
+            name: "gltf texture is a link to /dev/zero",
+            write: |d| {
+                let p = textured(d, "zero.png");
+                zero_link(&d.join("zero.png"));
+                p
+            },
+            expect: &["zero.png", "not a regular file"],
+        },
+        Case {
+            name: "obj mtllib is a link to /dev/zero",
+            write: |d| {
+                let p = obj(d, "mtllib zero.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n", None);
+                zero_link(&d.join("zero.mtl"));
+                p
+            },
+            expect: &["zero.mtl", "not a regular file"],
+        },
+        Case {
+            name: "obj texture is a link to /dev/zero",
+            write: |d| {
+                let p = obj(
+                    d,
+                    "mtllib scene.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl a\nf 1/1 2/2 3/3\n",
+                    Some("newmtl a\nmap_Kd zero.jpg\n"),
+                );
+                zero_link(&d.join("zero.jpg"));
+                p
+            },
+            expect: &["zero.jpg", "not a regular file"],
+        },
+        Case {
+            name: "scene file is a link to /dev/zero",
+            write: |d| {
+                let p = d.join("zero.glb");
+                zero_link(&p);
+                p
+            },
+            expect: &["zero.glb", "not a regular file"],
+        },
     ]
+}
+
+fn zero_link(at: &Path) {
+    std::os::unix::fs::symlink("/dev/zero", at).unwrap_or_else(|e| panic!("{}: {e}", at.display()));
 }

@@ -43,11 +43,12 @@ pub fn resolve_uri(gltf_path: &Path, element: &str, uri: &str) -> Result<UriTarg
     Ok(UriTarget::File(dir.join(decoded.as_ref())))
 }
 
-/// Reads a URI's bytes (a file or a data URI).
-pub fn read_uri(gltf_path: &Path, element: &str, uri: &str) -> Result<Vec<u8>, ImportError> {
+/// Reads a URI's bytes (a file or a data URI): at most `max` bytes of a file, which must be a
+/// regular file.
+pub fn read_uri(gltf_path: &Path, element: &str, uri: &str, max: u64) -> Result<Vec<u8>, ImportError> {
     match resolve_uri(gltf_path, element, uri)? {
         UriTarget::Data(bytes) => Ok(bytes),
-        UriTarget::File(file) => std::fs::read(&file).map_err(|source| ImportError::Reference {
+        UriTarget::File(file) => crate::files::read_prefix(&file, max).map_err(|source| ImportError::Reference {
             path: gltf_path.to_owned(),
             element: element.to_owned(),
             file,
@@ -68,7 +69,7 @@ pub fn load_buffers<'a>(
         let element = format!("buffers[{i}]");
         let declared = buffer.byte_length.0;
         let bytes = match (&buffer.uri, i, bin) {
-            (Some(uri), _, _) => Cow::Owned(read_uri(gltf_path, &element, uri)?),
+            (Some(uri), _, _) => Cow::Owned(read_uri(gltf_path, &element, uri, declared)?),
             (None, 0, Some(bin)) => Cow::Borrowed(bin),
             (None, _, _) => {
                 return Err(ImportError::invalid(
