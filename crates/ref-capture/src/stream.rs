@@ -148,18 +148,7 @@ pub enum OpenedScene {
 /// Bytes a loaded tile holds: decoded pixels and vertex and index arrays.
 fn scene_bytes(scene: &Scene) -> u64 {
     let pixels: usize = scene.images.iter().map(|i| i.pixels.len()).sum();
-    let geometry: usize = scene
-        .meshes
-        .iter()
-        .map(|m| {
-            let n = m.positions.len();
-            n * 12
-                + m.normals.as_ref().map_or(0, |_| n * 12)
-                + m.uvs.as_ref().map_or(0, |_| n * 8)
-                + m.colors.as_ref().map_or(0, |_| n * 16)
-                + m.triangles.len() * 12
-        })
-        .sum();
+    let geometry: usize = scene.meshes.iter().map(ref_scene::Mesh::memory_bytes).sum();
     (pixels + geometry) as u64
 }
 

@@ -64,6 +64,25 @@ fn read_texture(obj_path: &Path, file: &Path) -> Result<Image, ImportError> {
     })
 }
 
+/// Adds to `out` the `map_Kd` files of the MTL `name` (relative to `dir`), best effort: an MTL
+/// that is not a readable regular file adds nothing (the main path reports it).
+fn mtllib_textures(dir: &Path, name: &str, out: &mut Vec<PathBuf>) {
+    let mtl = dir.join(name.trim());
+    if crate::files::regular_file(&mtl, crate::files::MAX_SCENE_FILE_BYTES).is_err() {
+        return;
+    }
+    let Ok((materials, _)) = tobj::load_mtl(&mtl) else { return };
+    let mtl_dir = [mtl.parent().unwrap_or(dir).to_owned()];
+    for m in materials {
+        if let Some(map_kd) = &m.diffuse_texture {
+            let f = texture_path(&mtl_dir, dir, map_kd);
+            if !out.contains(&f) {
+                out.push(f);
+            }
+        }
+    }
+}
+
 /// Decodes the textures of the `mtllib`s named in the first 64 KiB of the OBJ (where exporters
 /// put them), so that decoding overlaps with parsing. Best effort: anything it misses or fails
 /// on is read again, and reported, by the main path.
@@ -78,20 +97,7 @@ fn prefetch_textures(obj_path: &Path, dir: &Path) -> BTreeMap<PathBuf, Image> {
     let mut files = Vec::new();
     for line in text.lines() {
         let Some(name) = line.trim_start().strip_prefix("mtllib ") else { continue };
-        let mtl = dir.join(name.trim());
-        if crate::files::regular_file(&mtl, crate::files::MAX_SCENE_FILE_BYTES).is_err() {
-            continue;
-        }
-        let Ok((materials, _)) = tobj::load_mtl(&mtl) else { continue };
-        let mtl_dir = [mtl.parent().unwrap_or(dir).to_owned()];
-        for m in materials {
-            if let Some(map_kd) = &m.diffuse_texture {
-                let f = texture_path(&mtl_dir, dir, map_kd);
-                if !files.contains(&f) {
-                    files.push(f);
-                }
-            }
-        }
+        mtllib_textures(dir, name, &mut files);
     }
     files.into_par_iter().filter_map(|f| read_texture(obj_path, &f).ok().map(|img| (f, img))).collect()
 }
@@ -123,20 +129,7 @@ pub(crate) fn texel_area_and_pixels(path: &Path, up: crate::UpAxis) -> Option<(f
                 }
             }
         } else if let Some(name) = line.strip_prefix("mtllib ") {
-            let mtl = dir.join(name.trim());
-            if crate::files::regular_file(&mtl, crate::files::MAX_SCENE_FILE_BYTES).is_err() {
-                continue;
-            }
-            let Ok((materials, _)) = tobj::load_mtl(&mtl) else { continue };
-            let mtl_dir = [mtl.parent().unwrap_or(dir).to_owned()];
-            for m in materials {
-                if let Some(map_kd) = &m.diffuse_texture {
-                    let f = texture_path(&mtl_dir, dir, map_kd);
-                    if !textures.contains(&f) {
-                        textures.push(f);
-                    }
-                }
-            }
+            mtllib_textures(dir, name, &mut textures);
         }
     }
     let pixels: f64 = textures

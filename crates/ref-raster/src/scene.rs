@@ -289,12 +289,8 @@ impl RasterScene {
             .chunks
             .iter()
             .map(|c| {
-                let n = c.positions.len();
-                n * 12
-                    + c.normals.as_ref().map_or(0, |_| n * 12)
-                    + c.uvs.as_ref().map_or(0, |_| n * 8)
-                    + c.colors.as_ref().map_or(0, |_| n * 16)
-                    + c.triangles.len() * 12
+                let present = [c.normals.is_some(), c.uvs.is_some(), c.colors.is_some()];
+                ref_scene::array_bytes(c.positions.len(), present, c.triangles.len())
             })
             .sum();
         geometry + self.texture_bytes()

@@ -23,7 +23,7 @@ pub mod summary;
 
 pub use image::{Image, PixelFormat};
 pub use material::{AlphaMode, Filter, Material, MinFilter, Sampler, Texture, TextureRef, TextureTransform, Wrap};
-pub use mesh::{Bounds, Mesh};
+pub use mesh::{Bounds, Mesh, array_bytes};
 
 use std::fmt;
 

@@ -77,12 +77,11 @@ impl Mesh {
 
     /// Bytes held by the arrays.
     pub fn memory_bytes(&self) -> usize {
-        let n = self.positions.len();
-        n * 12
-            + self.normals.as_ref().map_or(0, |_| n * 12)
-            + self.uvs.as_ref().map_or(0, |_| n * 8)
-            + self.colors.as_ref().map_or(0, |_| n * 16)
-            + self.triangles.len() * 12
+        array_bytes(
+            self.positions.len(),
+            [self.normals.is_some(), self.uvs.is_some(), self.colors.is_some()],
+            self.triangles.len(),
+        )
     }
 
     /// Checks attribute lengths, indices and finiteness.
@@ -131,4 +130,10 @@ impl Mesh {
         }
         Ok(())
     }
+}
+
+/// Bytes of a mesh's arrays: `vertices` positions, the normals, UVs and colours present
+/// (`[normals, uvs, colors]`) and `triangles` index triples, as [`Mesh`] stores them.
+pub fn array_bytes(vertices: usize, [normals, uvs, colors]: [bool; 3], triangles: usize) -> usize {
+    vertices * (12 + usize::from(normals) * 12 + usize::from(uvs) * 8 + usize::from(colors) * 16) + triangles * 12
 }
