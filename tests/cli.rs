@@ -545,6 +545,33 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     assert!(o5.status.success() && stderr(&o5).contains("rewritten"), "{}", stderr(&o5));
     assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), written);
     assert_eq!(log(&state), three, "rewriting trains nothing");
+    // A damaged state (one mantissa bit of its first tensor value, or a log line) is refused on
+    // resume, exit 2, naming the file, and nothing is written.
+    let state_file = state.join("state.safetensors");
+    let good = std::fs::read(&state_file).unwrap_or_else(|e| panic!("{e}"));
+    let header = u64::from_le_bytes(good[..8].try_into().unwrap_or_default()) as usize;
+    let mut flipped = good.clone();
+    flipped[8 + header] ^= 1;
+    let good_log = log(&state);
+    let mut first: serde_json::Value =
+        serde_json::from_str(good_log.lines().next().unwrap_or_default()).unwrap_or_else(|e| panic!("{e}"));
+    first["total"] = serde_json::json!(first["total"].as_f64().unwrap_or_default() + 0.5);
+    let damaged_log = good_log.replacen(good_log.lines().next().unwrap_or_default(), &first.to_string(), 1);
+    assert_ne!(damaged_log, good_log);
+    for (file, bytes, other) in [
+        (state_file.clone(), flipped, None),
+        (state.join("log.jsonl"), damaged_log.into_bytes(), Some(good_log.clone().into_bytes())),
+    ] {
+        let saved = other.unwrap_or_else(|| good.clone());
+        std::fs::write(&file, &bytes).unwrap_or_else(|e| panic!("{e}"));
+        let o = run(&resume);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("state.safetensors") && stderr(&o).contains("damaged"), "{}", stderr(&o));
+        assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), written);
+        std::fs::write(&file, saved).unwrap_or_else(|e| panic!("{e}"));
+    }
+    ok(&resume);
+    assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), written, "restored: resumes as before");
     // A run started under another recipe (here: another learning rate in its config.json)
     // resumes with its own settings.
     let cfg_path = state.join("config.json");
@@ -915,4 +942,67 @@ fn traj_plan_benchmark_preset_has_100_queries() {
         serde_json::from_slice(&std::fs::read(dir.path().join("yellow.json")).unwrap_or_default())
             .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(yellow["spacing"]["count"]["count"], 100);
+}
+
+/// Runs the binary, killing it after `limit`: a read without end fails the test instead of
+/// hanging it.
+fn run_bounded(args: &[&str], limit: std::time::Duration) -> Output {
+    let mut child = bin()
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let start = std::time::Instant::now();
+    while child.try_wait().ok().flatten().is_none() {
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("ref-dataset {args:?} still running after {limit:?}: an unbounded read?");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn special_files_in_datasets_and_checkpoints_are_refused_not_read() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("ds");
+    common::fixture::tiny_dataset(&ds);
+    let d = ds.to_string_lossy().into_owned();
+    let limit = std::time::Duration::from_secs(120);
+    // One image of the dataset becomes a link to /dev/zero (its size reads as 0, its content
+    // never ends).
+    let image = ds.join("brown/cam0_yaw0/00003.png");
+    assert!(image.is_file());
+    std::fs::remove_file(&image).unwrap_or_else(|e| panic!("{e}"));
+    std::os::unix::fs::symlink("/dev/zero", &image).unwrap_or_else(|e| panic!("{e}"));
+    let out = |n: &str| tmp.path().join(n).to_string_lossy().into_owned();
+    let commands: Vec<Vec<String>> = [
+        vec!["verify", d.as_str()],
+        vec!["publish", "--dataset", d.as_str(), "--out", &out("x.tar.zst")],
+        vec!["export", "colmap", "--dataset", d.as_str(), "--out", &out("colmap")],
+        vec!["eval", "--dataset", d.as_str(), "--out", &out("res"), "--method", "sift"],
+        vec!["eval", "--dataset", d.as_str(), "--out", &out("res"), "--method", "sift", "--no-verify"],
+        vec!["extract", "--dataset", d.as_str(), "--out", &out("feats"), "--method", "sift"],
+    ]
+    .iter()
+    .map(|a| a.iter().map(|s| (*s).to_owned()).collect())
+    .collect();
+    for args in &commands {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = run_bounded(&a, limit);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{a:?}: {e}");
+        assert!(e.contains("00003.png") && e.contains("not a regular file"), "{a:?}: {e}");
+        assert!(!e.contains("panicked"), "{a:?}: {e}");
+    }
+    // A checkpoint that is a link to /dev/zero.
+    let ck = tmp.path().join("w.safetensors");
+    std::os::unix::fs::symlink("/dev/zero", &ck).unwrap_or_else(|e| panic!("{e}"));
+    let png = ds.join("brown/cam0_yaw0/00004.png").to_string_lossy().into_owned();
+    let c = ck.to_string_lossy().into_owned();
+    let o = run_bounded(&["extract", "--method", "ref", "--weights", &c, &png, "--out", &out("f2")], limit);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("w.safetensors") && stderr(&o).contains("not a regular file"), "{}", stderr(&o));
 }

@@ -338,7 +338,7 @@ impl ConditionsFile {
 
     /// Reads a `.toml` or `.json` file.
     pub fn load(path: &Path) -> Result<ConditionsFile, ConditionsError> {
-        let text = std::fs::read_to_string(path)
+        let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES)
             .map_err(|e| ConditionsError::Io { path: path.to_owned(), problem: e.to_string() })?;
         let toml_syntax = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         ConditionsFile::parse(&text, toml_syntax, path)

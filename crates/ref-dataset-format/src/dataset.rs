@@ -50,7 +50,8 @@ impl Dataset {
         let mut trajectories = Vec::new();
         for (name, record) in &manifest.trajectories {
             let csv = root.join(layout::poses_csv(name));
-            let text = std::fs::read_to_string(&csv).map_err(|e| FormatError::io(&csv, e))?;
+            let text =
+                ref_files::read_text(&csv, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| FormatError::io(&csv, e))?;
             let cameras: Vec<String> = (0..record.rig.cameras.len()).map(|k| record.rig.camera_name(k)).collect();
             let views = crate::poses::parse(&text, &cameras).map_err(|problem| FormatError::damaged(&csv, problem))?;
             trajectories.push(TrajectoryData { name: name.clone(), record: record.clone(), views });
@@ -69,19 +70,31 @@ impl Dataset {
     pub fn verify(&self) -> Result<(), FormatError> {
         use rayon::prelude::*;
         let listed: Vec<(&String, &FileRecord)> = self.manifest.files.iter().collect();
-        let problems: Vec<(String, bool)> = listed
+        // (file, None: altered | Some(None): missing | Some(Some(why)): unreadable)
+        let problems: Vec<(String, Option<Option<String>>)> = listed
             .par_iter()
             .filter_map(|(rel, rec)| {
                 let path = self.root.join(rel.as_str());
+                if std::fs::symlink_metadata(&path).is_err() {
+                    return Some(((*rel).clone(), Some(None)));
+                }
                 match crate::hash::sha256_file(&path) {
-                    Err(_) => Some(((*rel).clone(), true)),
-                    Ok((sha, bytes)) if sha != rec.sha256 || bytes != rec.bytes => Some(((*rel).clone(), false)),
+                    Err(e) => {
+                        let why = match e {
+                            FormatError::Io { problem, .. } => problem,
+                            other => other.to_string(),
+                        };
+                        Some(((*rel).clone(), Some(Some(why))))
+                    }
+                    Ok((sha, bytes)) if sha != rec.sha256 || bytes != rec.bytes => Some(((*rel).clone(), None)),
                     Ok(_) => None,
                 }
             })
             .collect();
-        let missing: Vec<String> = problems.iter().filter(|p| p.1).map(|p| p.0.clone()).collect();
-        let altered: Vec<String> = problems.iter().filter(|p| !p.1).map(|p| p.0.clone()).collect();
+        let missing: Vec<String> = problems.iter().filter(|p| p.1 == Some(None)).map(|p| p.0.clone()).collect();
+        let altered: Vec<String> = problems.iter().filter(|p| p.1.is_none()).map(|p| p.0.clone()).collect();
+        let unreadable: Vec<String> =
+            problems.iter().filter_map(|p| p.1.clone().flatten().map(|why| format!("{} ({why})", p.0))).collect();
         let extra: Vec<String> =
             self.files_on_disk()?.into_iter().filter(|f| !self.manifest.files.contains_key(f)).collect();
         let incomplete: Vec<String> =
@@ -89,6 +102,9 @@ impl Dataset {
         let mut parts = Vec::new();
         if !missing.is_empty() {
             parts.push(format!("{} missing: {}", missing.len(), name_files(&missing)));
+        }
+        if !unreadable.is_empty() {
+            parts.push(format!("{} unreadable: {}", unreadable.len(), name_files(&unreadable)));
         }
         if !altered.is_empty() {
             parts.push(format!(

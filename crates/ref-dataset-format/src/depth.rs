@@ -91,7 +91,8 @@ pub fn encode_npy(depth_m: &[f32], width: u32, height: u32) -> Vec<u8> {
 /// Reads a depth file written by this module back into metres (`0` = sky; beyond-range PNG
 /// pixels become `f32::INFINITY`). Returns `(width, height, depth_m)`.
 pub fn read_depth(path: &Path, format: DepthFormat, unit_m: f64) -> Result<(u32, u32, Vec<f32>), FormatError> {
-    let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
+    let bytes =
+        ref_files::read_regular(path, ref_files::MAX_DATASET_FILE_BYTES).map_err(|e| FormatError::io(path, e))?;
     match format {
         DepthFormat::Png16 => {
             let (w, h, values) = crate::image::decode_png_gray16(&bytes).map_err(|e| FormatError::io(path, e))?;

@@ -14,7 +14,8 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 
 /// Lower-case hex SHA-256 of a file and its length in bytes.
 pub fn sha256_file(path: &Path) -> Result<(String, u64), FormatError> {
-    let mut file = std::fs::File::open(path).map_err(|e| FormatError::io(path, e))?;
+    let limit = ref_files::MAX_DATASET_FILE_BYTES;
+    let mut file = ref_files::open_regular(path, limit).map_err(|e| FormatError::io(path, e))?;
     let mut hasher = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     let mut total = 0u64;
@@ -26,6 +27,7 @@ pub fn sha256_file(path: &Path) -> Result<(String, u64), FormatError> {
         hasher.update(&buf[..n]);
         total += n as u64;
     }
+    ref_files::past_limit(total, limit).map_err(|e| FormatError::io(path, e))?;
     Ok((hex(&hasher.finalize()), total))
 }
 

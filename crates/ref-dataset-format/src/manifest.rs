@@ -214,7 +214,8 @@ impl Manifest {
 
     /// Reads a manifest.
     pub fn read(path: &Path) -> Result<Manifest, FormatError> {
-        let bytes = std::fs::read(path).map_err(|e| FormatError::io(path, e))?;
+        let bytes =
+            ref_files::read_regular(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| FormatError::io(path, e))?;
         Manifest::parse(&bytes, path)
     }
 }

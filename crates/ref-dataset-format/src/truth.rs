@@ -97,7 +97,7 @@ impl GroundTruth {
 
     /// Reads a ground-truth file.
     pub fn read(path: &Path) -> Result<GroundTruth, FormatError> {
-        let text = std::fs::read_to_string(path).map_err(|e| FormatError::io(path, e))?;
+        let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| FormatError::io(path, e))?;
         let gt: GroundTruth = serde_json::from_str(&text)
             .map_err(|e| FormatError::damaged(path, format!("not a ground-truth file: {e}")))?;
         if !gt.format.is_empty() && gt.format != FORMAT {

@@ -32,7 +32,7 @@ pub struct CacheStats {
 
 /// Reads an image for extraction.
 pub fn read_image(path: &Path) -> Result<RgbImage, EvalError> {
-    let bytes = std::fs::read(path).map_err(|e| EvalError::io(path, e))?;
+    let bytes = ref_files::read_regular(path, ref_files::MAX_DATASET_FILE_BYTES).map_err(|e| EvalError::io(path, e))?;
     let (w, h, data) = ref_dataset_format::image::decode_rgb8(&bytes).map_err(|e| EvalError::io(path, e))?;
     RgbImage::new(w, h, data).ok_or_else(|| EvalError::io(path, "inconsistent image size"))
 }

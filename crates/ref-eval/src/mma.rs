@@ -214,7 +214,7 @@ pub fn hpatches_pairs(dir: &Path) -> Result<Vec<Pair>, EvalError> {
         if !hp.is_file() {
             continue;
         }
-        let text = std::fs::read_to_string(&hp).map_err(|e| EvalError::io(&hp, e))?;
+        let text = ref_files::read_text(&hp, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| EvalError::io(&hp, e))?;
         let v: Vec<f64> = text
             .split_whitespace()
             .map(str::parse)

@@ -232,7 +232,7 @@ pub fn plot_all(out: &Path) -> Result<Option<std::path::PathBuf>, EvalError> {
 
 /// Reads a `recall.json`.
 pub fn read_results(path: &Path) -> Result<EvalResult, EvalError> {
-    let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
+    let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| EvalError::io(path, e))?;
     let r: EvalResult =
         serde_json::from_str(&text).map_err(|e| EvalError::io(path, format!("not a recall.json: {e}")))?;
     if !READS.contains(&r.format.as_str()) {

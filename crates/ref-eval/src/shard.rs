@@ -207,7 +207,7 @@ pub fn merge(
     let mut pairs = 0;
     let mut run = RunInfo { tool: ref_dataset_format::tool(), shards: Some(count), ..RunInfo::default() };
     for (&shard, path) in &parts {
-        let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
+        let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| EvalError::io(path, e))?;
         let part: ShardPart =
             serde_json::from_str(&text).map_err(|e| refuse(path, format!("not a shard part: {e}")))?;
         if part.format != FORMAT {

@@ -197,7 +197,8 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<FeatureFile, Error> {
 
 /// Reads a feature file.
 pub fn read_features(path: &Path) -> Result<FeatureFile, Error> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+    let bytes = ref_files::read_regular(path, ref_files::MAX_DATASET_FILE_BYTES)
+        .map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
     from_bytes(path, &bytes)
 }
 

@@ -50,6 +50,7 @@ fn dataset(path: &Path, group: &Group, name: &str, image: &str) -> Result<Option
 impl FeaturesFile {
     /// Opens `path` read-only.
     pub fn open(path: &Path) -> Result<FeaturesFile, Error> {
+        ref_files::regular_file(path, u64::MAX).map_err(|e| file_error(path, e))?;
         let file = hdf5_metno::File::open(path).map_err(|e| file_error(path, format!("not an HDF5 file: {e}")))?;
         Ok(FeaturesFile { path: path.to_path_buf(), file })
     }

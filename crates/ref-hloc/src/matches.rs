@@ -34,6 +34,7 @@ impl std::fmt::Debug for MatchesFile {
 impl MatchesFile {
     /// Opens `path` read-only.
     pub fn open(path: &Path) -> Result<MatchesFile, Error> {
+        ref_files::regular_file(path, u64::MAX).map_err(|e| file_error(path, e))?;
         let file = hdf5_metno::File::open(path).map_err(|e| file_error(path, format!("not an HDF5 file: {e}")))?;
         Ok(MatchesFile { path: path.to_path_buf(), file })
     }

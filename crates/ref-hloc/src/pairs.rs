@@ -24,7 +24,7 @@ pub fn parse_pairs(path: &Path, text: &str) -> Result<Vec<(String, String)>, Err
 
 /// Reads a pair list.
 pub fn read_pairs(path: &Path) -> Result<Vec<(String, String)>, Error> {
-    let text = std::fs::read_to_string(path).map_err(|e| file_error(path, e))?;
+    let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| file_error(path, e))?;
     parse_pairs(path, &text)
 }
 

@@ -15,7 +15,6 @@
 mod decode;
 mod error;
 pub mod export;
-pub mod files;
 mod gltf;
 mod obj;
 mod obj_export;
@@ -103,12 +102,13 @@ pub fn load(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError> 
     let format = detect_format(path, b"").or_else(|| {
         let mut head = [0u8; 4];
         use std::io::Read;
-        std::fs::File::open(path).ok()?.read_exact(&mut head).ok()?;
+        ref_files::open_regular(path, u64::MAX).ok()?.read_exact(&mut head).ok()?;
         detect_format(path, &head)
     });
     match format {
         Some(Format::Gltf | Format::Glb) => {
-            let bytes = files::read_regular(path, files::MAX_SCENE_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
+            let bytes =
+                ref_files::read_regular(path, ref_files::MAX_SCENE_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
             gltf::import(path, &bytes)
         }
         Some(Format::Obj) => obj::import(path, options),

@@ -50,13 +50,12 @@ fn texture_path(mtl_dirs: &[PathBuf], obj_dir: &Path, map_kd: &str) -> PathBuf {
 
 fn read_texture(obj_path: &Path, file: &Path) -> Result<Image, ImportError> {
     let label = file.display().to_string();
-    let bytes = crate::files::read_regular(file, crate::files::MAX_TEXTURE_FILE_BYTES).map_err(|source| {
-        ImportError::Image {
+    let bytes =
+        ref_files::read_regular(file, ref_files::MAX_TEXTURE_FILE_BYTES).map_err(|source| ImportError::Image {
             path: obj_path.to_owned(),
             image: label.clone(),
             problem: format!("cannot read texture file: {source}"),
-        }
-    })?;
+        })?;
     decode_image(&label, &bytes).map_err(|problem| ImportError::Image {
         path: obj_path.to_owned(),
         image: label,
@@ -68,7 +67,7 @@ fn read_texture(obj_path: &Path, file: &Path) -> Result<Image, ImportError> {
 /// that is not a readable regular file adds nothing (the main path reports it).
 fn mtllib_textures(dir: &Path, name: &str, out: &mut Vec<PathBuf>) {
     let mtl = dir.join(name.trim());
-    if crate::files::regular_file(&mtl, crate::files::MAX_SCENE_FILE_BYTES).is_err() {
+    if ref_files::regular_file(&mtl, ref_files::MAX_SCENE_FILE_BYTES).is_err() {
         return;
     }
     let Ok((materials, _)) = tobj::load_mtl(&mtl) else { return };
@@ -89,7 +88,7 @@ fn mtllib_textures(dir: &Path, name: &str, out: &mut Vec<PathBuf>) {
 fn prefetch_textures(obj_path: &Path, dir: &Path) -> BTreeMap<PathBuf, Image> {
     use std::io::Read as _;
     let mut head = Vec::new();
-    let Ok(file) = std::fs::File::open(obj_path) else { return BTreeMap::new() };
+    let Ok(file) = ref_files::open_regular(obj_path, u64::MAX) else { return BTreeMap::new() };
     if file.take(64 * 1024).read_to_end(&mut head).is_err() {
         return BTreeMap::new();
     }
@@ -109,7 +108,7 @@ fn prefetch_textures(obj_path: &Path, dir: &Path) -> BTreeMap<PathBuf, Image> {
 pub(crate) fn texel_area_and_pixels(path: &Path, up: crate::UpAxis) -> Option<(f64, f64)> {
     use std::io::BufRead as _;
     let dir = path.parent().unwrap_or(Path::new("."));
-    crate::files::regular_file(path, crate::files::MAX_SCENE_FILE_BYTES).ok()?;
+    ref_files::regular_file(path, ref_files::MAX_SCENE_FILE_BYTES).ok()?;
     let file = std::fs::File::open(path).ok()?;
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     let mut textures = Vec::new();
@@ -142,7 +141,7 @@ pub(crate) fn texel_area_and_pixels(path: &Path, up: crate::UpAxis) -> Option<(f
 }
 
 pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError> {
-    crate::files::regular_file(path, crate::files::MAX_SCENE_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
+    ref_files::regular_file(path, ref_files::MAX_SCENE_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
     let file = std::fs::File::open(path).map_err(|e| ImportError::io(path, e))?;
     let mut reader = BufReader::with_capacity(1 << 20, file);
     let dir = path.parent().unwrap_or_else(|| Path::new(".")).to_owned();
@@ -157,7 +156,7 @@ pub fn import(path: &Path, options: &ImportOptions) -> Result<Scene, ImportError
         || {
             tobj::load_obj_buf(&mut reader, &load_options, |mtl: &Path| {
                 let full = dir.join(mtl);
-                let result = crate::files::regular_file(&full, crate::files::MAX_SCENE_FILE_BYTES)
+                let result = ref_files::regular_file(&full, ref_files::MAX_SCENE_FILE_BYTES)
                     .and_then(|_| std::fs::File::open(&full))
                     .map_err(|source| ImportError::Reference {
                         path: path.to_owned(),

@@ -164,7 +164,7 @@ pub fn is_export(arg: &str) -> bool {
 fn first_path(arg: &str) -> Option<PathBuf> {
     let first = arg.split(',').next()?.trim();
     if let Some(list) = first.strip_prefix('@') {
-        let text = std::fs::read_to_string(list).ok()?;
+        let text = ref_files::read_text(Path::new(list), ref_files::MAX_TEXT_FILE_BYTES).ok()?;
         return text.lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#')).map(PathBuf::from);
     }
     if has_glob(first) {
@@ -187,7 +187,7 @@ pub fn read_metadata(path: &Path) -> Result<ExportMetadata, ImportError> {
             format!("{} bytes: larger than a metadata file can be ({MAX_METADATA_BYTES})", meta.len()),
         ));
     }
-    let text = std::fs::read_to_string(path).map_err(|e| ImportError::io(path, e))?;
+    let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
     let doc = roxmltree::Document::parse(&text).map_err(|e| bad(path, format!("not XML: {e}")))?;
     let root = doc.root_element();
     if root.tag_name().name() != "ModelMetadata" {
@@ -261,7 +261,7 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) -> Result<(), ImportEr
 fn files_of(arg: &str) -> Result<Vec<PathBuf>, ImportError> {
     if let Some(list) = arg.strip_prefix('@') {
         let path = Path::new(list);
-        let text = std::fs::read_to_string(path).map_err(|e| ImportError::io(path, e))?;
+        let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| ImportError::io(path, e))?;
         let base = path.parent().unwrap_or(Path::new(""));
         return Ok(text
             .lines()

@@ -244,7 +244,8 @@ fn unknown(name: &str) -> MethodError {
 /// Reads a method file (TOML when the name ends in `.toml`, else JSON).
 pub fn load(path: &Path) -> Result<MethodConfig, MethodError> {
     let what = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| MethodError::invalid(&what, format!("cannot read: {e}")))?;
+    let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES)
+        .map_err(|e| MethodError::invalid(&what, format!("cannot read: {e}")))?;
     let m: MethodConfig = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
         toml::from_str(&text).map_err(|e| MethodError::invalid(&what, format!("not a method file: {}", e.message())))?
     } else {

@@ -56,7 +56,7 @@ pub fn read_settings<T: serde::de::DeserializeOwned + Default>(
     path: Option<&std::path::Path>,
 ) -> Result<T, MethodError> {
     let Some(p) = path else { return Ok(T::default()) };
-    let text = std::fs::read_to_string(p)
+    let text = ref_files::read_text(p, ref_files::MAX_TEXT_FILE_BYTES)
         .map_err(|e| MethodError::invalid(p.display().to_string(), format!("cannot read: {e}")))?;
     serde_json::from_str(&text)
         .map_err(|e| MethodError::invalid(p.display().to_string(), format!("not a valid settings file: {e}")))

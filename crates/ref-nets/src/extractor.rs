@@ -185,7 +185,7 @@ fn hash_path(path: &Path) -> Result<String, Error> {
         let refs: Vec<&[u8]> = parts.iter().map(|s| s.as_bytes()).collect();
         return Ok(fingerprint_hash(&refs));
     }
-    let bytes = std::fs::read(path).map_err(io)?;
+    let bytes = ref_files::read_regular(path, ref_files::MAX_CHECKPOINT_BYTES).map_err(io)?;
     Ok(fingerprint_hash(&[&bytes]))
 }
 

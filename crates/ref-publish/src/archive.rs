@@ -140,8 +140,9 @@ pub fn write_archive(
         content += bytes.len() as u64;
     }
     for (rel, path) in &files {
-        let f = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?;
-        let len = f.metadata().map_err(|e| PublishError::io(path, e))?.len();
+        let len =
+            ref_files::regular_file(path, ref_files::MAX_DATASET_FILE_BYTES).map_err(|e| PublishError::io(path, e))?;
+        let f = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?.take(len);
         let mut h = header(len);
         tar.append_data(&mut h, format!("{}/{rel}", ds.name), f).map_err(|e| PublishError::io(path, e))?;
         content += len;
@@ -157,7 +158,7 @@ pub fn write_archive(
 /// archive is truncated or corrupt.
 pub fn verify_archive(path: &Path) -> Result<ArchiveSummary, PublishError> {
     let damaged = |problem: String| PublishError::Damaged { path: path.to_owned(), problem };
-    let file = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?;
+    let file = ref_files::open_regular(path, u64::MAX).map_err(|e| PublishError::io(path, e))?;
     let dec = zstd::stream::Decoder::new(file).map_err(|e| damaged(format!("not a zstd stream: {e}")))?;
     let mut tar = tar::Archive::new(dec);
     let mut hashes: BTreeMap<String, (String, u64)> = BTreeMap::new();

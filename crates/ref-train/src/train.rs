@@ -160,6 +160,38 @@ pub struct Trainer {
     seconds_before: f64,
 }
 
+/// The metadata key of the training state's checksum.
+const STATE_DIGEST_KEY: &str = "state_sha256";
+
+/// The checksum a training state records: SHA-256 over its step, the log entries up to its
+/// step (their losses and rotation ranges, which the adaptive recipe resumes from; not the
+/// elapsed seconds, so the state's bytes are a function of the configuration) and every tensor
+/// (name, length and little-endian values, in order). A state whose checksum differs is
+/// refused on resume. (`config.json` is compared with the settings instead.)
+fn state_digest<'a>(
+    step: usize,
+    log: &[LogEntry],
+    tensors: impl Iterator<Item = (&'a str, &'a [f32])>,
+) -> Result<String, TrainError> {
+    let mut h = ref_dataset_format::hash::Sha256Hasher::new();
+    let mut field = |bytes: &[u8]| {
+        h.update(&(bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    };
+    field(b"ref-train state v1");
+    field(&(step as u64).to_le_bytes());
+    for e in log {
+        let timeless = LogEntry { seconds: 0.0, ..e.clone() };
+        field(&serde_json::to_vec(&timeless).map_err(|e| TrainError::Model(e.to_string()))?);
+    }
+    for (name, values) in tensors {
+        field(name.as_bytes());
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        field(&bytes);
+    }
+    Ok(h.finish_hex())
+}
+
 /// The folder beside `out` that holds the training state.
 pub fn state_dir(out: &Path) -> PathBuf {
     let mut s = out.as_os_str().to_owned();
@@ -251,12 +283,35 @@ impl Trainer {
                 .and_then(|s| s.parse().ok())
                 .ok_or_else(|| TrainError::io(&state, "no step in the metadata"))?;
             t.model = model;
-            let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap_or_default();
-            t.log = log
-                .lines()
-                .filter_map(|l| serde_json::from_str::<LogEntry>(l).ok())
-                .filter(|e| e.step <= t.step)
-                .collect();
+            let log_path = dir.join("log.jsonl");
+            let log = ref_files::read_text(&log_path, ref_files::MAX_TEXT_FILE_BYTES)
+                .map_err(|e| TrainError::io(&log_path, e))?;
+            // Lines past the state's step were written by a run killed before its next state.
+            for (i, line) in log.lines().enumerate() {
+                let e = serde_json::from_str::<LogEntry>(line)
+                    .map_err(|e| TrainError::io(&log_path, format!("line {}: not a log entry: {e}", i + 1)))?;
+                if e.step <= t.step {
+                    t.log.push(e);
+                }
+            }
+            let values = t.state_values();
+            let digest = state_digest(t.step, &t.log, values.iter().map(|(n, v)| (n.as_str(), *v)))?;
+            match meta(STATE_DIGEST_KEY) {
+                Some(saved) if saved == digest => {}
+                Some(_) => {
+                    return Err(TrainError::io(
+                        &state,
+                        "damaged: its checksum does not match its tensors and log.jsonl; \
+                         remove the folder to start again",
+                    ));
+                }
+                None => {
+                    return Err(TrainError::io(
+                        &state,
+                        "has no checksum (written by an older version); remove the folder to start again",
+                    ));
+                }
+            }
             t.seconds_before = t.log.last().map_or(0.0, |e| e.seconds);
         } else if resume && !dir.exists() {
             // Nothing to resume: a fresh start.
@@ -375,6 +430,21 @@ impl Trainer {
         }
     }
 
+    /// The state's tensors by name, in the order the state file lists them.
+    fn state_values(&self) -> Vec<(String, &[f32])> {
+        let mut out = Vec::new();
+        for (i, name) in self.model.params.names.iter().enumerate() {
+            out.push((format!("p/{name}"), self.model.params.values[i].as_slice()));
+            out.push((format!("m/{name}"), self.adam.m[i].as_slice()));
+            out.push((format!("v/{name}"), self.adam.v[i].as_slice()));
+        }
+        for (i, r) in self.model.running.iter().enumerate() {
+            out.push((format!("running_mean/{i}"), r.mean.as_slice()));
+            out.push((format!("running_var/{i}"), r.var.as_slice()));
+        }
+        out
+    }
+
     /// Writes the inference checkpoint, the state and the log.
     pub fn checkpoint(&self) -> Result<(), TrainError> {
         std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::io(&self.dir, e))?;
@@ -397,8 +467,6 @@ impl Trainer {
             entries.push((format!("running_mean/{i}"), t(vec![r.mean.len()], &r.mean)?));
             entries.push((format!("running_var/{i}"), t(vec![r.var.len()], &r.var)?));
         }
-        let mut meta = BTreeMap::new();
-        meta.insert("step".to_string(), self.step.to_string());
         let state = self.dir.join("state.safetensors");
         // The log first: a state never refers to steps the log lacks.
         let mut log = String::new();
@@ -406,6 +474,11 @@ impl Trainer {
             log.push_str(&serde_json::to_string(e).map_err(|e| TrainError::Model(e.to_string()))?);
             log.push('\n');
         }
+        let mut meta = BTreeMap::new();
+        meta.insert("step".to_string(), self.step.to_string());
+        let values = self.state_values();
+        let digest = state_digest(self.step, &self.log, values.iter().map(|(n, v)| (n.as_str(), *v)))?;
+        meta.insert(STATE_DIGEST_KEY.to_string(), digest);
         write_atomic(&self.dir.join("log.jsonl"), log.as_bytes())?;
         let title = format!("{} training loss ({} steps)", self.config.arch.name(), self.step);
         write_atomic(&self.dir.join("loss.svg"), crate::plot::loss_svg(&title, &self.log).as_bytes())?;
@@ -448,7 +521,7 @@ pub fn saved_config(out: &Path) -> Result<Option<TrainConfig>, TrainError> {
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TrainError> {
-    let s = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+    let s = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| TrainError::io(path, e))?;
     serde_json::from_str(&s).map_err(|e| TrainError::io(path, e))
 }
 

@@ -52,7 +52,7 @@ fn parse_shape(s: &str) -> Option<Vec<usize>> {
 }
 
 fn from_index(index: &Path, dir: &Path) -> Result<Vec<(String, crate::Tensor)>, Error> {
-    let text = std::fs::read_to_string(index).map_err(|e| Error::io(index, e))?;
+    let text = ref_files::read_text(index, ref_files::MAX_TEXT_FILE_BYTES).map_err(|e| Error::io(index, e))?;
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     match lines.next() {
         Some((_, header)) if header.split('\t').take(4).eq(["file", "key", "dtype", "shape"]) => {}

@@ -48,7 +48,7 @@ pub fn resolve_uri(gltf_path: &Path, element: &str, uri: &str) -> Result<UriTarg
 pub fn read_uri(gltf_path: &Path, element: &str, uri: &str, max: u64) -> Result<Vec<u8>, ImportError> {
     match resolve_uri(gltf_path, element, uri)? {
         UriTarget::Data(bytes) => Ok(bytes),
-        UriTarget::File(file) => crate::files::read_prefix(&file, max).map_err(|source| ImportError::Reference {
+        UriTarget::File(file) => ref_files::read_prefix(&file, max).map_err(|source| ImportError::Reference {
             path: gltf_path.to_owned(),
             element: element.to_owned(),
             file,

@@ -87,7 +87,7 @@ fn image_bytes<'b>(
     let label = image_label(index, image);
     match (&image.uri, image.buffer_view) {
         (Some(uri), _) => {
-            let bytes = read_uri(path, &element, uri, crate::files::MAX_TEXTURE_FILE_BYTES).map_err(|e| match e {
+            let bytes = read_uri(path, &element, uri, ref_files::MAX_TEXTURE_FILE_BYTES).map_err(|e| match e {
                 ImportError::Reference { file, source, .. } => ImportError::Image {
                     path: path.to_owned(),
                     image: label.clone(),

@@ -74,6 +74,7 @@ pub(super) fn record_limit(file_size: u64) -> usize {
 /// Errors name what is damaged ([`PublishError::Damaged`] with the file's path).
 pub fn verify_mcap(path: &Path) -> Result<McapSummary, PublishError> {
     let damaged = |problem: String| PublishError::Damaged { path: path.to_owned(), problem };
+    ref_files::regular_file(path, u64::MAX).map_err(|e| PublishError::io(path, e))?;
     let mut file = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?;
     let size = file.metadata().map_err(|e| PublishError::io(path, e))?.len();
     let summary = read_summary(&mut file, size)

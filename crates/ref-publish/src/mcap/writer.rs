@@ -180,7 +180,8 @@ pub(super) fn write_attachments(sink: &mut Sink, dataset: &Dataset) -> Result<()
             let rel = format!("{}/{file}", t.name);
             if dataset.manifest.files.contains_key(&rel) {
                 let path = dataset.root.join(&rel);
-                let bytes = std::fs::read(&path).map_err(|e| PublishError::io(&path, e))?;
+                let bytes = ref_files::read_regular(&path, ref_files::MAX_DATASET_FILE_BYTES)
+                    .map_err(|e| PublishError::io(&path, e))?;
                 files.push((rel, media_type, bytes));
             }
         }
@@ -329,7 +330,8 @@ pub(super) fn pose_messages(
         let camera = t.camera(v);
         out.push((ch.calibration, log_time, to_json(&CameraCalibration::pinhole(timestamp, frame, &camera))?));
         let path = dataset.root.join(&v.image);
-        let png = std::fs::read(&path).map_err(|e| PublishError::io(&path, e))?;
+        let png = ref_files::read_regular(&path, ref_files::MAX_DATASET_FILE_BYTES)
+            .map_err(|e| PublishError::io(&path, e))?;
         let image =
             CompressedImage { timestamp, frame_id: frame, data: base64(&png), format: "png", message_id: &v.image };
         out.push((ch.image, log_time, to_json(&image)?));
@@ -353,7 +355,8 @@ pub(super) fn depth_image(
     let damaged = |problem: String| PublishError::Damaged { path: path.clone(), problem };
     let (width, height, encoding, bytes_per_px, data) = match format {
         DepthFormat::Png16 => {
-            let bytes = std::fs::read(&path).map_err(|e| PublishError::io(&path, e))?;
+            let bytes = ref_files::read_regular(&path, ref_files::MAX_DATASET_FILE_BYTES)
+                .map_err(|e| PublishError::io(&path, e))?;
             let (w, h, values) = ref_dataset_format::image::decode_png_gray16(&bytes).map_err(damaged)?;
             (w, h, "16UC1", 2, values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())
         }

@@ -118,7 +118,7 @@ fn verified(dir: &Path, entry: &FileEntry) -> bool {
 
 fn read_manifest(dir: &Path, source: &PairSource) -> Result<BTreeMap<u64, PairRecord>, TrainError> {
     let path = dir.join(MANIFEST);
-    let text = match std::fs::read_to_string(&path) {
+    let text = match ref_files::read_text(&path, ref_files::MAX_TEXT_FILE_BYTES) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(BTreeMap::new()),
         Err(e) => return Err(TrainError::io(&path, e)),
