@@ -118,11 +118,59 @@ pub struct Plan {
 /// margin: views yawed by any angle then show at most a sliver beyond the content.
 const MARGIN_OF_HALF_DIAGONAL: f64 = 0.9;
 
+/// Highest planned flight, metres above ground: the default camera's far plane is 5 km.
+pub const MAX_PLAN_ALTITUDE_M: f64 = 5000.0;
+/// Largest sideways offset of the query path, metres.
+pub const MAX_QUERY_OFFSET_M: f64 = 10_000.0;
+
+impl PlanConfig {
+    /// Every number in range: positions 5..=[`ref_rig::MAX_POSES`] and 1..=, an altitude in
+    /// (0, [`MAX_PLAN_ALTITUDE_M`]], a clearance in [0, 5000], an offset within
+    /// +-[`MAX_QUERY_OFFSET_M`], a heading offset within +-360 degrees and a trim in [0, 0.5).
+    pub fn validate(&self) -> Result<(), CaptureError> {
+        let bad =
+            |field: &str, problem: String| Err(CaptureError::invalid("trajectory plan", format!("{field}: {problem}")));
+        let max = ref_rig::MAX_POSES;
+        if u64::from(self.reference_positions) > max {
+            return bad("reference_positions", format!("{} is more than {max}", self.reference_positions));
+        }
+        if u64::from(self.query_positions) > max {
+            return bad("query_positions", format!("{} is more than {max}", self.query_positions));
+        }
+        if !(self.altitude_m.is_finite() && self.altitude_m > 0.0) {
+            return bad("altitude_m", format!("{} must be positive", self.altitude_m));
+        }
+        if self.altitude_m > MAX_PLAN_ALTITUDE_M {
+            return bad("altitude_m", format!("{} m is above {MAX_PLAN_ALTITUDE_M} m", self.altitude_m));
+        }
+        if !(self.clearance_m.is_finite() && (0.0..=MAX_PLAN_ALTITUDE_M).contains(&self.clearance_m)) {
+            return bad("clearance_m", format!("{} is outside [0, {MAX_PLAN_ALTITUDE_M}]", self.clearance_m));
+        }
+        if !(self.query_offset_m.is_finite() && self.query_offset_m.abs() <= MAX_QUERY_OFFSET_M) {
+            return bad("query_offset_m", format!("{} is outside +-{MAX_QUERY_OFFSET_M}", self.query_offset_m));
+        }
+        if !(self.query_heading_offset_deg.is_finite() && self.query_heading_offset_deg.abs() <= 360.0) {
+            return bad("query_heading_offset_deg", format!("{} is outside +-360", self.query_heading_offset_deg));
+        }
+        if !(self.query_trim.is_finite() && (0.0..0.5).contains(&self.query_trim)) {
+            return bad("query_trim", format!("{} is outside [0, 0.5)", self.query_trim));
+        }
+        Ok(())
+    }
+}
+
 /// Plans both trajectories over the content of `surface`.
 pub fn plan(surface: &SurfaceMap, config: &PlanConfig) -> Result<Plan, CaptureError> {
     let what = "trajectory plan";
+    config.validate()?;
     if config.reference_positions < 5 || config.query_positions < 1 {
-        return Err(CaptureError::invalid(what, "need at least 5 reference and 1 query positions"));
+        return Err(CaptureError::invalid(
+            what,
+            format!(
+                "reference_positions {} and query_positions {}: need at least 5 and 1",
+                config.reference_positions, config.query_positions
+            ),
+        ));
     }
     if config.query_positions * 5 > config.reference_positions {
         return Err(CaptureError::invalid(
@@ -133,9 +181,6 @@ pub fn plan(surface: &SurfaceMap, config: &PlanConfig) -> Result<Plan, CaptureEr
                 config.query_positions, config.reference_positions
             ),
         ));
-    }
-    if !(config.altitude_m.is_finite() && config.altitude_m > 0.0) {
-        return Err(CaptureError::invalid(what, format!("altitude_m = {} must be positive", config.altitude_m)));
     }
     // The content's extent: cells that show a surface.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));

@@ -56,10 +56,10 @@ pub struct ImportArgs {
     pub lod: ref_import::tiled::Lod,
     /// 3D Tiles: refine tiles as the default camera sees them from this distance, metres (the
     /// flight's height above the content).
-    #[arg(long, default_value_t = ref_import::TilesetSelection::default().distance_m)]
+    #[arg(long, default_value_t = ref_import::TilesetSelection::default().distance_m, value_parser = distance_m)]
     pub tiles_distance_m: f64,
     /// 3D Tiles: largest screen-space error of a selected tile, pixels (Cesium's 16).
-    #[arg(long, default_value_t = ref_import::TilesetSelection::default().max_sse_px)]
+    #[arg(long, default_value_t = ref_import::TilesetSelection::default().max_sse_px, value_parser = error_px)]
     pub tiles_sse_px: f64,
     /// 3D Tiles: every leaf tile, whatever its error.
     #[arg(long)]
@@ -199,7 +199,84 @@ pub fn lock(dir: &Path, part: Option<&str>, command: &str) -> anyhow::Result<ref
     if let Some(w) = &lock.took_over {
         eprintln!("warning: {w}");
     }
+    if lock.removed_temporaries > 0 {
+        eprintln!(
+            "note: {}: removed {} temporary file(s) that killed runs left",
+            dir.display(),
+            lock.removed_temporaries
+        );
+    }
     Ok(lock)
+}
+
+/// Removes the temporary files that killed runs of this host left in the folder holding
+/// `file` (an output written outside a locked folder: an archive, a plan, a checkpoint).
+pub fn sweep_beside(file: &Path) {
+    let dir = match file.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    sweep(dir, false);
+}
+
+/// Removes the temporary files that killed runs of this host left under `dir` (with its
+/// subfolders when `recursive`), saying how many.
+pub fn sweep(dir: &Path, recursive: bool) {
+    let n = ref_dataset_format::remove_stale_temporaries(dir, recursive);
+    if n > 0 {
+        eprintln!("note: {}: removed {n} temporary file(s) that killed runs left", dir.display());
+    }
+}
+
+/// Most keypoints per image `--top-k` takes.
+pub const MAX_TOP_K: u64 = 1_000_000;
+/// Most threads `--jobs` takes.
+pub const MAX_JOBS: u64 = 1024;
+
+/// `--top-k`: 1..=[`MAX_TOP_K`].
+pub fn keypoints() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::new().range(1..=MAX_TOP_K)
+}
+
+/// `--jobs`: 1..=[`MAX_JOBS`].
+pub fn threads() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::new().range(1..=MAX_JOBS)
+}
+
+/// A finite number in `(lo, hi]` (`lo_open`) or `[lo, hi]`.
+pub fn number_in(s: &str, lo: f64, hi: f64, lo_open: bool) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number"))?;
+    let ok = v.is_finite() && v <= hi && if lo_open { v > lo } else { v >= lo };
+    if !ok {
+        let open = if lo_open { "(" } else { "[" };
+        return Err(format!("{s} is outside {open}{lo}, {hi}]"));
+    }
+    Ok(v)
+}
+
+/// A distance in metres: (0, 10,000 km].
+pub fn distance_m(s: &str) -> Result<f64, String> {
+    number_in(s, 0.0, 1e7, true)
+}
+
+/// A screen-space error in pixels: (0, 10,000].
+pub fn error_px(s: &str) -> Result<f64, String> {
+    number_in(s, 0.0, 1e4, true)
+}
+
+/// A field of view in degrees: (0, 179].
+pub fn fov_deg(s: &str) -> Result<f64, String> {
+    number_in(s, 0.0, 179.0, true)
+}
+
+/// A height above the scene, metres: (0, 10,000].
+pub fn height_m(s: &str) -> Result<f64, String> {
+    number_in(s, 0.0, 1e4, true)
+}
+
+/// A learning rate: (0, 1].
+pub fn learning_rate(s: &str) -> Result<f64, String> {
+    number_in(s, 0.0, 1.0, true)
 }
 
 /// Extractor kinds on the command line.
@@ -238,7 +315,7 @@ pub struct ExtractorArgs {
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Keep at most this many keypoints per image (best scores).
-    #[arg(long)]
+    #[arg(long, value_parser = keypoints())]
     pub top_k: Option<usize>,
     /// R2D2 / ReF: one full-resolution level instead of the official pyramid.
     #[arg(long)]
@@ -301,13 +378,13 @@ pub struct MethodArgs {
     #[arg(long)]
     pub weights: Vec<String>,
     /// Keypoints per image (best scores).
-    #[arg(long, default_value_t = EVAL_TOP_K)]
+    #[arg(long, default_value_t = EVAL_TOP_K, value_parser = keypoints())]
     pub top_k: usize,
     /// R2D2 / ReF: one full-resolution level instead of the official pyramid.
     #[arg(long)]
     pub single_scale: bool,
     /// Threads for extraction and matching.
-    #[arg(long)]
+    #[arg(long, value_parser = threads())]
     pub jobs: Option<usize>,
 }
 

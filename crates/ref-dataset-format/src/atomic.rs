@@ -2,9 +2,13 @@
 //! synced to disk, then renamed over the destination, so a reader sees the old file or the
 //! complete new one and never half of one. A failed write removes its temporary file.
 //!
-//! Temporary names are `.<name>.<pid>.<nanos>.<n>.tmp`: hidden, ending in `.tmp` (dataset
-//! listings skip them), and unique per process, call and moment, so shards on machines sharing
-//! a folder (where process ids can repeat) never write the same temporary file.
+//! Temporary names are `.<name>.<pid>@<host>.<nanos>.<n>.tmp` (`<host>`: 8 hex digits of a hash
+//! of the host name): hidden, ending in `.tmp` (dataset listings skip them), and unique per
+//! host, process, call and moment, so shards on machines sharing a folder never write the same
+//! temporary file. A run killed with SIGKILL cannot remove its temporary files; the next run
+//! that takes the folder removes those of processes of this host that no longer run
+//! ([`remove_stale_temporaries`], called by [`crate::DirLock::acquire`]), and never another
+//! host's or a live process's.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -22,7 +26,52 @@ pub fn temporary_sibling(path: &Path) -> Result<PathBuf, FormatError> {
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
-    Ok(dir.join(format!(".{name}.{}.{nanos}.{n}.tmp", std::process::id())))
+    Ok(dir.join(format!(".{name}.{}@{}.{nanos}.{n}.tmp", std::process::id(), host_tag())))
+}
+
+/// 8 hex digits naming this host in temporary names.
+fn host_tag() -> &'static str {
+    static TAG: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TAG.get_or_init(|| crate::hash::sha256_hex(crate::lock::host().as_bytes())[..8].to_owned())
+}
+
+/// The process id of a temporary name written on this host (`None`: not a temporary name, or
+/// another host's).
+fn temporary_of_this_host(file_name: &str) -> Option<u32> {
+    let inner = file_name.strip_prefix('.')?.strip_suffix(".tmp")?;
+    let mut parts = inner.rsplitn(4, '.');
+    let (_n, _nanos, owner) = (parts.next()?, parts.next()?, parts.next()?);
+    parts.next().filter(|name| !name.is_empty())?;
+    let (pid, tag) = owner.split_once('@')?;
+    (tag == host_tag()).then(|| pid.parse().ok()).flatten()
+}
+
+/// Removes the temporary files that runs of this host which no longer run left under `dir`
+/// (in its subfolders too when `recursive`); the number removed. Links are not followed.
+pub fn remove_stale_temporaries(dir: &Path, recursive: bool) -> usize {
+    let mut removed = 0;
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        for e in entries.flatten() {
+            let Ok(kind) = e.file_type() else { continue };
+            if kind.is_dir() {
+                if recursive {
+                    stack.push(e.path());
+                }
+                continue;
+            }
+            let Some(pid) = temporary_of_this_host(&e.file_name().to_string_lossy()) else { continue };
+            if kind.is_file()
+                && pid != std::process::id()
+                && !crate::lock::alive(pid)
+                && std::fs::remove_file(e.path()).is_ok()
+            {
+                removed += 1;
+            }
+        }
+    }
+    removed
 }
 
 /// Writes `bytes` to `path` atomically (see the module docs). The folder is created if needed.
@@ -119,6 +168,38 @@ mod tests {
         write_atomic(&file, b"old").unwrap_or_else(|e| panic!("{e}"));
         write_atomic(&file, b"new").unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(std::fs::read(&file).unwrap_or_default(), b"new");
+    }
+
+    #[test]
+    fn temporaries_of_dead_processes_of_this_host_are_swept_and_no_others() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let sub = dir.path().join("a/b");
+        std::fs::create_dir_all(&sub).unwrap_or_else(|e| panic!("{e}"));
+        let mine = temporary_sibling(&sub.join("x.png")).unwrap_or_else(|e| panic!("{e}"));
+        let name = mine.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        assert_eq!(temporary_of_this_host(&name), Some(std::process::id()), "{name}");
+        let mut child = std::process::Command::new("true").spawn().unwrap_or_else(|e| panic!("{e}"));
+        let dead = child.id();
+        let _ = child.wait();
+        let tag = host_tag();
+        let stale = [
+            sub.join(format!(".x.png.{dead}@{tag}.1.0.tmp")),
+            dir.path().join(format!(".m.json.{dead}@{tag}.5.2.tmp")),
+        ];
+        let kept = [
+            mine.clone(),                                        // a live process (this one)
+            sub.join(format!(".x.png.{dead}@0000000g.1.0.tmp")), // another host
+            sub.join(format!(".x.png.{dead}.1.0.tmp")),          // no host: not ours to judge
+            sub.join(format!("x.png.{dead}@{tag}.1.0.tmp")),     // not hidden: not a temporary name
+            sub.join(format!(".x.png.{dead}@{tag}.1.0.tmpx")),
+        ];
+        for p in stale.iter().chain(&kept) {
+            std::fs::write(p, b"partial").unwrap_or_else(|e| panic!("{e}"));
+        }
+        assert_eq!(remove_stale_temporaries(dir.path(), false), 1, "only the top folder");
+        assert_eq!(remove_stale_temporaries(dir.path(), true), 1);
+        assert!(stale.iter().all(|p| !p.exists()));
+        assert!(kept.iter().all(|p| p.exists()), "only a dead process's temporaries of this host go");
     }
 
     #[test]

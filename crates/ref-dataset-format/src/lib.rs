@@ -41,7 +41,7 @@ pub mod poses;
 pub mod shard;
 pub mod truth;
 
-pub use atomic::{AtomicFile, temporary_sibling, write_atomic};
+pub use atomic::{AtomicFile, remove_stale_temporaries, temporary_sibling, write_atomic};
 pub use dataset::{Dataset, TrajectoryData, View};
 pub use lock::DirLock;
 pub use shard::{Shard, ShardError};

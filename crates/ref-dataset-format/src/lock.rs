@@ -6,7 +6,8 @@
 //! id, host and command. It is removed when the [`DirLock`] is dropped. A lock whose process is
 //! gone (same host, no `/proc/<pid>`) was left by a killed run: it is taken over, with a
 //! warning. A live holder's lock is an error naming the process, so the second run changes
-//! nothing. A folder the lock itself created is removed with the lock when nothing was written
+//! nothing. Taking a lock removes the temporary files that killed runs of this host left in the
+//! folder ([`crate::atomic::remove_stale_temporaries`]). A folder the lock itself created is removed with the lock when nothing was written
 //! into it (a run refused before its first file leaves no folder behind).
 
 use std::io::Write as _;
@@ -22,6 +23,8 @@ pub struct DirLock {
     created: Option<PathBuf>,
     /// A stale lock of a killed run that this one took over (for a warning).
     pub took_over: Option<String>,
+    /// Temporary files of killed runs removed from the folder on taking the lock.
+    pub removed_temporaries: usize,
 }
 
 /// The lock file's name for `part` of a folder (`None`: the whole folder).
@@ -32,7 +35,7 @@ pub fn lock_name(part: Option<&str>) -> String {
     }
 }
 
-fn host() -> String {
+pub(crate) fn host() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .ok()
         .map(|h| h.trim().to_owned())
@@ -42,7 +45,7 @@ fn host() -> String {
 }
 
 /// Whether process `pid` of this host is running (`true` where that cannot be told).
-fn alive(pid: u32) -> bool {
+pub(crate) fn alive(pid: u32) -> bool {
     if !Path::new("/proc/self").exists() {
         return true;
     }
@@ -71,7 +74,10 @@ impl DirLock {
                     f.write_all(text.as_bytes())
                         .and_then(|()| f.sync_all())
                         .map_err(|e| FormatError::io(&path, format!("cannot write the lock: {e}")))?;
-                    return Ok(DirLock { path, created, took_over });
+                    // Only now may the folder's temporaries be judged: no live run of this
+                    // host is writing the locked part, and dead processes' files are garbage.
+                    let removed_temporaries = crate::atomic::remove_stale_temporaries(dir, true);
+                    return Ok(DirLock { path, created, took_over, removed_temporaries });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                     let text = std::fs::read_to_string(&path).unwrap_or_default();

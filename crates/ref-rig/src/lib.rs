@@ -23,8 +23,10 @@
 mod rig;
 mod trajectory;
 
-pub use rig::{CameraModel, PAPER_YAWS_DEG, Rig, RigCamera, body_from_camera};
-pub use trajectory::{Altitude, DronePose, HeadingRule, Spacing, Trajectory};
+pub use rig::{CameraModel, MAX_CAMERAS, PAPER_YAWS_DEG, Rig, RigCamera, body_from_camera};
+pub use trajectory::{
+    Altitude, DronePose, HeadingRule, MAX_COORDINATE_M, MAX_POSES, MAX_WAYPOINTS, Spacing, Trajectory,
+};
 
 /// Errors of rig and trajectory files.
 #[derive(Debug, thiserror::Error)]
@@ -78,7 +80,8 @@ pub fn unsafe_name(name: &str, reserved: &[&str]) -> Option<String> {
 /// Reads a JSON file, or TOML when the name ends in `.toml`, into `T` (unknown fields
 /// rejected by `T`'s serde attributes).
 pub(crate) fn read_file<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RigError::Io { path: path.to_owned(), source })?;
+    let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES)
+        .map_err(|source| RigError::Io { path: path.to_owned(), source })?;
     let is_toml = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
     let parsed = if is_toml {
         toml::from_str(&text).map_err(|e| e.to_string())

@@ -96,6 +96,9 @@ pub struct Rig {
     pub cameras: Vec<RigCamera>,
 }
 
+/// Most cameras a rig may have.
+pub const MAX_CAMERAS: usize = 64;
+
 /// The paper's reference rig yaws, degrees.
 pub const PAPER_YAWS_DEG: [f64; 8] = [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0, 180.0];
 
@@ -128,6 +131,12 @@ impl Rig {
         self.model.validate()?;
         if self.cameras.is_empty() {
             return Err(RigError::Invalid { what: "rig".into(), problem: "has no cameras".into() });
+        }
+        if self.cameras.len() > MAX_CAMERAS {
+            return Err(RigError::Invalid {
+                what: "rig".into(),
+                problem: format!("has {} cameras, more than {MAX_CAMERAS}", self.cameras.len()),
+            });
         }
         let mut names = std::collections::BTreeSet::new();
         for (k, c) in self.cameras.iter().enumerate() {

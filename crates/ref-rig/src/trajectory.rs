@@ -22,6 +22,14 @@ pub enum Altitude {
     },
 }
 
+/// Most poses a trajectory may have: a 100 km flight sampled every metre. A spacing that
+/// asks for more is refused before anything is sampled or rendered.
+pub const MAX_POSES: u64 = 100_000;
+/// Most waypoints a trajectory may have.
+pub const MAX_WAYPOINTS: usize = 100_000;
+/// Largest waypoint coordinate or altitude, in metres from the scene's origin (10,000 km).
+pub const MAX_COORDINATE_M: f64 = 1e7;
+
 /// Where along the polyline the poses are.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -123,7 +131,16 @@ impl Trajectory {
         self.waypoints_m.windows(2).map(|w| (DVec2::from(w[1]) - DVec2::from(w[0])).length()).sum()
     }
 
-    /// Checks waypoints and rules.
+    /// The number of poses [`Trajectory::sample`] gives (infinite for a spacing that cannot be
+    /// sampled).
+    pub fn pose_count(&self) -> f64 {
+        match self.spacing {
+            Spacing::Count { count } => f64::from(count),
+            Spacing::Metres { step_m } => (self.length_m() / step_m + 1e-9).floor() + 1.0,
+        }
+    }
+
+    /// Checks waypoints and rules, and that the trajectory has at most [`MAX_POSES`] poses.
     pub fn validate(&self) -> Result<(), RigError> {
         let bad = |what: &str, problem: String| {
             Err(RigError::Invalid { what: format!("trajectory '{}': {what}", self.name), problem })
@@ -134,9 +151,15 @@ impl Trajectory {
         if self.waypoints_m.len() < 2 {
             return bad("waypoints_m", format!("{} waypoints, need at least 2", self.waypoints_m.len()));
         }
+        if self.waypoints_m.len() > MAX_WAYPOINTS {
+            return bad("waypoints_m", format!("{} waypoints, more than {MAX_WAYPOINTS}", self.waypoints_m.len()));
+        }
         for (i, w) in self.waypoints_m.iter().enumerate() {
             if !(w[0].is_finite() && w[1].is_finite()) {
                 return bad("waypoints_m", format!("waypoint {i} is not finite"));
+            }
+            if w[0].abs() > MAX_COORDINATE_M || w[1].abs() > MAX_COORDINATE_M {
+                return bad("waypoints_m", format!("waypoint {i} is more than {MAX_COORDINATE_M} m from the origin"));
             }
             if i > 0 && DVec2::from(*w) == DVec2::from(self.waypoints_m[i - 1]) {
                 return bad("waypoints_m", format!("waypoints {} and {i} coincide", i - 1));
@@ -149,6 +172,9 @@ impl Trajectory {
             Altitude::AboveGround { altitude_m } if altitude_m <= 0.0 => {
                 return bad("altitude", format!("altitude_m = {altitude_m} must be positive"));
             }
+            Altitude::AboveGround { altitude_m: v } | Altitude::Absolute { y_m: v } if v.abs() > MAX_COORDINATE_M => {
+                return bad("altitude", format!("{v} m is more than {MAX_COORDINATE_M} m"));
+            }
             _ => {}
         }
         match self.spacing {
@@ -157,6 +183,13 @@ impl Trajectory {
                 return bad("spacing", format!("step_m = {step_m} must be positive"));
             }
             _ => {}
+        }
+        let poses = self.pose_count();
+        if poses > MAX_POSES as f64 {
+            return bad(
+                "spacing",
+                format!("gives {poses:.3e} poses over {:.1} m, more than {MAX_POSES}", self.length_m()),
+            );
         }
         let h = match self.heading {
             HeadingRule::AlongPath { offset_deg } => offset_deg,
@@ -285,6 +318,22 @@ mod tests {
         let mut bad = t.clone();
         bad.spacing = Spacing::Metres { step_m: 0.0 };
         assert!(bad.validate().is_err());
+        for step_m in [1e-300, 1e-6] {
+            let mut bad = t.clone();
+            bad.spacing = Spacing::Metres { step_m };
+            let e = bad.validate().err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains("poses") && e.contains("more than 100000"), "{step_m}: {e}");
+            assert!(bad.sample(&|_, _| 0.0).is_empty(), "an invalid spacing samples nothing");
+        }
+        let mut at_cap = t.clone();
+        at_cap.spacing = Spacing::Count { count: 100_000 };
+        assert!(at_cap.validate().is_ok());
+        at_cap.spacing = Spacing::Count { count: 100_001 };
+        assert!(at_cap.validate().is_err());
+        let mut far = t.clone();
+        far.waypoints_m[1] = [2e7, 0.0];
+        let e = far.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("from the origin"), "{e}");
         let unknown = json.replacen("\"name\"", "\"nmae\"", 1);
         assert!(serde_json::from_str::<Trajectory>(&unknown).is_err());
     }

@@ -32,3 +32,14 @@ fn only_plain_folder_names_are_accepted() {
         assert!(e.contains("camera 0") && e.contains("folder"), "{bad:?} accepted or unclear: {e}");
     }
 }
+
+#[test]
+fn a_rig_has_at_most_max_cameras() {
+    let camera = |k: usize| ref_rig::RigCamera { name: format!("c{k}"), yaw_deg: 0.0, pitch_deg: 0.0, roll_deg: 0.0 };
+    let mut rig = ref_rig::Rig::reference();
+    rig.cameras = (0..ref_rig::MAX_CAMERAS).map(camera).collect();
+    assert!(rig.validate().is_ok());
+    rig.cameras.push(camera(ref_rig::MAX_CAMERAS));
+    let e = rig.validate().err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("65 cameras, more than 64"), "{e}");
+}

@@ -73,8 +73,8 @@ pub fn tile(config: &TileConfig) -> Result<Scene, TileError> {
     if !(16..=32_768).contains(&config.texture_px) {
         return Err(TileError::Range { name: "texture_px", value: f64::from(config.texture_px), range: "16 to 32768" });
     }
-    if !config.size_m.is_finite() || config.size_m <= 0.0 {
-        return Err(TileError::Range { name: "size_m", value: f64::from(config.size_m), range: "> 0" });
+    if !config.size_m.is_finite() || config.size_m <= 0.0 || config.size_m > 100_000.0 {
+        return Err(TileError::Range { name: "size_m", value: f64::from(config.size_m), range: "(0, 100000] m" });
     }
     let cells = ((config.triangles as f64 / 2.0).sqrt().ceil() as u32).max(1);
     let n = cells + 1;

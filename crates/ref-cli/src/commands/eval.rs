@@ -46,20 +46,20 @@ pub struct EvalArgs {
     #[arg(long)]
     pub cache: Option<PathBuf>,
     /// Yaw angles, comma-separated degrees [default: 0,15,30,45,60,75,90,180].
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = yaw_deg)]
     pub angles: Option<Vec<f64>>,
     /// per-angle (the paper's) or pooled (every camera in one candidate set).
     #[arg(long, value_enum, default_value = "per-angle")]
     pub protocol: ProtocolArg,
     /// Evaluate only the first N queries.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub max_queries: Option<usize>,
     /// Queries (image_index) to draw match pictures and retrieval strips for (with --shard:
     /// drawn by --merge).
     #[arg(long, value_delimiter = ',', default_value = "")]
     pub viz: Vec<String>,
     /// Candidates in each retrieval strip.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=100))]
     pub strip_k: usize,
     /// A JSON file with the full EvalConfig (matching, RANSAC, ensemble, ...); flags override it.
     #[arg(long)]
@@ -166,6 +166,9 @@ fn dataset_name(p: &Path) -> String {
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let mut cfg: EvalConfig = read_config(a.config.as_deref())?;
     if let Some(ang) = &a.angles {
+        if let Some(d) = ang.iter().enumerate().find_map(|(i, x)| ang[..i].contains(x).then_some(x)) {
+            anyhow::bail!("--angles: {d} is given twice");
+        }
         cfg.angles_deg = ang.clone();
     }
     cfg.protocol = match a.protocol {
@@ -183,6 +186,15 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         ds.verify().context("the dataset does not match its manifest (pass --no-verify to evaluate it as it is)")?;
     }
     let bench = Benchmark::from_dataset(&ds, &cfg).with_context(cannot)?;
+    let viz: Vec<u32> = a
+        .viz
+        .iter()
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<u32>().with_context(|| format!("--viz: `{s}` is not an image_index")))
+        .collect::<anyhow::Result<_>>()?;
+    if let Some(qi) = viz.iter().find(|&&qi| !bench.queries.iter().any(|q| q.image.image_index == qi)) {
+        anyhow::bail!("--viz: no query with image_index {qi}");
+    }
     let stored = open_stored(a)?;
     let methods = if stored.is_some() { None } else { Some(a.methods.build()?) };
     let specs: Vec<(MethodSpec<'_>, EvalConfig)> = match (&stored, &methods) {
@@ -193,16 +205,13 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         (None, Some(m)) => (0..m.methods.len()).map(|k| m.spec(k, &cfg)).collect(),
         (None, None) => Vec::new(),
     };
-    let viz: Vec<u32> = a
-        .viz
-        .iter()
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<u32>().with_context(|| format!("--viz: `{s}` is not an image_index")))
-        .collect::<anyhow::Result<_>>()?;
+
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(dataset_name(&a.dataset)));
     let part = shard.map(|s| format!("eval.{}", s.tag()));
     let _lock = crate::args::lock(&out, part.as_deref(), "ref-dataset eval")?;
-    let cache = FeatureCache::new(a.cache.clone().unwrap_or_else(|| out.join("cache")));
+    let cache_dir = a.cache.clone().unwrap_or_else(|| out.join("cache"));
+    crate::args::sweep(&cache_dir, true);
+    let cache = FeatureCache::new(cache_dir);
     let jobs = a.methods.jobs.unwrap_or_else(rayon::current_num_threads);
     let progress = bar();
     let mut summary = Vec::new();
@@ -397,4 +406,9 @@ pub fn mma(a: &MmaArgs) -> anyhow::Result<()> {
         println!("written to {}", dir.display());
     }
     Ok(())
+}
+
+/// One `--angles` value: a finite yaw in degrees, [-360, 360].
+fn yaw_deg(s: &str) -> Result<f64, String> {
+    crate::args::number_in(s, -360.0, 360.0, false)
 }

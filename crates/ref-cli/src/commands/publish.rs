@@ -25,7 +25,7 @@ pub struct PublishArgs {
     #[arg(long)]
     pub attribution: Option<String>,
     /// zstd level of the archive and the MCAP chunks.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(i32).range(1..=22))]
     pub zstd_level: i32,
     /// Leave depth images out of the MCAP.
     #[arg(long)]
@@ -118,7 +118,7 @@ fn results_sections(results: Option<&Path>) -> Vec<(String, String)> {
     let mut dirs: Vec<PathBuf> = entries.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
     dirs.sort();
     for d in dirs {
-        if let Ok(table) = std::fs::read_to_string(d.join("recall.md")) {
+        if let Ok(table) = ref_files::read_text(&d.join("recall.md"), ref_files::MAX_TEXT_FILE_BYTES) {
             let method = d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
             out.push((format!("Results: {method}"), table));
         }
@@ -144,6 +144,9 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
     } else {
         args.out.clone()
     };
+    for out in &outs {
+        crate::args::sweep_beside(out);
+    }
     let mut written = Vec::new();
     for out in &outs {
         let name = out.display().to_string();

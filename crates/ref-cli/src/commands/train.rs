@@ -20,16 +20,16 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Train until this many steps are done (in total, over resumed runs).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1_000_000_000))]
     pub steps: usize,
     /// Continue the run whose state is beside `--out`.
     #[arg(long)]
     pub resume: bool,
     /// Pairs per step.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=4096))]
     pub batch: Option<usize>,
     /// Adam learning rate.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::args::learning_rate)]
     pub lr: Option<f64>,
     /// Seed of the initial weights and of the loss's sampling.
     #[arg(long)]
@@ -38,10 +38,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub data_seed: Option<u64>,
     /// Steps between checkpoints.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub checkpoint_every: Option<usize>,
     /// Side of the square training crops, pixels.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=16384))]
     pub crop: Option<u32>,
     /// Size of the renders the crops are cut from, WIDTHxHEIGHT [default: 640x480, the
     /// benchmark's].
@@ -88,6 +88,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     }
     if let Some(s) = &args.render_size {
         let (w, h) = crate::args::parse_size("--render-size", s)?;
+        if !(8..=ref_raster::MAX_IMAGE_SIDE).contains(&w.min(h)) || w.max(h) > ref_raster::MAX_IMAGE_SIDE {
+            bail!("--render-size {s}: each side must be 8..={} pixels", ref_raster::MAX_IMAGE_SIDE);
+        }
         config.data.view.render_width = w;
         config.data.view.render_height = h;
     }
@@ -95,6 +98,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         bail!("{}: --out must name a .safetensors file", args.out.display());
     }
     let _lock = crate::args::lock(&state_dir(&args.out), None, "ref-dataset train")?;
+    crate::args::sweep_beside(&args.out);
     let mut trainer = Trainer::open(config, &args.out, args.resume)
         .with_context(|| format!("{}: cannot start training", args.out.display()))?;
     let start = trainer.step;

@@ -133,6 +133,7 @@ fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
     let brown = sample_checked(&planned.reference, &scene.surface)?;
     let yellow = sample_checked(&planned.query, &scene.surface)?;
     let indices = image_indices(&planned.query, &yellow, Some(&brown))?;
+    crate::args::sweep(&args.out_dir, false);
     for t in [&planned.reference, &planned.query] {
         let path = args.out_dir.join(format!("{}.json", t.name));
         write_atomic(&path, ref_capture::plan::to_json(t)?.as_bytes())?;

@@ -43,10 +43,10 @@ pub struct RenderArgs {
     #[arg(long, value_enum, default_value = "msaa")]
     pub aa: AaArg,
     /// Horizontal field of view in degrees (77.32 gives fx = 400 px at 640 px).
-    #[arg(long, default_value_t = 77.3196)]
+    #[arg(long, default_value_t = 77.3196, value_parser = crate::args::fov_deg)]
     pub fov_x_deg: f64,
     /// Height of the cameras above the top of the scene's bounds, metres.
-    #[arg(long, default_value_t = 120.0)]
+    #[arg(long, default_value_t = 120.0, value_parser = crate::args::height_m)]
     pub altitude_m: f64,
     /// Timed rig frames (after one warm-up frame).
     #[arg(long, default_value_t = 10)]
@@ -315,7 +315,8 @@ fn print_report(r: &Report) {
 
 /// Reads a views file; returns it and its scene path resolved against the file's folder.
 fn read_views(path: &Path) -> anyhow::Result<(ViewsFile, String)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
     let file: ViewsFile =
         serde_json::from_str(&text).with_context(|| format!("{}: not a views file", path.display()))?;
     let scene = Path::new(&file.scene);

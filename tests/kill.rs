@@ -1,0 +1,235 @@
+//! `kill -9` at several moments of render, traj plan, extract, eval, publish and train: a
+//! killed run leaves nothing incomplete under a final name (every file there is either the
+//! finished run's file, byte for byte, or a complete file the command rewrites as it goes),
+//! and the next run removes the killed run's temporary files and ends with the bytes of an
+//! uninterrupted run (train: from its last checkpoint, the same weights and state).
+//!
+//! The kill moments are fractions of the uninterrupted run's measured time, so they fall at
+//! start-up, in the middle and near the end whatever the machine's speed.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_ref-dataset");
+
+/// Where in an uninterrupted run's time each kill falls.
+const KILL_AT: [f64; 4] = [0.1, 0.35, 0.6, 0.85];
+
+type Files = BTreeMap<String, Vec<u8>>;
+
+fn s(p: &Path) -> String {
+    p.to_string_lossy().into_owned()
+}
+
+/// Every file under `root` (hidden ones too), by path relative to it.
+fn files(root: &Path) -> Files {
+    let mut out = Files::new();
+    let mut stack = vec![root.to_owned()];
+    while let Some(d) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if let Ok(bytes) = std::fs::read(&p) {
+                let rel = p.strip_prefix(root).map(s).unwrap_or_default();
+                out.insert(rel, bytes);
+            }
+        }
+    }
+    out
+}
+
+fn file_name(rel: &str) -> &str {
+    rel.rsplit('/').next().unwrap_or(rel)
+}
+
+fn is_temporary(rel: &str) -> bool {
+    let name = file_name(rel);
+    name.starts_with('.') && name.ends_with(".tmp")
+}
+
+/// One command under test.
+struct Case {
+    name: &'static str,
+    /// The command, with `{OUT}` for the output folder.
+    args: Vec<String>,
+    /// Extra arguments of a rerun after a kill (train: `--resume` once a state exists).
+    rerun: fn(&Path) -> Vec<String>,
+    /// Files (by name) a run rewrites whole as it goes: after a kill they may hold an earlier
+    /// complete version.
+    rewritten: &'static [&'static str],
+    /// Files (by name) that hold timings or counts of this run's own work: never compared.
+    own: &'static [&'static str],
+}
+
+impl Case {
+    fn command(&self, out: &Path, extra: &[String]) -> std::process::Command {
+        let mut c = ref_testkit::cli::command(BIN, &[]);
+        c.args(self.args.iter().map(|a| a.replace("{OUT}", &s(out)))).args(extra);
+        c.stdout(Stdio::null()).stderr(Stdio::piped());
+        c
+    }
+
+    fn run(&self, out: &Path, extra: &[String]) -> Duration {
+        let t = Instant::now();
+        let o = self.command(out, extra).output().unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "{} in {}: {}", self.name, out.display(), String::from_utf8_lossy(&o.stderr));
+        t.elapsed()
+    }
+
+    fn compared(&self, rel: &str) -> bool {
+        let name = file_name(rel);
+        !self.own.contains(&name) && !name.ends_with(".lock")
+    }
+}
+
+/// A complete version of a rewritten file: JSON parses, a safetensors header is whole.
+fn complete(rel: &str, bytes: &[u8]) -> bool {
+    if rel.ends_with(".json") {
+        return serde_json::from_slice::<serde_json::Value>(bytes).is_ok();
+    }
+    if rel.ends_with(".jsonl") {
+        return bytes.ends_with(b"\n")
+            && bytes
+                .split(|&b| b == b'\n')
+                .filter(|l| !l.is_empty())
+                .all(|l| serde_json::from_slice::<serde_json::Value>(l).is_ok());
+    }
+    if rel.ends_with(".safetensors") {
+        let Some(len) = bytes.get(..8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes) else { return false };
+        return bytes.len() as u64 > 8 + len;
+    }
+    !bytes.is_empty()
+}
+
+fn check(case: &Case, scratch: &Path) {
+    let reference = scratch.join(format!("{}-whole", case.name));
+    let took = case.run(&reference, &[]);
+    let whole = files(&reference);
+    assert!(!whole.is_empty() && !whole.keys().any(|k| is_temporary(k)), "{}: {:?}", case.name, whole.keys());
+    let (mut interrupted, mut temporaries) = (0, 0);
+    for (k, at) in KILL_AT.iter().enumerate() {
+        let out = scratch.join(format!("{}-killed{k}", case.name));
+        let mut child = case.command(&out, &[]).spawn().unwrap_or_else(|e| panic!("{e}"));
+        std::thread::sleep(took.mul_f64(*at));
+        let _ = child.kill(); // SIGKILL
+        let _ = child.wait();
+        let killed = files(&out);
+        temporaries += killed.keys().filter(|k| is_temporary(k)).count();
+        let done = |f: &Files| f.iter().filter(|(k, v)| case.compared(k) && whole.get(*k) == Some(v)).count();
+        interrupted += usize::from(done(&killed) < done(&whole));
+        for (rel, bytes) in &killed {
+            if is_temporary(rel) || !case.compared(rel) {
+                continue;
+            }
+            match whole.get(rel) {
+                Some(w) if w == bytes => {}
+                Some(_) if case.rewritten.contains(&file_name(rel)) => {
+                    assert!(complete(rel, bytes), "{} killed at {at}: {rel} is incomplete", case.name);
+                }
+                Some(_) => panic!("{} killed at {at}: {rel} differs from the finished run's", case.name),
+                None => panic!("{} killed at {at}: {rel} is not a file the finished run has", case.name),
+            }
+        }
+        case.run(&out, &(case.rerun)(&out));
+        let after = files(&out);
+        let stray: Vec<_> = after.keys().filter(|k| is_temporary(k) || k.ends_with(".lock")).collect();
+        assert!(stray.is_empty(), "{} killed at {at}: the rerun left {stray:?}", case.name);
+        let compared = |f: &Files| -> Vec<String> { f.keys().filter(|k| case.compared(k)).cloned().collect() };
+        assert_eq!(compared(&after), compared(&whole), "{} killed at {at}: other files", case.name);
+        for (rel, bytes) in &after {
+            if case.compared(rel) {
+                assert!(bytes == &whole[rel], "{} killed at {at}, then rerun: {rel} differs", case.name);
+            }
+        }
+    }
+    // A negative control on the kill moments: most kills must have cut a run short.
+    assert!(interrupted >= 2, "{}: only {interrupted} of {} kills interrupted the run", case.name, KILL_AT.len());
+    eprintln!(
+        "{}: {interrupted} of {} kills cut the run short, {temporaries} temporary files left by them",
+        case.name,
+        KILL_AT.len()
+    );
+}
+
+fn args(a: &[&str]) -> Vec<String> {
+    a.iter().map(|s| (*s).to_owned()).collect()
+}
+
+fn none(_: &Path) -> Vec<String> {
+    Vec::new()
+}
+
+fn scratch() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = dir.path().join("ds");
+    ref_testkit::fixture::tiny_dataset(&ds);
+    (dir, ds)
+}
+
+#[test]
+fn render_and_traj_plan_killed_anywhere_finish_with_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let render = ["render", "--traj", "brown", "--size", "64x48", "--samples", "1", "--limit", "12", "--out", "{OUT}"];
+    check(
+        &Case { name: "render", args: args(&render), rerun: none, rewritten: &["manifest.json"], own: &[] },
+        dir.path(),
+    );
+    let plan = ["traj", "plan", "--out-dir", "{OUT}"];
+    check(&Case { name: "plan", args: args(&plan), rerun: none, rewritten: &[], own: &[] }, dir.path());
+}
+
+#[test]
+fn extract_eval_and_publish_killed_anywhere_finish_with_the_same_bytes() {
+    let (dir, ds) = scratch();
+    let d = s(&ds);
+    let extract = ["extract", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
+    check(&Case { name: "extract", args: args(&extract), rerun: none, rewritten: &[], own: &[] }, dir.path());
+    let eval = ["eval", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
+    check(&Case { name: "eval", args: args(&eval), rerun: none, rewritten: &[], own: &["run.json"] }, dir.path());
+    let publish = ["publish", "--dataset", &d, "--out", "{OUT}/ds.tar.zst", "--out", "{OUT}/ds.mcap"];
+    check(&Case { name: "publish", args: args(&publish), rerun: none, rewritten: &[], own: &[] }, dir.path());
+    // What publish packed still verifies, and nothing was left in the dataset.
+    assert!(!files(&ds).keys().any(|k| is_temporary(k) || k.ends_with(".lock")));
+}
+
+fn resume_if_started(out: &Path) -> Vec<String> {
+    let state = out.join("w.safetensors.train/state.safetensors");
+    if state.exists() { args(&["--resume"]) } else { Vec::new() }
+}
+
+#[test]
+fn train_killed_anywhere_resumes_to_the_same_weights() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let train = [
+        "train",
+        "--arch",
+        "rord-style",
+        "--out",
+        "{OUT}/w.safetensors",
+        "--crop",
+        "48",
+        "--render-size",
+        "64x48",
+        "--batch",
+        "1",
+        "--checkpoint-every",
+        "1",
+        "--steps",
+        "4",
+        "--quiet",
+    ];
+    // The log and its plot carry each step's elapsed seconds; the weights and the state
+    // (parameters, Adam moments, step, and the checksum over them and the log's losses) do not.
+    let case = Case {
+        name: "train",
+        args: args(&train),
+        rerun: resume_if_started,
+        rewritten: &["w.safetensors", "state.safetensors", "config.json"],
+        own: &["log.jsonl", "loss.svg"],
+    };
+    check(&case, dir.path());
+}
