@@ -194,11 +194,12 @@ impl TileStream {
                 t.image += images;
                 textures.push(t);
             }
-            let padded = scene.bounds().map(|b| {
+            let tile_bounds = scene.bounds();
+            let padded = tile_bounds.as_ref().map(|b| {
                 let pad = Vec3::splat(0.01) + (b.max - b.min).abs() * 1e-4;
                 (b.min - pad, b.max + pad)
             });
-            if let Some(b) = scene.bounds() {
+            if let Some(b) = tile_bounds {
                 bounds = Some(bounds.map_or(b, |a| Bounds { min: a.min.min(b.min), max: a.max.max(b.max) }));
             }
             tiles.push(StreamTile { mesh_base: meshes, material_base, padded });
@@ -264,11 +265,7 @@ impl TileStream {
                         material_base: stream.tiles[k].material_base,
                     }];
                     let one = RasterScene::compose(&part, stream.meshes, stream.materials, Some(stream.bounds))?;
-                    let frame = render(&one, camera, config)?;
-                    match &mut merged {
-                        None => merged = Some(frame),
-                        Some(m) => merge_nearest(m, &frame),
-                    }
+                    merge_into(&mut merged, render(&one, camera, config)?);
                 }
                 stream.keep_if_room(k, raster);
             }
@@ -407,17 +404,20 @@ impl TileStream {
     fn render_merged(&self, camera: &Camera, config: &RasterConfig) -> Result<Frame, CaptureError> {
         let mut merged: Option<Frame> = None;
         for k in self.visible(std::slice::from_ref(camera)) {
-            let scene = self.compose(&[k])?;
-            let frame = render(&scene, camera, config)?;
-            match &mut merged {
-                None => merged = Some(frame),
-                Some(m) => merge_nearest(m, &frame),
-            }
+            merge_into(&mut merged, render(&self.compose(&[k])?, camera, config)?);
         }
         match merged {
             Some(m) => Ok(m),
             None => Ok(render(&RasterScene::compose(&[], self.meshes, self.materials, None)?, camera, config)?),
         }
+    }
+}
+
+/// Adds a frame rendered from one tile to the depth merge of the tiles before it.
+fn merge_into(merged: &mut Option<Frame>, frame: Frame) {
+    match merged {
+        None => *merged = Some(frame),
+        Some(m) => merge_nearest(m, &frame),
     }
 }
 

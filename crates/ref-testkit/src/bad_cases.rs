@@ -218,6 +218,36 @@ pub fn cases() -> Vec<Case> {
             expect: &["image 0", "limit"],
         },
         Case {
+            name: "truncated JPEG texture",
+            write: |d| {
+                let rgb: Vec<u8> = (0..64 * 64 * 3).map(|i| (i * 37 % 251) as u8).collect();
+                let mut jpeg = Vec::new();
+                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
+                    .encode(&rgb, 64, 64, image::ExtendedColorType::Rgb8)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                jpeg.truncate(jpeg.len() * 2 / 3);
+                std::fs::write(d.join("cut.jpg"), jpeg).unwrap_or_else(|e| panic!("{e}"));
+                textured(d, "cut.jpg")
+            },
+            expect: &["image 0", "truncated JPEG"],
+        },
+        Case {
+            name: "accessor index above 2^32 (would wrap to a valid one)",
+            write: |d| edited(d, |j, _| j["meshes"][0]["primitives"][0]["indices"] = json!(4_294_967_297u64)),
+            expect: &["meshes[0].primitives[0].indices", "4294967297", "larger than"],
+        },
+        Case {
+            name: "POSITION of unsigned bytes without KHR_mesh_quantization",
+            write: |d| edited(d, |j, _| j["accessors"][0]["componentType"] = json!(5121)),
+            expect: &["POSITION", "float", "KHR_mesh_quantization"],
+        },
+        Case {
+            // Found by fuzz/gltf: gltf-json's own validation indexed it and panicked.
+            name: "POSITION accessor index out of range",
+            write: |d| edited(d, |j, _| j["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(5)),
+            expect: &["meshes[0].primitives[0].attributes.POSITION", "accessor 5", "does not exist"],
+        },
+        Case {
             name: "vertex index out of range",
             write: |d| {
                 edited(d, |_, bin| {

@@ -157,6 +157,21 @@ impl<'a> Accessors<'a> {
         }
     }
 
+    /// Refuses accessor `index` unless its components are floats: the core specification's rule
+    /// for POSITION and NORMAL, which only `KHR_mesh_quantization` relaxes.
+    pub fn require_float(&self, index: usize, element: &str) -> Result<(), ImportError> {
+        let (_, _, c) = self.accessor(index, element)?;
+        if c != ComponentType::F32 {
+            return Err(self.invalid(
+                &format!("accessors[{index}]"),
+                format!(
+                    "{element} must have float components (found {c:?}); only KHR_mesh_quantization allows integers"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn accessor(&self, index: usize, element: &str) -> Result<(&'a json::Accessor, Type, ComponentType), ImportError> {
         let acc = self.root.accessors.get(index).ok_or_else(|| {
             self.invalid(element, format!("accessor {index} does not exist ({} defined)", self.root.accessors.len()))

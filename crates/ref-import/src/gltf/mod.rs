@@ -97,6 +97,43 @@ fn note_ignored(root: &json::Root, warnings: &mut Vec<Warning>) {
     }
 }
 
+/// A primitive whose POSITION names an accessor that does not exist: `(element, index, count)`.
+fn position_out_of_range(v: &serde_json::Value) -> Option<(String, u64, usize)> {
+    let len = v.get("accessors").and_then(|a| a.as_array()).map_or(0, Vec::len);
+    let meshes = v.get("meshes")?.as_array()?;
+    for (m, mesh) in meshes.iter().enumerate() {
+        let Some(prims) = mesh.get("primitives").and_then(|p| p.as_array()) else { continue };
+        for (p, prim) in prims.iter().enumerate() {
+            if let Some(i) = prim.pointer("/attributes/POSITION").and_then(|i| i.as_u64())
+                && i >= len as u64
+            {
+                return Some((format!("meshes[{m}].primitives[{p}].attributes.POSITION"), i, len));
+            }
+        }
+    }
+    None
+}
+
+/// The first integer above `u32::MAX` outside `extras` and `extensions` (where files keep data
+/// of their own), except the byte lengths and offsets and counts gltf-json reads as 64-bit.
+fn oversize_integer(v: &serde_json::Value, at: String) -> Option<(String, u64)> {
+    match v {
+        serde_json::Value::Number(n) => {
+            let big = n.as_u64().filter(|&x| x > u64::from(u32::MAX));
+            let wide = ["byteLength", "byteOffset", "count"].iter().any(|k| at.ends_with(&format!(".{k}")));
+            big.filter(|_| !wide).map(|x| (at, x))
+        }
+        serde_json::Value::Array(items) => {
+            items.iter().enumerate().find_map(|(i, x)| oversize_integer(x, format!("{at}[{i}]")))
+        }
+        serde_json::Value::Object(map) => map
+            .iter()
+            .filter(|(k, _)| k.as_str() != "extras" && k.as_str() != "extensions")
+            .find_map(|(k, x)| oversize_integer(x, if at.is_empty() { k.clone() } else { format!("{at}.{k}") })),
+        _ => None,
+    }
+}
+
 /// Imports glTF or GLB `bytes` read from `path` (used for messages and relative URIs).
 pub fn import(path: &Path, bytes: &[u8]) -> Result<Scene, ImportError> {
     let malformed = |problem: String| ImportError::Malformed { path: path.to_owned(), problem };
@@ -119,6 +156,24 @@ pub fn import(path: &Path, bytes: &[u8]) -> Result<Scene, ImportError> {
         ));
     }
     check_required_extensions(path, &value, &mut warnings)?;
+    if let Some((element, v)) = oversize_integer(&value, String::new()) {
+        // gltf-json reads element indices as u32 and would wrap 2^32 + 1 to 1.
+        return Err(ImportError::invalid(path, element, format!("{v} is larger than a glTF index or count can be")));
+    }
+    if let Some((element, index, len)) = position_out_of_range(&value) {
+        // gltf-json's validation indexes the POSITION accessor unchecked and would panic.
+        return Err(ImportError::invalid(
+            path,
+            element,
+            format!("refers to accessor {index}, which does not exist ({len} accessors)"),
+        ));
+    }
+    let quantized = ["extensionsUsed", "extensionsRequired"].iter().any(|key| {
+        value
+            .get(key)
+            .and_then(|l| l.as_array())
+            .is_some_and(|l| l.iter().any(|e| e.as_str() == Some("KHR_mesh_quantization")))
+    });
     drop(value);
     let root: json::Root = json::deserialize::from_slice(json_bytes)
         .map_err(|e| malformed(format!("not a valid glTF 2.0 document: {e}")))?;
@@ -150,6 +205,7 @@ pub fn import(path: &Path, bytes: &[u8]) -> Result<Scene, ImportError> {
     let hierarchy = nodes::build(path, &root)?;
     let ctx = primitive::Context {
         acc: accessor::Accessors { path, root: &root, buffers: &buffers },
+        quantized,
         materials: &mats,
         hierarchy: &hierarchy,
     };

@@ -13,6 +13,8 @@ use ref_scene::{Mesh, Warning, WarningKind};
 /// Everything primitive conversion reads.
 pub struct Context<'a> {
     pub acc: Accessors<'a>,
+    /// `KHR_mesh_quantization` is used: POSITION and NORMAL may have integer components.
+    pub quantized: bool,
     pub materials: &'a Materials,
     pub hierarchy: &'a Hierarchy,
 }
@@ -104,6 +106,12 @@ impl Context<'_> {
                 });
                 continue;
             };
+            if !self.quantized {
+                self.acc.require_float(pos_index, &format!("{element}.attributes.POSITION"))?;
+                if let Some(n) = self.attribute(p, Semantic::Normals) {
+                    self.acc.require_float(n, &format!("{element}.attributes.NORMAL"))?;
+                }
+            }
             let mut positions =
                 vec3s(self.acc.read_f32(pos_index, &format!("{element}.attributes.POSITION"), &[Type::Vec3])?.0);
             let count = positions.len();
