@@ -1006,3 +1006,37 @@ fn special_files_in_datasets_and_checkpoints_are_refused_not_read() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("w.safetensors") && stderr(&o).contains("not a regular file"), "{}", stderr(&o));
 }
+
+#[test]
+fn errors_are_one_line_with_the_position_and_no_repeated_clause() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let write = |name: &str, text: &str| {
+        let p = tmp.path().join(name);
+        std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+        p.to_string_lossy().into_owned()
+    };
+    let out = tmp.path().join("ds").to_string_lossy().into_owned();
+    let rig = write("r.toml", "[model]\nwidth = \"x\"\n");
+    let traj = write("t.toml", "name = \"t\"\nwaypoints_m = [[0,0],[1,\n");
+    let cond = write("c.toml", "[x\n");
+    let method = write("m.toml", "\n[extractor\n");
+    let cases: [(Vec<&str>, &str); 4] = [
+        (vec!["render", "--traj", "brown", "--rig", &rig, "--out", &out, "--limit", "1"], "line 2, column 9"),
+        (vec!["render", "--traj", &traj, "--out", &out, "--limit", "1"], "line 2, column 25"),
+        (vec!["render", "--traj", "brown", "--conditions", &cond, "--out", &out, "--limit", "1"], "line 1, column 3"),
+        (vec!["match", "a.png", "b.png", "--method", &method, "--out", &out], "line 2, column 11"),
+    ];
+    for (args, position) in &cases {
+        let o = run(args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: not one line: {e}");
+        assert!(e.contains(position), "{args:?}: no {position}: {e}");
+    }
+    // An empty scene: the cause is said once.
+    let empty = write("e.obj", "v 0 0 0\n");
+    let o = run(&["scene", "info", &empty]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.matches("scene is empty").count(), 1, "{e}");
+}

@@ -77,9 +77,31 @@ pub fn read_prefix(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
     Ok(bytes)
 }
 
+/// The 1-based line and column (in characters) of byte `offset` of `text`, for one-line
+/// parse errors ("line 3, column 9: ...") instead of a parser's multi-line excerpt.
+pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let mut end = offset.min(text.len());
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let before = &text[..end];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn line_and_column_count_from_one() {
+        assert_eq!(line_column("ab\ncdé\nx", 0), (1, 1));
+        assert_eq!(line_column("ab\ncdé\nx", 3), (2, 1));
+        assert_eq!(line_column("ab\ncdé\nx", 8), (3, 1));
+        assert_eq!(line_column("ab\ncdé\nx", 6), (2, 3), "inside a two-byte character");
+        assert_eq!(line_column("ab", 99), (1, 3));
+    }
 
     #[test]
     fn special_files_and_links_to_them_are_refused_and_sizes_bounded() {

@@ -247,7 +247,13 @@ pub fn load(path: &Path) -> Result<MethodConfig, MethodError> {
     let text = ref_files::read_text(path, ref_files::MAX_TEXT_FILE_BYTES)
         .map_err(|e| MethodError::invalid(&what, format!("cannot read: {e}")))?;
     let m: MethodConfig = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
-        toml::from_str(&text).map_err(|e| MethodError::invalid(&what, format!("not a method file: {}", e.message())))?
+        toml::from_str(&text).map_err(|e: toml::de::Error| {
+            let (line, column) = e.span().map_or((0, 0), |r| ref_files::line_column(&text, r.start));
+            MethodError::invalid(
+                &what,
+                format!("not a method file: line {line}, column {column}: {}", e.message().trim()),
+            )
+        })?
     } else {
         serde_json::from_str(&text).map_err(|e| MethodError::invalid(&what, format!("not a method file: {e}")))?
     };
