@@ -494,22 +494,8 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = dir.path().join("tiny.safetensors");
     let o = out.to_string_lossy().into_owned();
-    let tiny = [
-        "train",
-        "--arch",
-        "rord-style",
-        "--out",
-        &o,
-        "--crop",
-        "48",
-        "--render-size",
-        "64x48",
-        "--batch",
-        "1",
-        "--checkpoint-every",
-        "1",
-        "--quiet",
-    ];
+    let mut tiny = common::cli::TINY_TRAIN.to_vec();
+    tiny.extend(["--out", &o]);
     let mut first = tiny.to_vec();
     first.extend(["--steps", "2"]);
     ok(&first);

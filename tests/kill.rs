@@ -25,21 +25,13 @@ fn s(p: &Path) -> String {
 
 /// Every file under `root` (hidden ones too), by path relative to it.
 fn files(root: &Path) -> Files {
-    let mut out = Files::new();
-    let mut stack = vec![root.to_owned()];
-    while let Some(d) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&d) else { continue };
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if let Ok(bytes) = std::fs::read(&p) {
-                let rel = p.strip_prefix(root).map(s).unwrap_or_default();
-                out.insert(rel, bytes);
-            }
-        }
-    }
-    out
+    ref_testkit::files_under(root)
+        .into_iter()
+        .filter_map(|p| {
+            let bytes = std::fs::read(&p).ok()?;
+            Some((p.strip_prefix(root).map(s).unwrap_or_default(), bytes))
+        })
+        .collect()
 }
 
 fn file_name(rel: &str) -> &str {
@@ -204,24 +196,8 @@ fn resume_if_started(out: &Path) -> Vec<String> {
 #[test]
 fn train_killed_anywhere_resumes_to_the_same_weights() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let train = [
-        "train",
-        "--arch",
-        "rord-style",
-        "--out",
-        "{OUT}/w.safetensors",
-        "--crop",
-        "48",
-        "--render-size",
-        "64x48",
-        "--batch",
-        "1",
-        "--checkpoint-every",
-        "1",
-        "--steps",
-        "4",
-        "--quiet",
-    ];
+    let mut train = ref_testkit::cli::TINY_TRAIN.to_vec();
+    train.extend(["--out", "{OUT}/w.safetensors", "--steps", "4"]);
     // The log and its plot carry each step's elapsed seconds; the weights and the state
     // (parameters, Adam moments, step, and the checksum over them and the log's losses) do not.
     let case = Case {

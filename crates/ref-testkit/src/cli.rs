@@ -39,3 +39,20 @@ pub fn ok(bin: &str, args: &[&str]) -> String {
 pub fn fails(bin: &str, args: &[&str]) -> String {
     expect_fail(args, &run(bin, args))
 }
+
+/// The smallest training run the tests use, without `--out` and `--steps`: RoRD-style on 48 px
+/// crops of 64x48 renders, one pair a step, a checkpoint after every step.
+pub const TINY_TRAIN: [&str; 12] = [
+    "train",
+    "--arch",
+    "rord-style",
+    "--crop",
+    "48",
+    "--render-size",
+    "64x48",
+    "--batch",
+    "1",
+    "--checkpoint-every",
+    "1",
+    "--quiet",
+];

@@ -37,6 +37,16 @@ pub fn skip(message: &str) {
 
 /// Every file under `dir` whose extension is in `exts`, sorted.
 pub fn files_with_ext(dir: &Path, exts: &[&str]) -> Vec<PathBuf> {
+    files_under(dir)
+        .into_iter()
+        .filter(|p| {
+            p.extension().and_then(|x| x.to_str()).is_some_and(|x| exts.contains(&x.to_ascii_lowercase().as_str()))
+        })
+        .collect()
+}
+
+/// Every file under `dir` (hidden ones too), sorted.
+pub fn files_under(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
     let mut stack = vec![dir.to_owned()];
     while let Some(d) = stack.pop() {
@@ -45,11 +55,7 @@ pub fn files_with_ext(dir: &Path, exts: &[&str]) -> Vec<PathBuf> {
             let p = e.path();
             if p.is_dir() {
                 stack.push(p);
-            } else if p
-                .extension()
-                .and_then(|x| x.to_str())
-                .is_some_and(|x| exts.contains(&x.to_ascii_lowercase().as_str()))
-            {
+            } else {
                 out.push(p);
             }
         }
