@@ -247,3 +247,23 @@ fn archive_takes_an_outside_results_folder_without_its_cache() {
     let e = err(write_archive(&ds, &card, Some(&dir.path().join("nope")), &a, 3));
     assert!(e.contains("nope"), "{e}");
 }
+
+/// Found by fuzz/mcap: a record whose string declares more bytes than it holds. mcap 0.26
+/// reserves the declared length (up to 4 GiB of address space, never touched: peak RSS 14 MB)
+/// before failing, which libFuzzer's malloc limit flags; the verifier must refuse it cleanly.
+#[test]
+fn an_mcap_with_an_oversized_string_is_damaged_not_a_crash() {
+    let dir = tmp();
+    let path = dir.path().join("found.mcap");
+    let bytes: [u8; 172] = [
+        63, 229, 2, 2, 117, 114, 97, 108, 32, 203, 0, 0, 49, 2, 93, 2, 112, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+        0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 64, 0, 0,
+        0, 0, 0, 0, 0, 0, 0, 0, 255, 255, 255, 255, 255, 255, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+        0, 0, 0, 0, 108, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 2,
+        2, 2, 2, 2, 2, 2, 2, 37, 0, 0, 0, 0, 0, 0, 0, 2, 2, 2, 230, 2, 2, 2, 255, 255, 171, 255, 255, 137, 77, 67, 65,
+        80, 48, 13, 10,
+    ];
+    std::fs::write(&path, bytes).unwrap_or_else(|e| panic!("{e}"));
+    let e = err(ref_publish::mcap::verify_mcap(&path));
+    assert!(e.contains("found.mcap") && e.contains("unreadable"), "{e}");
+}
