@@ -267,3 +267,25 @@ fn an_mcap_with_an_oversized_string_is_damaged_not_a_crash() {
     let e = err(ref_publish::mcap::verify_mcap(&path));
     assert!(e.contains("found.mcap") && e.contains("unreadable"), "{e}");
 }
+
+/// Found by fuzz/mcap: an attachment record shorter than its own header, on which mcap 0.26
+/// panics (slicing past the record's end). The verifier reports it as damage, without
+/// printing a panic.
+#[test]
+fn an_mcap_the_reader_panics_on_is_damaged_not_a_crash() {
+    let dir = tmp();
+    let path = dir.path().join("found.mcap");
+    let bytes: [u8; 232] = [
+        63, 229, 2, 2, 117, 114, 97, 108, 32, 203, 0, 0, 48, 2, 93, 2, 0, 0, 0, 124, 255, 255, 255, 0, 0, 235, 0, 0, 0,
+        0, 0, 0, 0, 0, 0, 0, 0, 9, 35, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+        0, 0, 0, 0, 0, 0, 0, 0, 0, 117, 0, 0, 0, 0, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120,
+        120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120,
+        120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120, 120,
+        48, 120, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 128, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 2, 2, 2, 2, 2, 2, 2, 2, 37, 0, 0,
+        0, 0, 0, 0, 0, 2, 0, 16, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 38, 2, 2, 2, 2, 2, 2, 2, 2, 2, 37, 0, 0, 0,
+        0, 0, 0, 0, 2, 2, 2, 230, 2, 2, 2, 255, 255, 171, 255, 255, 137, 77, 67, 65, 80, 48, 13, 10,
+    ];
+    std::fs::write(&path, bytes).unwrap_or_else(|e| panic!("{e}"));
+    let e = err(ref_publish::mcap::verify_mcap(&path));
+    assert!(e.contains("found.mcap") && e.contains("malformed"), "{e}");
+}

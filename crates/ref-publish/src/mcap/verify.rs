@@ -73,6 +73,45 @@ pub(super) fn record_limit(file_size: u64) -> usize {
 ///
 /// Errors name what is damaged ([`PublishError::Damaged`] with the file's path).
 pub fn verify_mcap(path: &Path) -> Result<McapSummary, PublishError> {
+    // mcap 0.26 panics on some malformed records (an attachment shorter than its header, found
+    // by fuzz/mcap); such a file is damaged, not a reason to abort.
+    match quietly(|| verify_mcap_inner(path)) {
+        Ok(result) => result,
+        Err(panic) => Err(PublishError::Damaged {
+            path: path.to_owned(),
+            problem: format!("a record is malformed (the MCAP reader failed: {panic})"),
+        }),
+    }
+}
+
+thread_local! {
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, turning a panic into its message; the panic is not printed (on this thread only:
+/// the process's panic hook is kept for every other thread and for panics outside `f`).
+fn quietly<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(std::cell::Cell::get) {
+                previous(info);
+            }
+        }));
+    });
+    QUIET.with(|q| q.set(true));
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(false));
+    out.map_err(|p| {
+        p.downcast_ref::<&str>()
+            .map(|s| (*s).to_owned())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic".to_owned())
+    })
+}
+
+fn verify_mcap_inner(path: &Path) -> Result<McapSummary, PublishError> {
     let damaged = |problem: String| PublishError::Damaged { path: path.to_owned(), problem };
     ref_files::regular_file(path, u64::MAX).map_err(|e| PublishError::io(path, e))?;
     let mut file = std::fs::File::open(path).map_err(|e| PublishError::io(path, e))?;
