@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Runs every fuzz target for SECONDS each (default 1800: 30 CPU-minutes), JOBS at a time,
+# with libFuzzer's 2 GiB RSS limit and a 10 s per-input timeout. Crashes land in
+# fuzz/artifacts/<target>/; logs in fuzz/logs/<target>.log (last line: libFuzzer's totals).
+#   bash fuzz/seed.sh && bash fuzz/run.sh [SECONDS] [JOBS] [TARGET...]
+set -uo pipefail
+cd "$(dirname "$0")"
+SECONDS_EACH=${1:-1800}
+JOBS=${2:-2}
+shift 2 2>/dev/null || shift $#
+TARGETS=("$@")
+[ ${#TARGETS[@]} -eq 0 ] && TARGETS=(gltf obj texture plan_files checkpoint features manifest archive mcap tileset)
+mkdir -p logs
+cargo +nightly fuzz build -O "${TARGETS[@]/#/}" >/dev/null 2>&1 || cargo +nightly fuzz build -O
+max_len() {
+  case $1 in
+    archive|mcap|checkpoint|tileset) echo 262144 ;;
+    gltf|obj) echo 1048576 ;;
+    *) echo 65536 ;;
+  esac
+}
+# mcap 0.26 reserves a record string's declared length (up to 4 GiB of address space, never
+# touched) before it fails; the malloc limit is raised above that for its target only.
+extra() {
+  case $1 in
+    mcap) echo "-malloc_limit_mb=4200" ;;
+    *) echo "" ;;
+  esac
+}
+run_one() {
+  local t=$1
+  mkdir -p "corpus/$t" "artifacts/$t"
+  cargo +nightly fuzz run -O "$t" "corpus/$t" -- -max_total_time="$SECONDS_EACH" -rss_limit_mb=2048 \
+    -timeout=10 -max_len="$(max_len "$t")" -print_final_stats=1 $(extra "$t") >>"logs/$t.log" 2>&1
+  echo "$t: exit $? ($(grep -c '' "logs/$t.log") log lines; $(ls "artifacts/$t" | wc -l) artifacts)"
+}
+export -f run_one max_len extra
+export SECONDS_EACH
+printf '%s\n' "${TARGETS[@]}" | xargs -P "$JOBS" -I{} bash -c 'run_one {}'
