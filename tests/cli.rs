@@ -1026,3 +1026,23 @@ fn errors_are_one_line_with_the_position_and_no_repeated_clause() {
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert_eq!(e.matches("scene is empty").count(), 1, "{e}");
 }
+
+#[test]
+fn a_state_from_before_checksums_resumes_with_a_warning() {
+    // The shipped weights' training states were written before states carried a checksum.
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights");
+    let out = tmp.path().join("rord-style.safetensors");
+    std::fs::copy(weights.join("rord-style.safetensors"), &out).unwrap_or_else(|e| panic!("{e}"));
+    let state = tmp.path().join("rord-style.safetensors.train");
+    std::fs::create_dir(&state).unwrap_or_else(|e| panic!("{e}"));
+    for f in ["config.json", "log.jsonl", "state.safetensors"] {
+        std::fs::copy(weights.join("rord-style.safetensors.train").join(f), state.join(f))
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    let before = std::fs::read(&out).unwrap_or_default();
+    let o = run(&["train", "--arch", "rord-style", "--out", &out.to_string_lossy(), "--steps", "1", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("resumed unverified"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).unwrap_or_default(), before, "nothing trained: the run is past step 1");
+}

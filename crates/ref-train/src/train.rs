@@ -158,6 +158,8 @@ pub struct Trainer {
     dir: PathBuf,
     device: Device,
     seconds_before: f64,
+    /// What opening the run found worth saying (a state written before states had checksums).
+    pub warnings: Vec<String>,
 }
 
 /// The metadata key of the training state's checksum.
@@ -238,6 +240,7 @@ impl Trainer {
             dir: dir.clone(),
             device,
             seconds_before: 0.0,
+            warnings: Vec::new(),
         };
         if resume && !state.exists() {
             return Err(TrainError::Conflict {
@@ -305,12 +308,11 @@ impl Trainer {
                          remove the folder to start again",
                     ));
                 }
-                None => {
-                    return Err(TrainError::io(
-                        &state,
-                        "has no checksum (written by an older version); remove the folder to start again",
-                    ));
-                }
+                None => t.warnings.push(format!(
+                    "{}: written before training states carried a checksum, so it is resumed unverified; \
+                     the next checkpoint records one",
+                    state.display()
+                )),
             }
             t.seconds_before = t.log.last().map_or(0.0, |e| e.seconds);
         } else if resume && !dir.exists() {

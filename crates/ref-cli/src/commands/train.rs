@@ -101,6 +101,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     crate::args::sweep_beside(&args.out);
     let mut trainer = Trainer::open(config, &args.out, args.resume)
         .with_context(|| format!("{}: cannot start training", args.out.display()))?;
+    for w in &trainer.warnings {
+        eprintln!("warning: {w}");
+    }
     let start = trainer.step;
     if start >= args.steps {
         if start > 0 && !args.out.exists() {
