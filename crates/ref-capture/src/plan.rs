@@ -124,18 +124,38 @@ pub const MAX_PLAN_ALTITUDE_M: f64 = 5000.0;
 pub const MAX_QUERY_OFFSET_M: f64 = 10_000.0;
 
 impl PlanConfig {
-    /// Every number in range: positions 5..=[`ref_rig::MAX_POSES`] and 1..=, an altitude in
+    /// Every number in range: positions 5..=[`ref_rig::MAX_POSES`] and 1..=, at least 5
+    /// references per query (their +-2 positive sets must not overlap), an altitude in
     /// (0, [`MAX_PLAN_ALTITUDE_M`]], a clearance in [0, 5000], an offset within
     /// +-[`MAX_QUERY_OFFSET_M`], a heading offset within +-360 degrees and a trim in [0, 0.5).
     pub fn validate(&self) -> Result<(), CaptureError> {
         let bad =
             |field: &str, problem: String| Err(CaptureError::invalid("trajectory plan", format!("{field}: {problem}")));
         let max = ref_rig::MAX_POSES;
+        if self.reference_positions < 5 || self.query_positions < 1 {
+            return Err(CaptureError::invalid(
+                "trajectory plan",
+                format!(
+                    "reference_positions {} and query_positions {}: need at least 5 and 1",
+                    self.reference_positions, self.query_positions
+                ),
+            ));
+        }
         if u64::from(self.reference_positions) > max {
             return bad("reference_positions", format!("{} is more than {max}", self.reference_positions));
         }
         if u64::from(self.query_positions) > max {
             return bad("query_positions", format!("{} is more than {max}", self.query_positions));
+        }
+        if u64::from(self.query_positions) * 5 > u64::from(self.reference_positions) {
+            return Err(CaptureError::invalid(
+                "trajectory plan",
+                format!(
+                    "{} queries for {} references: queries must be at least 5 reference poses apart so their +-2 \
+                     positive sets do not overlap",
+                    self.query_positions, self.reference_positions
+                ),
+            ));
         }
         if !(self.altitude_m.is_finite() && self.altitude_m > 0.0) {
             return bad("altitude_m", format!("{} must be positive", self.altitude_m));
@@ -161,27 +181,8 @@ impl PlanConfig {
 
 /// Plans both trajectories over the content of `surface`.
 pub fn plan(surface: &SurfaceMap, config: &PlanConfig) -> Result<Plan, CaptureError> {
-    let what = "trajectory plan";
     config.validate()?;
-    if config.reference_positions < 5 || config.query_positions < 1 {
-        return Err(CaptureError::invalid(
-            what,
-            format!(
-                "reference_positions {} and query_positions {}: need at least 5 and 1",
-                config.reference_positions, config.query_positions
-            ),
-        ));
-    }
-    if config.query_positions * 5 > config.reference_positions {
-        return Err(CaptureError::invalid(
-            what,
-            format!(
-                "{} queries for {} references: queries must be at least 5 reference poses apart so their +-2 \
-                 positive sets do not overlap",
-                config.query_positions, config.reference_positions
-            ),
-        ));
-    }
+    let what = "trajectory plan";
     // The content's extent: cells that show a surface.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
     for j in 0..surface.nz {

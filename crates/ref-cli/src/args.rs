@@ -199,13 +199,7 @@ pub fn lock(dir: &Path, part: Option<&str>, command: &str) -> anyhow::Result<ref
     if let Some(w) = &lock.took_over {
         eprintln!("warning: {w}");
     }
-    if lock.removed_temporaries > 0 {
-        eprintln!(
-            "note: {}: removed {} temporary file(s) that killed runs left",
-            dir.display(),
-            lock.removed_temporaries
-        );
-    }
+    note_removed(dir, lock.removed_temporaries);
     Ok(lock)
 }
 
@@ -222,7 +216,10 @@ pub fn sweep_beside(file: &Path) {
 /// Removes the temporary files that killed runs of this host left under `dir` (with its
 /// subfolders when `recursive`), saying how many.
 pub fn sweep(dir: &Path, recursive: bool) {
-    let n = ref_dataset_format::remove_stale_temporaries(dir, recursive);
+    note_removed(dir, ref_dataset_format::remove_stale_temporaries(dir, recursive));
+}
+
+fn note_removed(dir: &Path, n: usize) {
     if n > 0 {
         eprintln!("note: {}: removed {n} temporary file(s) that killed runs left", dir.display());
     }

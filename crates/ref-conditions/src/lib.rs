@@ -294,10 +294,8 @@ impl ConditionsFile {
         // TOML is deserialised from its own value (JSON has no NaN, so a `nan` would turn
         // into a type error instead of the range error that names the field).
         let (is_pair, pair, single): (bool, Result<PairFile, String>, Result<Conditions, String>) = if toml_syntax {
-            let mut t: toml::Table = toml::from_str(text).map_err(|e: toml::de::Error| {
-                let (line, column) = e.span().map_or((0, 0), |r| ref_files::line_column(text, r.start));
-                perr(format!("line {line}, column {column}: {}", e.message().trim()))
-            })?;
+            let mut t: toml::Table = toml::from_str(text)
+                .map_err(|e: toml::de::Error| perr(ref_files::located(text, e.span(), e.message())))?;
             strip_format(t.remove("format").map(|v| v.as_str().map_or_else(|| format!("{v:?}"), str::to_owned)), path)?;
             let is_pair = t.contains_key("reference") || t.contains_key("query");
             let v = toml::Value::Table(t);

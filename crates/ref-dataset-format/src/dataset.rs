@@ -70,31 +70,34 @@ impl Dataset {
     pub fn verify(&self) -> Result<(), FormatError> {
         use rayon::prelude::*;
         let listed: Vec<(&String, &FileRecord)> = self.manifest.files.iter().collect();
-        // (file, None: altered | Some(None): missing | Some(Some(why)): unreadable)
-        let problems: Vec<(String, Option<Option<String>>)> = listed
+        enum Problem {
+            Missing,
+            Unreadable(String),
+            Altered,
+        }
+        let problems: Vec<(&String, Problem)> = listed
             .par_iter()
-            .filter_map(|(rel, rec)| {
+            .filter_map(|&(rel, rec)| {
                 let path = self.root.join(rel.as_str());
                 if std::fs::symlink_metadata(&path).is_err() {
-                    return Some(((*rel).clone(), Some(None)));
+                    return Some((rel, Problem::Missing));
                 }
                 match crate::hash::sha256_file(&path) {
-                    Err(e) => {
-                        let why = match e {
-                            FormatError::Io { problem, .. } => problem,
-                            other => other.to_string(),
-                        };
-                        Some(((*rel).clone(), Some(Some(why))))
-                    }
-                    Ok((sha, bytes)) if sha != rec.sha256 || bytes != rec.bytes => Some(((*rel).clone(), None)),
+                    Err(FormatError::Io { problem, .. }) => Some((rel, Problem::Unreadable(problem))),
+                    Err(other) => Some((rel, Problem::Unreadable(other.to_string()))),
+                    Ok((sha, bytes)) if sha != rec.sha256 || bytes != rec.bytes => Some((rel, Problem::Altered)),
                     Ok(_) => None,
                 }
             })
             .collect();
-        let missing: Vec<String> = problems.iter().filter(|p| p.1 == Some(None)).map(|p| p.0.clone()).collect();
-        let altered: Vec<String> = problems.iter().filter(|p| p.1.is_none()).map(|p| p.0.clone()).collect();
-        let unreadable: Vec<String> =
-            problems.iter().filter_map(|p| p.1.clone().flatten().map(|why| format!("{} ({why})", p.0))).collect();
+        let (mut missing, mut unreadable, mut altered) = (Vec::new(), Vec::new(), Vec::new());
+        for (rel, problem) in problems {
+            match problem {
+                Problem::Missing => missing.push(rel.clone()),
+                Problem::Unreadable(why) => unreadable.push(format!("{rel} ({why})")),
+                Problem::Altered => altered.push(rel.clone()),
+            }
+        }
         let extra: Vec<String> =
             self.files_on_disk()?.into_iter().filter(|f| !self.manifest.files.contains_key(f)).collect();
         let incomplete: Vec<String> =

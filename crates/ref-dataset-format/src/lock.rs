@@ -7,8 +7,9 @@
 //! gone (same host, no `/proc/<pid>`) was left by a killed run: it is taken over, with a
 //! warning. A live holder's lock is an error naming the process, so the second run changes
 //! nothing. Taking a lock removes the temporary files that killed runs of this host left in the
-//! folder ([`crate::atomic::remove_stale_temporaries`]). A folder the lock itself created is removed with the lock when nothing was written
-//! into it (a run refused before its first file leaves no folder behind).
+//! folder ([`crate::atomic::remove_stale_temporaries`]). A folder the lock itself created is
+//! removed with the lock when nothing was written into it (a run refused before its first file
+//! leaves no folder behind).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};

@@ -78,6 +78,11 @@ impl EvalConfig {
         if self.angles_deg.is_empty() {
             return bad("no angles to evaluate".into());
         }
+        if let Some(d) =
+            self.angles_deg.iter().enumerate().find_map(|(i, x)| self.angles_deg[..i].contains(x).then_some(x))
+        {
+            return bad(format!("angles_deg: {d} is given twice"));
+        }
         if self.recall_at.is_empty() || self.recall_at.contains(&0) {
             return bad(format!("recall_at must list N >= 1, got {:?}", self.recall_at));
         }
@@ -112,6 +117,8 @@ mod tests {
         assert_eq!((old.bootstrap_resamples, old.bootstrap_seed), (2000, 0));
         assert!(old.validate().is_ok());
         let msg = |c: EvalConfig| c.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        let e = msg(EvalConfig { angles_deg: vec![0.0, 45.0, 0.0], ..EvalConfig::default() });
+        assert!(e.contains("angles_deg: 0 is given twice"), "{e}");
         let e = msg(EvalConfig { distance_thresholds_m: vec![10.0, f64::NAN], ..EvalConfig::default() });
         assert!(e.contains("distance_thresholds_m"), "{e}");
         let e = msg(EvalConfig { distance_thresholds_m: vec![-1.0], ..EvalConfig::default() });

@@ -90,6 +90,18 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// A parser's error as one line: "line L, column C: message" for an error at byte `span.start`
+/// of `text` (no position when the parser gives none).
+pub fn located(text: &str, span: Option<std::ops::Range<usize>>, message: &str) -> String {
+    match span {
+        Some(r) => {
+            let (line, column) = line_column(text, r.start);
+            format!("line {line}, column {column}: {}", message.trim())
+        }
+        None => message.trim().to_owned(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,6 +113,8 @@ mod tests {
         assert_eq!(line_column("ab\ncdé\nx", 8), (3, 1));
         assert_eq!(line_column("ab\ncdé\nx", 6), (2, 3), "inside a two-byte character");
         assert_eq!(line_column("ab", 99), (1, 3));
+        assert_eq!(located("a\nbc", Some(3..4), "bad\n"), "line 2, column 2: bad");
+        assert_eq!(located("a", None, " bad "), "bad");
     }
 
     #[test]

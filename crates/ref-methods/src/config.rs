@@ -248,10 +248,9 @@ pub fn load(path: &Path) -> Result<MethodConfig, MethodError> {
         .map_err(|e| MethodError::invalid(&what, format!("cannot read: {e}")))?;
     let m: MethodConfig = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
         toml::from_str(&text).map_err(|e: toml::de::Error| {
-            let (line, column) = e.span().map_or((0, 0), |r| ref_files::line_column(&text, r.start));
             MethodError::invalid(
                 &what,
-                format!("not a method file: line {line}, column {column}: {}", e.message().trim()),
+                format!("not a method file: {}", ref_files::located(&text, e.span(), e.message())),
             )
         })?
     } else {

@@ -84,10 +84,7 @@ pub(crate) fn read_file<T: serde::de::DeserializeOwned>(path: &std::path::Path) 
         .map_err(|source| RigError::Io { path: path.to_owned(), source })?;
     let is_toml = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
     let parsed = if is_toml {
-        toml::from_str(&text).map_err(|e: toml::de::Error| {
-            let (line, column) = e.span().map_or((0, 0), |r| ref_files::line_column(&text, r.start));
-            format!("line {line}, column {column}: {}", e.message().trim())
-        })
+        toml::from_str(&text).map_err(|e: toml::de::Error| ref_files::located(&text, e.span(), e.message()))
     } else {
         serde_json::from_str(&text).map_err(|e| e.to_string())
     };

@@ -217,10 +217,7 @@ impl Trajectory {
         let distances: Vec<f64> = match self.spacing {
             Spacing::Count { count: 1 } => vec![0.0],
             Spacing::Count { count } => (0..count).map(|i| length * f64::from(i) / f64::from(count - 1)).collect(),
-            Spacing::Metres { step_m } => {
-                let n = (length / step_m + 1e-9).floor() as u64;
-                (0..=n).map(|i| i as f64 * step_m).collect()
-            }
+            Spacing::Metres { step_m } => (0..self.pose_count() as u64).map(|i| i as f64 * step_m).collect(),
         };
         let pts: Vec<DVec2> = self.waypoints_m.iter().map(|&w| DVec2::from(w)).collect();
         let mut segment = 0usize;

@@ -455,20 +455,14 @@ impl Trainer {
         }
         let cfg = serde_json::to_vec_pretty(&self.config).map_err(|e| TrainError::Model(e.to_string()))?;
         write_atomic(&self.dir.join("config.json"), &cfg)?;
-        let t = |shape: Vec<usize>, v: &[f32]| {
-            ref_weights::Tensor::from_f32(shape, v).map_err(|e| TrainError::Model(e.to_string()))
-        };
-        let mut entries = Vec::new();
-        for (i, name) in self.model.params.names.iter().enumerate() {
-            let n = self.model.params.values[i].len();
-            entries.push((format!("p/{name}"), t(vec![n], &self.model.params.values[i])?));
-            entries.push((format!("m/{name}"), t(vec![n], &self.adam.m[i])?));
-            entries.push((format!("v/{name}"), t(vec![n], &self.adam.v[i])?));
-        }
-        for (i, r) in self.model.running.iter().enumerate() {
-            entries.push((format!("running_mean/{i}"), t(vec![r.mean.len()], &r.mean)?));
-            entries.push((format!("running_var/{i}"), t(vec![r.var.len()], &r.var)?));
-        }
+        let values = self.state_values();
+        let entries = values
+            .iter()
+            .map(|(name, v)| {
+                let tensor = ref_weights::Tensor::from_f32(vec![v.len()], v);
+                Ok((name.clone(), tensor.map_err(|e| TrainError::Model(e.to_string()))?))
+            })
+            .collect::<Result<Vec<_>, TrainError>>()?;
         let state = self.dir.join("state.safetensors");
         // The log first: a state never refers to steps the log lacks.
         let mut log = String::new();
@@ -478,7 +472,6 @@ impl Trainer {
         }
         let mut meta = BTreeMap::new();
         meta.insert("step".to_string(), self.step.to_string());
-        let values = self.state_values();
         let digest = state_digest(self.step, &self.log, values.iter().map(|(n, v)| (n.as_str(), *v)))?;
         meta.insert(STATE_DIGEST_KEY.to_string(), digest);
         write_atomic(&self.dir.join("log.jsonl"), log.as_bytes())?;

@@ -166,9 +166,6 @@ fn dataset_name(p: &Path) -> String {
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let mut cfg: EvalConfig = read_config(a.config.as_deref())?;
     if let Some(ang) = &a.angles {
-        if let Some(d) = ang.iter().enumerate().find_map(|(i, x)| ang[..i].contains(x).then_some(x)) {
-            anyhow::bail!("--angles: {d} is given twice");
-        }
         cfg.angles_deg = ang.clone();
     }
     cfg.protocol = match a.protocol {
@@ -205,7 +202,6 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         (None, Some(m)) => (0..m.methods.len()).map(|k| m.spec(k, &cfg)).collect(),
         (None, None) => Vec::new(),
     };
-
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results").join(dataset_name(&a.dataset)));
     let part = shard.map(|s| format!("eval.{}", s.tag()));
     let _lock = crate::args::lock(&out, part.as_deref(), "ref-dataset eval")?;

@@ -41,7 +41,8 @@ pub struct TrainArgs {
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub checkpoint_every: Option<usize>,
     /// Side of the square training crops, pixels.
-    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=16384))]
+    #[arg(long, value_parser = clap::value_parser!(u32)
+        .range(i64::from(ref_train::data::MIN_SIDE_PX)..=i64::from(ref_raster::MAX_IMAGE_SIDE)))]
     pub crop: Option<u32>,
     /// Size of the renders the crops are cut from, WIDTHxHEIGHT [default: 640x480, the
     /// benchmark's].
@@ -88,8 +89,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     }
     if let Some(s) = &args.render_size {
         let (w, h) = crate::args::parse_size("--render-size", s)?;
-        if !(8..=ref_raster::MAX_IMAGE_SIDE).contains(&w.min(h)) || w.max(h) > ref_raster::MAX_IMAGE_SIDE {
-            bail!("--render-size {s}: each side must be 8..={} pixels", ref_raster::MAX_IMAGE_SIDE);
+        // The same bounds as the configuration's check, named as the flag.
+        let (min, max) = (ref_train::data::MIN_SIDE_PX, ref_raster::MAX_IMAGE_SIDE);
+        if w.min(h) < min || w.max(h) > max {
+            bail!("--render-size {s}: each side must be {min}..={max} pixels");
         }
         config.data.view.render_width = w;
         config.data.view.render_height = h;

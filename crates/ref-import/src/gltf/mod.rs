@@ -115,21 +115,22 @@ fn position_out_of_range(v: &serde_json::Value) -> Option<(String, u64, usize)> 
 }
 
 /// The first integer above `u32::MAX` outside `extras` and `extensions` (where files keep data
-/// of their own), except the byte lengths and offsets and counts gltf-json reads as 64-bit.
-fn oversize_integer(v: &serde_json::Value, at: String) -> Option<(String, u64)> {
+/// of their own), except the byte lengths and offsets and counts gltf-json reads as 64-bit:
+/// its element path and value. The path is built only for the value found.
+fn oversize_integer(v: &serde_json::Value, key: Option<&str>) -> Option<(String, u64)> {
     match v {
         serde_json::Value::Number(n) => {
-            let big = n.as_u64().filter(|&x| x > u64::from(u32::MAX));
-            let wide = ["byteLength", "byteOffset", "count"].iter().any(|k| at.ends_with(&format!(".{k}")));
-            big.filter(|_| !wide).map(|x| (at, x))
+            let wide = key.is_some_and(|k| ["byteLength", "byteOffset", "count"].contains(&k));
+            n.as_u64().filter(|&x| x > u64::from(u32::MAX) && !wide).map(|x| (String::new(), x))
         }
-        serde_json::Value::Array(items) => {
-            items.iter().enumerate().find_map(|(i, x)| oversize_integer(x, format!("{at}[{i}]")))
-        }
+        serde_json::Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .find_map(|(i, x)| oversize_integer(x, None).map(|(at, v)| (format!("[{i}]{at}"), v))),
         serde_json::Value::Object(map) => map
             .iter()
             .filter(|(k, _)| k.as_str() != "extras" && k.as_str() != "extensions")
-            .find_map(|(k, x)| oversize_integer(x, if at.is_empty() { k.clone() } else { format!("{at}.{k}") })),
+            .find_map(|(k, x)| oversize_integer(x, Some(k)).map(|(at, v)| (format!(".{k}{at}"), v))),
         _ => None,
     }
 }
@@ -156,7 +157,8 @@ pub fn import(path: &Path, bytes: &[u8]) -> Result<Scene, ImportError> {
         ));
     }
     check_required_extensions(path, &value, &mut warnings)?;
-    if let Some((element, v)) = oversize_integer(&value, String::new()) {
+    if let Some((element, v)) = oversize_integer(&value, None) {
+        let element = element.trim_start_matches('.');
         // gltf-json reads element indices as u32 and would wrap 2^32 + 1 to 1.
         return Err(ImportError::invalid(path, element, format!("{v} is larger than a glTF index or count can be")));
     }

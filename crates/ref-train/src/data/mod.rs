@@ -39,7 +39,7 @@ pub use photometric::{JitterConfig, TintConfig};
 pub use rendered::{RenderedConfig, RenderedInfo};
 pub use rotation::{AdaptiveRange, RotationConfig, RotationInfo, RotationWarp};
 pub use synthetic::{SyntheticConfig, SyntheticInfo};
-pub use view::{ViewConfig, ViewPose};
+pub use view::{MIN_SIDE_PX, ViewConfig, ViewPose};
 pub use write::{MANIFEST, PairFiles, PairRecord, PairsManifest, WriteReport, pair_file_names, write_pairs};
 
 use crate::TrainError;

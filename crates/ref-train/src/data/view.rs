@@ -60,29 +60,32 @@ impl Default for ViewConfig {
 /// Radius around the drone within which structures must stay `clearance_m` below it, metres.
 const CLEARANCE_RADIUS_M: f64 = 10.0;
 
+/// Smallest side of a training render and crop, pixels.
+pub const MIN_SIDE_PX: u32 = 8;
+
 impl ViewConfig {
     pub(crate) fn validate(&self) -> Result<(), TrainError> {
         let bad = |field: &str, problem: String| Err(TrainError::config(format!("view.{field}"), problem));
         let max_side = ref_raster::MAX_IMAGE_SIDE;
-        if self.render_width < 8
-            || self.render_height < 8
+        if self.render_width < MIN_SIDE_PX
+            || self.render_height < MIN_SIDE_PX
             || self.render_width > max_side
             || self.render_height > max_side
         {
             return bad(
                 "render_width",
-                format!("{}x{} is outside 8..={max_side}", self.render_width, self.render_height),
+                format!("{}x{} is outside {MIN_SIDE_PX}..={max_side}", self.render_width, self.render_height),
             );
         }
-        if self.crop_width < 8
-            || self.crop_height < 8
+        if self.crop_width < MIN_SIDE_PX
+            || self.crop_height < MIN_SIDE_PX
             || self.crop_width > self.render_width
             || self.crop_height > self.render_height
         {
             return bad(
                 "crop_width",
                 format!(
-                    "crop {}x{} must be at least 8x8 and fit the render {}x{}",
+                    "crop {}x{} must be at least {MIN_SIDE_PX}x{MIN_SIDE_PX} and fit the render {}x{}",
                     self.crop_width, self.crop_height, self.render_width, self.render_height
                 ),
             );
