@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Runs every fuzz target for SECONDS each (default 1800: 30 CPU-minutes), JOBS at a time,
 # with libFuzzer's 2 GiB RSS limit and a 10 s per-input timeout. Crashes land in
-# fuzz/artifacts/<target>/; logs in fuzz/logs/<target>.log (last line: libFuzzer's totals).
+# fuzz/artifacts/<target>/; logs in fuzz/logs/<target>.log (last line: libFuzzer's totals);
+# each run's wall, user and system seconds are appended to fuzz/logs/<target>.cpu, which
+# `bash fuzz/stats.sh` sums. NICE=19 runs the fuzzers at the lowest priority, so they use only
+# what other work leaves idle (their CPU time, not the wall time, is then what counts).
 #   bash fuzz/seed.sh && bash fuzz/run.sh [SECONDS] [JOBS] [TARGET...]
 set -uo pipefail
 cd "$(dirname "$0")"
@@ -30,10 +33,11 @@ extra() {
 run_one() {
   local t=$1
   mkdir -p "corpus/$t" "artifacts/$t"
-  cargo +nightly fuzz run -O "$t" "corpus/$t" -- -max_total_time="$SECONDS_EACH" -rss_limit_mb=2048 \
+  /usr/bin/time -a -o "logs/$t.cpu" -f '%e %U %S' nice -n "${NICE:-0}" \
+    cargo +nightly fuzz run -O "$t" "corpus/$t" -- -max_total_time="$SECONDS_EACH" -rss_limit_mb=2048 \
     -timeout=10 -max_len="$(max_len "$t")" -print_final_stats=1 $(extra "$t") >>"logs/$t.log" 2>&1
   echo "$t: exit $? ($(grep -c '' "logs/$t.log") log lines; $(ls "artifacts/$t" | wc -l) artifacts)"
 }
 export -f run_one max_len extra
-export SECONDS_EACH
+export SECONDS_EACH NICE
 printf '%s\n' "${TARGETS[@]}" | xargs -P "$JOBS" -I{} bash -c 'run_one {}'

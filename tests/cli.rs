@@ -5,6 +5,8 @@ use ref_testkit as common;
 use std::path::Path;
 use std::process::{Command, Output};
 
+use common::cli::code::{BUSY, DAMAGED, INPUT, OUTPUT, USAGE};
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ref-dataset"))
 }
@@ -68,13 +70,13 @@ fn scene_info_works_on_every_shared_asset() {
 }
 
 #[test]
-fn damaged_inputs_exit_2_with_one_clear_error() {
+fn damaged_inputs_exit_3_with_one_clear_error() {
     for case in common::bad_cases::cases() {
         let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
         let path = (case.write)(dir.path());
         let o = run(&["scene", "info", &path.to_string_lossy()]);
         let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "{}: exit code {:?}, stderr {err}", case.name, o.status.code());
+        assert_eq!(o.status.code(), Some(INPUT), "{}: exit code {:?}, stderr {err}", case.name, o.status.code());
         assert!(!err.contains("panicked"), "{}: panicked: {err}", case.name);
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         assert!(err.starts_with("error: ") && err.contains(&name), "{}: {err}", case.name);
@@ -89,7 +91,7 @@ fn bad_arguments_exit_2() {
         [&["scene", "info", "city:notanumber"][..], &["scene", "frobnicate"], &["scene", "synth", "--jpeg", "0"]]
     {
         let o = run(args);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(USAGE), "{args:?}: {}", stderr(&o));
     }
 }
 
@@ -144,7 +146,7 @@ fn synth_into_an_unwritable_place_fails_cleanly() {
     std::fs::write(&blocker, b"x").unwrap_or_else(|e| panic!("{e}"));
     let out = blocker.join("city.glb");
     let o = run(&["scene", "synth", "--out", &out.to_string_lossy()]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(OUTPUT), "{}", stderr(&o));
     assert!(stderr(&o).contains("file"), "{}", stderr(&o));
     let left: Vec<_> = std::fs::read_dir(dir.path()).into_iter().flatten().flatten().collect();
     assert_eq!(left.len(), 1, "only the blocking file may remain");
@@ -251,24 +253,24 @@ fn bench_render_reports_throughput_and_round_trips_its_views_file() {
 }
 
 #[test]
-fn bench_render_rejects_bad_arguments_with_exit_2() {
+fn bench_render_rejects_bad_arguments_and_files() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("tempdir: {e}"));
     let missing = dir.path().join("missing.json");
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\"scene\": \"city\"}").unwrap_or_else(|e| panic!("write: {e}"));
-    let cases: Vec<(Vec<String>, &str)> = vec![
-        (vec!["--size".into(), "0x48".into()], "--size"),
-        (vec!["--size".into(), "640by480".into()], "--size"),
-        (vec!["--samples".into(), "3".into()], "samples"),
-        (vec!["--views-file".into(), missing.to_string_lossy().into_owned()], "missing.json"),
-        (vec!["--views-file".into(), bad.to_string_lossy().into_owned()], "bad.json"),
+    let cases: Vec<(Vec<String>, &str, i32)> = vec![
+        (vec!["--size".into(), "0x48".into()], "--size", USAGE),
+        (vec!["--size".into(), "640by480".into()], "--size", USAGE),
+        (vec!["--samples".into(), "3".into()], "samples", USAGE),
+        (vec!["--views-file".into(), missing.to_string_lossy().into_owned()], "missing.json", INPUT),
+        (vec!["--views-file".into(), bad.to_string_lossy().into_owned()], "bad.json", INPUT),
     ];
-    for (extra, needle) in cases {
+    for (extra, needle, code) in cases {
         let mut args = vec!["bench".to_owned(), "render".to_owned(), "--repeats".to_owned(), "1".to_owned()];
         args.extend(extra);
         let argv: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = run(&argv);
-        assert_eq!(o.status.code(), Some(2), "{argv:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(code), "{argv:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(needle), "{argv:?}: {}", stderr(&o));
     }
 }
@@ -322,16 +324,16 @@ fn render_writes_an_indexed_set_resumes_and_refuses_another_config() {
     assert!((fx - 40.0).abs() < 1e-3, "fx {fx} for 64 px at the rig's 77.32 degree FOV");
     let o = run_args(args(&["--traj", "brown", "--limit", "2"]));
     assert!(stdout(&o).contains("0 images rendered, 16 verified"), "{}", stdout(&o));
-    // Another image size into the same folder: refused with exit 2, nothing touched.
+    // Another image size into the same folder: refused (exit 3), nothing touched.
     let before = std::fs::read(root.join("manifest.json")).unwrap_or_default();
     let o = run(&["render", "--traj", "brown", "--limit", "2", "--size", "32x24", "--samples", "1", "--out", &out]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(INPUT));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
     assert_eq!(std::fs::read(root.join("manifest.json")).unwrap_or_default(), before);
 }
 
 #[test]
-fn render_rejects_bad_input_with_exit_2() {
+fn render_rejects_bad_input_with_its_exit_code() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = dir.path().join("ds").display().to_string();
     let rig = dir.path().join("rig.json");
@@ -348,17 +350,17 @@ fn render_rejects_bad_input_with_exit_2() {
     let blocker = dir.path().join("file");
     std::fs::write(&blocker, b"x").unwrap_or_else(|e| panic!("{e}"));
     let blocked = blocker.join("ds").display().to_string();
-    let cases: [(&[&str], &str); 6] = [
-        (&["render", "--traj", "green", "--out", &out], "unknown trajectory"),
-        (&["render", "--traj", "brown", "--cams", "9", "--out", &out], "--cams 9"),
-        (&["render", "--traj", "brown", "--shard", "3/2", "--out", &out], "--shard '3/2'"),
-        (&["render", "--traj", "brown", "--rig", &rig, "--out", &out], "unknown field `yaw`"),
-        (&["render", "--traj", &outside, "--out", &out], "outside the scene bounds"),
-        (&["render", "--traj", "brown", "--limit", "1", "--size", "32x24", "--out", &blocked], "file/ds"),
+    let cases: [(&[&str], &str, i32); 6] = [
+        (&["render", "--traj", "green", "--out", &out], "unknown trajectory", INPUT),
+        (&["render", "--traj", "brown", "--cams", "9", "--out", &out], "--cams 9", USAGE),
+        (&["render", "--traj", "brown", "--shard", "3/2", "--out", &out], "--shard '3/2'", USAGE),
+        (&["render", "--traj", "brown", "--rig", &rig, "--out", &out], "unknown field `yaw`", INPUT),
+        (&["render", "--traj", &outside, "--out", &out], "outside the scene bounds", INPUT),
+        (&["render", "--traj", "brown", "--limit", "1", "--size", "32x24", "--out", &blocked], "file/ds", OUTPUT),
     ];
-    for (args, want) in cases {
+    for (args, want, code) in cases {
         let o = run(args);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(want), "{args:?}: expected '{want}' in: {}", stderr(&o));
     }
     assert!(!dir.path().join("ds").exists(), "nothing written for bad input");
@@ -422,22 +424,22 @@ fn publish_verify_and_export_through_the_binary() {
     ok(&["export", "pairs", "--dataset", &out, "--positives-only", "--out", &pairs]);
     assert!(dir.path().join("pairs/pairs-yellow-cam7_yaw180.txt").is_file());
 
-    // Damage: a truncated archive and an edited dataset both exit 2 and name the problem.
+    // Damage: a truncated archive and an edited dataset both exit 4 and name the problem.
     let bytes = std::fs::read(&tar).unwrap_or_default();
     std::fs::write(&tar, &bytes[..bytes.len() / 2]).unwrap_or_else(|e| panic!("{e}"));
     let o = run(&["verify", &tar]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(DAMAGED), "{}", stderr(&o));
     assert!(stderr(&o).contains("truncated") || stderr(&o).contains("missing"), "{}", stderr(&o));
     std::fs::write(ds.join("brown/cam5_yaw75/00010.png"), b"edited").unwrap_or_else(|e| panic!("{e}"));
     let o = run(&["publish", "--dataset", &out, "--out", &tar]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(DAMAGED));
     assert!(stderr(&o).contains("brown/cam5_yaw75/00010.png"), "{}", stderr(&o));
     let o = run(&["verify", &out]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(DAMAGED));
 }
 
 #[test]
-fn extract_writes_feature_files_and_refuses_bad_input_with_exit_2() {
+fn extract_writes_feature_files_and_refuses_bad_input() {
     let Some(shared) = common::shared() else { return };
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = tmp.path().join("feats");
@@ -461,10 +463,10 @@ fn extract_writes_feature_files_and_refuses_bad_input_with_exit_2() {
     let w = shared.join("weights/r2d2/r2d2_WASF_N16.pt").to_string_lossy().into_owned();
     let s = ok(&["extract", "--method", "r2d2", "--weights", &w, &img_s, "--out", &out_s]);
     assert!(s.contains("384 keypoints"), "{s}");
-    // A checkpoint of another network, an unreadable image, missing weights: exit 2, named.
+    // A checkpoint of another network, an unreadable image (exit 3), missing weights (2): named.
     let rord = shared.join("golden/d2net_rord/d2net_rord_random.pth").to_string_lossy().into_owned();
     let o = run(&["extract", "--method", "r2d2", "--weights", &rord, &img_s, "--out", &out_s]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(INPUT));
     assert!(
         stderr(&o).contains("d2net_rord_random.pth") && stderr(&o).contains("not a r2d2 checkpoint"),
         "{}",
@@ -473,19 +475,19 @@ fn extract_writes_feature_files_and_refuses_bad_input_with_exit_2() {
     let bad = tmp.path().join("bad.png");
     std::fs::write(&bad, b"not an image").unwrap_or_else(|e| panic!("{e}"));
     let o = run(&["extract", "--method", "sift", &bad.to_string_lossy(), "--out", &out_s]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(INPUT));
     assert!(stderr(&o).contains("bad.png"), "{}", stderr(&o));
     assert!(!out.join("bad.png.sift.safetensors").exists());
     let o = run(&["extract", "--method", "r2d2", &img_s, "--out", &out_s]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(USAGE));
     assert!(stderr(&o).contains("--weights is required"), "{}", stderr(&o));
 }
 
 #[test]
-fn eval_without_a_dataset_exits_2_naming_it() {
+fn eval_without_a_dataset_exits_3_naming_it() {
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let o = run(&["eval", "--method", "sift", "--dataset", &tmp.path().join("none").to_string_lossy()]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(INPUT));
     assert!(stderr(&o).contains("none"), "{}", stderr(&o));
 }
 
@@ -507,7 +509,7 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     // Again without --resume: refused, nothing touched.
     let before = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));
     let o2 = run(&first);
-    assert_eq!(o2.status.code(), Some(2), "{}", stderr(&o2));
+    assert_eq!(o2.status.code(), Some(INPUT), "{}", stderr(&o2));
     assert!(stderr(&o2).contains("--resume"), "{}", stderr(&o2));
     assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), before);
     // --resume continues to step 3 with the same first two log lines.
@@ -523,7 +525,7 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     let mut clash = resume.clone();
     clash.extend(["--lr", "0.01"]);
     let o3 = run(&clash);
-    assert_eq!(o3.status.code(), Some(2), "{}", stderr(&o3));
+    assert_eq!(o3.status.code(), Some(INPUT), "{}", stderr(&o3));
     // A removed inference checkpoint is written again from the state, the same bytes.
     let written = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));
     std::fs::remove_file(&out).unwrap_or_else(|e| panic!("{e}"));
@@ -532,7 +534,7 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), written);
     assert_eq!(log(&state), three, "rewriting trains nothing");
     // A damaged state (one mantissa bit of its first tensor value, or a log line) is refused on
-    // resume, exit 2, naming the file, and nothing is written.
+    // resume, exit 4, naming the file, and nothing is written.
     let state_file = state.join("state.safetensors");
     let good = std::fs::read(&state_file).unwrap_or_else(|e| panic!("{e}"));
     let header = u64::from_le_bytes(good[..8].try_into().unwrap_or_default()) as usize;
@@ -551,7 +553,7 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
         let saved = other.unwrap_or_else(|| good.clone());
         std::fs::write(&file, &bytes).unwrap_or_else(|e| panic!("{e}"));
         let o = run(&resume);
-        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert_eq!(o.status.code(), Some(DAMAGED), "{}", stderr(&o));
         assert!(stderr(&o).contains("state.safetensors") && stderr(&o).contains("damaged"), "{}", stderr(&o));
         assert_eq!(std::fs::read(&out).unwrap_or_else(|e| panic!("{e}")), written);
         std::fs::write(&file, saved).unwrap_or_else(|e| panic!("{e}"));
@@ -573,7 +575,7 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
     let mut other = four.clone();
     other[2] = "ref";
     let o6 = run(&other);
-    assert_eq!(o6.status.code(), Some(2), "{}", stderr(&o6));
+    assert_eq!(o6.status.code(), Some(INPUT), "{}", stderr(&o6));
     assert!(stderr(&o6).contains("trains rord-style"), "{}", stderr(&o6));
     // The result is a checkpoint the benchmark loads, labelled RoRD-style.
     if let Some(shared) = common::shared() {
@@ -594,15 +596,15 @@ fn train_checkpoints_resumes_and_refuses_a_clash() {
         ]);
         assert!(feats.join("input.png.rord-style.safetensors").is_file(), "features are named rord-style");
     }
-    // Bad output name: exit 2.
+    // Bad output name: a usage error.
     let bad = dir.path().join("x.bin").to_string_lossy().into_owned();
     let o4 = run(&["train", "--arch", "ref", "--out", &bad, "--steps", "1", "--quiet"]);
-    assert_eq!(o4.status.code(), Some(2));
+    assert_eq!(o4.status.code(), Some(USAGE));
     assert!(stderr(&o4).contains("x.bin"), "{}", stderr(&o4));
 }
 
 #[test]
-fn names_that_leave_the_dataset_and_inputs_a_command_cannot_use_exit_2() {
+fn names_that_leave_the_dataset_and_inputs_a_command_cannot_use_are_refused() {
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     // A trajectory named ".." would write beside the dataset: refused before anything is made.
     let traj = tmp.path().join("t.json");
@@ -612,23 +614,23 @@ fn names_that_leave_the_dataset_and_inputs_a_command_cannot_use_exit_2() {
     std::fs::write(&traj, text).unwrap_or_else(|e| panic!("{e}"));
     let out = tmp.path().join("ds");
     let o = run(&["render", "--traj", &traj.to_string_lossy(), "--out", &out.to_string_lossy(), "--limit", "1"]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
     assert!(stderr(&o).contains("'..'") && stderr(&o).contains("folder"), "{}", stderr(&o));
     assert!(!out.exists() && std::fs::read_dir(tmp.path()).map(|d| d.count()).unwrap_or(0) == 1);
     // scene synth writes GLB or OBJ only, so an .fbx name would hold GLB bytes.
     let fbx = tmp.path().join("x.fbx");
     let o = run(&["scene", "synth", "--out", &fbx.to_string_lossy()]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(USAGE));
     assert!(stderr(&o).contains("x.fbx") && stderr(&o).contains(".glb or .obj"), "{}", stderr(&o));
     assert!(!fbx.exists());
     // --resume with no run to resume is an error, not a fresh start.
     let w = tmp.path().join("w.safetensors");
     let o = run(&["train", "--arch", "ref", "--out", &w.to_string_lossy(), "--steps", "1", "--resume", "--quiet"]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(INPUT));
     assert!(stderr(&o).contains("no training state to resume"), "{}", stderr(&o));
     // Weights for a network no method uses are not ignored.
     let o = run(&["match", "a.png", "b.png", "--method", "sift", "--weights", "ref=x.safetensors", "--out", "p.png"]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(USAGE));
     assert!(stderr(&o).contains("--weights ref=") && stderr(&o).contains("no network"), "{}", stderr(&o));
 }
 
@@ -671,7 +673,7 @@ fn a_folder_in_use_is_refused_and_a_killed_runs_lock_is_taken_over() {
     let (a, b) = (a.unwrap_or_else(|e| panic!("{e}")), b.unwrap_or_else(|e| panic!("{e}")));
     let codes = [a.status.code(), b.status.code()];
     assert!(codes.contains(&Some(0)), "neither ran: {} / {}", stderr(&a), stderr(&b));
-    if codes.contains(&Some(2)) {
+    if codes.contains(&Some(BUSY)) {
         let loser = if a.status.success() { &b } else { &a };
         assert!(
             stderr(loser).contains("in use by `ref-dataset render") && stderr(loser).contains("process"),
@@ -686,7 +688,7 @@ fn a_folder_in_use_is_refused_and_a_killed_runs_lock_is_taken_over() {
     std::fs::write(&lock, format!("pid={}\nhost={host}\ncommand=test\n", std::process::id()))
         .unwrap_or_else(|e| panic!("{e}"));
     let r = run(&render);
-    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert_eq!(r.status.code(), Some(BUSY), "{}", stderr(&r));
     assert!(stderr(&r).contains("in use by `test`"), "{}", stderr(&r));
     let mut child = std::process::Command::new("true").spawn().unwrap_or_else(|e| panic!("{e}"));
     let dead = child.id();
@@ -854,7 +856,7 @@ fn conditions_are_listed_recorded_and_deterministic() {
     assert!(o.status.success() && stdout(&o).contains("0 images rendered"), "{}", stdout(&o));
     let o =
         run(&["render", "--traj", "yellow", "--limit", "1", "--size", "96x72", "--conditions", "hard", "--out", &out]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
     // The query's poses are the flown ones (altitude x1.2, attitude jitter), not the plan.
     let flown = std::fs::read_to_string(a.join("yellow/poses.csv")).unwrap_or_default();
@@ -877,7 +879,7 @@ fn conditions_are_listed_recorded_and_deterministic() {
 }
 
 #[test]
-fn bad_conditions_exit_2_and_render_nothing() {
+fn bad_conditions_exit_3_and_render_nothing() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = dir.path().join("ds").display().to_string();
     let cases = [
@@ -908,11 +910,11 @@ fn bad_conditions_exit_2_and_render_nothing() {
             "--out",
             &out,
         ]);
-        assert_eq!(o.status.code(), Some(2), "{name}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(INPUT), "{name}: {}", stderr(&o));
         assert!(stderr(&o).contains(want), "{name}: expected '{want}' in {}", stderr(&o));
     }
     let o = run(&["render", "--traj", "brown", "--conditions", "dusk-ish", "--out", &out]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(USAGE));
     assert!(stderr(&o).contains("conditions list"), "{}", stderr(&o));
     assert!(!dir.path().join("ds").exists(), "nothing written for bad conditions");
 }
@@ -964,22 +966,24 @@ fn special_files_in_datasets_and_checkpoints_are_refused_not_read() {
     std::fs::remove_file(&image).unwrap_or_else(|e| panic!("{e}"));
     std::os::unix::fs::symlink("/dev/zero", &image).unwrap_or_else(|e| panic!("{e}"));
     let out = |n: &str| tmp.path().join(n).to_string_lossy().into_owned();
-    let commands: Vec<Vec<String>> = [
-        vec!["verify", d.as_str()],
-        vec!["publish", "--dataset", d.as_str(), "--out", &out("x.tar.zst")],
-        vec!["export", "colmap", "--dataset", d.as_str(), "--out", &out("colmap")],
-        vec!["eval", "--dataset", d.as_str(), "--out", &out("res"), "--method", "sift"],
-        vec!["eval", "--dataset", d.as_str(), "--out", &out("res"), "--method", "sift", "--no-verify"],
-        vec!["extract", "--dataset", d.as_str(), "--out", &out("feats"), "--method", "sift"],
+    // Checking the dataset against its manifest (every command but `eval --no-verify`) finds
+    // it damaged (4); reading the image without that check is an input error (3).
+    let commands: Vec<(Vec<String>, i32)> = [
+        (vec!["verify", d.as_str()], DAMAGED),
+        (vec!["publish", "--dataset", d.as_str(), "--out", &out("x.tar.zst")], DAMAGED),
+        (vec!["export", "colmap", "--dataset", d.as_str(), "--out", &out("colmap")], DAMAGED),
+        (vec!["eval", "--dataset", d.as_str(), "--out", &out("res"), "--method", "sift"], DAMAGED),
+        (vec!["eval", "--dataset", d.as_str(), "--out", &out("res"), "--method", "sift", "--no-verify"], INPUT),
+        (vec!["extract", "--dataset", d.as_str(), "--out", &out("feats"), "--method", "sift"], DAMAGED),
     ]
     .iter()
-    .map(|a| a.iter().map(|s| (*s).to_owned()).collect())
+    .map(|(a, c)| (a.iter().map(|s| (*s).to_owned()).collect(), *c))
     .collect();
-    for args in &commands {
+    for (args, code) in &commands {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = run_bounded(&a, limit);
         let e = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "{a:?}: {e}");
+        assert_eq!(o.status.code(), Some(*code), "{a:?}: {e}");
         assert!(e.contains("00003.png") && e.contains("not a regular file"), "{a:?}: {e}");
         assert!(!e.contains("panicked"), "{a:?}: {e}");
     }
@@ -989,7 +993,7 @@ fn special_files_in_datasets_and_checkpoints_are_refused_not_read() {
     let png = ds.join("brown/cam0_yaw0/00004.png").to_string_lossy().into_owned();
     let c = ck.to_string_lossy().into_owned();
     let o = run_bounded(&["extract", "--method", "ref", "--weights", &c, &png, "--out", &out("f2")], limit);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
     assert!(stderr(&o).contains("w.safetensors") && stderr(&o).contains("not a regular file"), "{}", stderr(&o));
 }
 
@@ -1015,7 +1019,7 @@ fn errors_are_one_line_with_the_position_and_no_repeated_clause() {
     for (args, position) in &cases {
         let o = run(args);
         let e = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(o.status.code(), Some(INPUT), "{args:?}: {e}");
         assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: not one line: {e}");
         assert!(e.contains(position), "{args:?}: no {position}: {e}");
     }
@@ -1023,7 +1027,7 @@ fn errors_are_one_line_with_the_position_and_no_repeated_clause() {
     let empty = write("e.obj", "v 0 0 0\n");
     let o = run(&["scene", "info", &empty]);
     let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(o.status.code(), Some(INPUT), "{e}");
     assert_eq!(e.matches("scene is empty").count(), 1, "{e}");
 }
 
@@ -1045,4 +1049,49 @@ fn a_state_from_before_checksums_resumes_with_a_warning() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("resumed unverified"), "{}", stderr(&o));
     assert_eq!(std::fs::read(&out).unwrap_or_default(), before, "nothing trained: the run is past step 1");
+}
+
+#[test]
+fn exit_codes_are_listed_and_a_bug_is_one_line_with_code_1() {
+    let help = ok(&["--help"]);
+    for line in
+        ["0  success", "1  internal error", "2  usage", "3  input error", "4  damaged", "5  output error", "6  busy"]
+    {
+        assert!(help.contains(line), "--help lacks '{line}': {help}");
+    }
+    let o = bin()
+        .args(["methods"])
+        .env("REF_DATASET_TEST_PANIC", "1")
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.starts_with("error: internal error") && e.contains("please report"), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "one line: {e}");
+    // Negative control: the same command without the variable succeeds.
+    ok(&["methods"]);
+}
+
+#[test]
+fn a_full_disk_is_an_output_error_naming_the_output_and_leaving_nothing() {
+    // The file size limit stands in for a full disk (writes past it fail with EFBIG once
+    // SIGXFSZ is ignored, and an ignored signal stays ignored across exec).
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("city.glb");
+    let o = Command::new("sh")
+        .args(["-c", "trap '' XFSZ; ulimit -f 64; exec \"$0\" \"$@\""])
+        .arg(env!("CARGO_BIN_EXE_ref-dataset"))
+        .args(["scene", "synth", "--out", &out.to_string_lossy()])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(OUTPUT), "{e}");
+    assert!(e.contains("city.glb") && e.contains("cannot write") && !e.contains(".city.glb."), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "one line: {e}");
+    let left: Vec<_> = std::fs::read_dir(dir.path()).into_iter().flatten().flatten().map(|e| e.file_name()).collect();
+    assert!(left.is_empty(), "nothing may be left behind: {left:?}");
+    // Negative control: without the limit the same command writes the file.
+    ok(&["scene", "synth", "--out", &out.to_string_lossy()]);
+    assert!(out.is_file());
 }

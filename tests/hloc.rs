@@ -7,6 +7,7 @@
 //! stored reversed). Missing images and pairs are named before anything is scored, and
 //! `--shard`/`--merge` work on stored methods.
 
+use ref_testkit::cli::code::{INPUT, USAGE};
 use std::path::Path;
 use std::process::{Output, Stdio};
 use std::sync::{Mutex, MutexGuard};
@@ -40,8 +41,8 @@ fn ok(args: &[&str]) -> String {
     ref_testkit::cli::expect_ok(args, &run(args))
 }
 
-fn fails(args: &[&str]) -> String {
-    ref_testkit::cli::expect_fail(args, &run(args))
+fn fails(code: i32, args: &[&str]) -> String {
+    ref_testkit::cli::expect_fail(code, args, &run(args))
 }
 
 fn s(p: &Path) -> String {
@@ -207,7 +208,7 @@ fn missing_images_and_pairs_are_named_before_scoring() {
     drop(f);
     drop(open);
     let out = s(&setup.path("r"));
-    let e = fails(&["eval", "--dataset", &setup.ds, "--out", &out, "--features", &s(&partial)]);
+    let e = fails(INPUT, &["eval", "--dataset", &setup.ds, "--out", &out, "--features", &s(&partial)]);
     assert!(e.contains(&format!("`{gone_r}`")) && e.contains("no features for 1 of the"), "{e}");
     assert!(!setup.path("r/external-partial/recall.json").exists());
 
@@ -215,15 +216,18 @@ fn missing_images_and_pairs_are_named_before_scoring() {
     let m = setup.path("holes.h5");
     write_matches(&setup, &m, Some(7));
     let h5 = s(&setup.path("sift.h5"));
-    let e = fails(&["eval", "--dataset", &setup.ds, "--out", &out, "--features", &h5, "--matches", &s(&m)]);
+    let e = fails(INPUT, &["eval", "--dataset", &setup.ds, "--out", &out, "--features", &h5, "--matches", &s(&m)]);
     assert!(e.contains(&format!("`{gone_q} {gone_r}`")) && e.contains("no matches for 1 of the"), "{e}");
 
     // Files that are not hloc's.
-    let e = fails(&["eval", "--dataset", &setup.ds, "--out", &out, "--features", &s(&setup.path("ds/manifest.json"))]);
+    let e = fails(
+        USAGE,
+        &["eval", "--dataset", &setup.ds, "--out", &out, "--features", &s(&setup.path("ds/manifest.json"))],
+    );
     assert!(e.contains("--features") && e.contains("manifest.json"), "{e}");
     let junk = setup.path("junk.h5");
     std::fs::write(&junk, b"not hdf5").unwrap_or_else(|e| panic!("{e}"));
-    let e = fails(&["eval", "--dataset", &setup.ds, "--out", &out, "--features", &s(&junk)]);
+    let e = fails(INPUT, &["eval", "--dataset", &setup.ds, "--out", &out, "--features", &s(&junk)]);
     assert!(e.contains("junk.h5") && e.contains("not an HDF5 file"), "{e}");
 }
 

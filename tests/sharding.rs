@@ -3,6 +3,7 @@
 //! merge names what is missing, stale, duplicated or scored with other settings instead of
 //! writing a partial table.
 
+use ref_testkit::cli::code::{INPUT, USAGE};
 use std::path::Path;
 use std::process::Stdio;
 
@@ -12,9 +13,9 @@ fn ok(args: &[&str]) -> String {
     ref_testkit::cli::ok(BIN, args)
 }
 
-/// The error of a run that must fail (exit 2).
-fn fails(args: &[&str]) -> String {
-    ref_testkit::cli::fails(BIN, args)
+/// The error of a run that must fail with exit code `code`.
+fn fails(code: i32, args: &[&str]) -> String {
+    ref_testkit::cli::fails(BIN, code, args)
 }
 
 fn s(p: &Path) -> String {
@@ -126,14 +127,14 @@ fn a_merge_names_missing_stale_duplicated_and_mismatched_shards() {
         a
     };
     let okv = |v: Vec<String>| ok(&v.iter().map(String::as_str).collect::<Vec<_>>());
-    let failv = |v: Vec<String>| fails(&v.iter().map(String::as_str).collect::<Vec<_>>());
+    let failv = |code: i32, v: Vec<String>| fails(code, &v.iter().map(String::as_str).collect::<Vec<_>>());
     let parts = tmp.path().join("r/sift/shards");
 
-    let e = failv(with(&["--merge"]));
+    let e = failv(INPUT, with(&["--merge"]));
     assert!(e.contains("no shard results"), "{e}");
     okv(with(&["--shard", "0/3"]));
     okv(with(&["--shard", "2/3"]));
-    let e = failv(with(&["--merge"]));
+    let e = failv(INPUT, with(&["--merge"]));
     assert!(e.contains("missing shard 1/3: run `eval --shard 1/3`"), "{e}");
     assert!(!tmp.path().join("r/sift/recall.json").exists(), "no partial table");
 
@@ -141,14 +142,14 @@ fn a_merge_names_missing_stale_duplicated_and_mismatched_shards() {
     let mut other: Vec<String> = vec!["eval".into(), "--dataset".into(), d.clone(), "--out".into(), out.clone()];
     other.extend(["--method", "sift", "--top-k", "64", "--angles", "0,90", "--shard", "1/3"].map(str::to_owned));
     okv(other);
-    let e = failv(with(&["--merge"]));
+    let e = failv(INPUT, with(&["--merge"]));
     assert!(e.contains("part.1of3.json") && e.contains("scored with another method configuration"), "{e}");
     okv(with(&["--shard", "1/3"]));
 
     // A stale part of a 2-shard run beside the 3-shard run.
     let stale = parts.join("part.0of2.json");
     std::fs::copy(parts.join("part.0of3.json"), &stale).unwrap_or_else(|e| panic!("{e}"));
-    let e = failv(with(&["--merge"]));
+    let e = failv(INPUT, with(&["--merge"]));
     assert!(e.contains("different shard counts") && e.contains("2 shards (0/2)"), "{e}");
     std::fs::remove_file(&stale).unwrap_or_else(|e| panic!("{e}"));
 
@@ -160,14 +161,14 @@ fn a_merge_names_missing_stale_duplicated_and_mismatched_shards() {
         serde_json::from_slice(&read(&parts.join("part.0of3.json"))).unwrap_or_else(|e| panic!("{e}"));
     v["retrievals"][0] = theirs["retrievals"][0].clone();
     std::fs::write(&p1, serde_json::to_vec(&v).unwrap_or_default()).unwrap_or_else(|e| panic!("{e}"));
-    let e = failv(with(&["--merge"]));
+    let e = failv(INPUT, with(&["--merge"]));
     assert!(e.contains("outside its shard"), "{e}");
     // A part renamed as another shard.
     std::fs::write(&p1, &original).unwrap_or_else(|e| panic!("{e}"));
     std::fs::rename(&p1, parts.join("part.1of4.json")).unwrap_or_else(|e| panic!("{e}"));
     std::fs::copy(parts.join("part.0of3.json"), &p1).unwrap_or_else(|e| panic!("{e}"));
     std::fs::remove_file(parts.join("part.1of4.json")).unwrap_or_else(|e| panic!("{e}"));
-    let e = failv(with(&["--merge"]));
+    let e = failv(INPUT, with(&["--merge"]));
     assert!(e.contains("holds shard 0/3 but is named as shard 1/3"), "{e}");
     std::fs::write(&p1, &original).unwrap_or_else(|e| panic!("{e}"));
     okv(with(&["--merge"]));
@@ -175,11 +176,11 @@ fn a_merge_names_missing_stale_duplicated_and_mismatched_shards() {
 
     // Bad shard values.
     for bad in ["3/3", "x", "auto"] {
-        let e = failv(with(&["--shard", bad]));
+        let e = failv(USAGE, with(&["--shard", bad]));
         assert!(e.contains("--shard"), "{bad}: {e}");
-        let e = fails(&["extract", "--dataset", &d, "--cache", &out, "--method", "sift", "--shard", bad]);
+        let e = fails(USAGE, &["extract", "--dataset", &d, "--cache", &out, "--method", "sift", "--shard", bad]);
         assert!(e.contains("--shard"), "{bad}: {e}");
     }
-    let e = failv(with(&["--shard", "0/2", "--merge"]));
+    let e = failv(USAGE, with(&["--shard", "0/2", "--merge"]));
     assert!(e.contains("cannot be used with"), "{e}");
 }

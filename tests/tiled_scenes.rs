@@ -3,6 +3,7 @@
 //! in the manifest, bad tile folders, and the whole benchmark chain (plan over content,
 //! render, eval with SIFT) on the real contiguous Helsinki block.
 
+use ref_testkit::cli::code::{INPUT, USAGE};
 use std::path::Path;
 use std::process::Output;
 
@@ -16,8 +17,8 @@ fn ok(args: &[&str]) -> String {
     ref_testkit::cli::ok(BIN, args)
 }
 
-fn fails(args: &[&str]) -> String {
-    ref_testkit::cli::fails(BIN, args)
+fn fails(code: i32, args: &[&str]) -> String {
+    ref_testkit::cli::fails(BIN, code, args)
 }
 
 fn json(text: &str) -> serde_json::Value {
@@ -105,11 +106,11 @@ fn an_export_folder_takes_one_level_per_tile_in_its_frame() {
 }
 
 #[test]
-fn bad_tile_folders_exit_2_naming_the_problem() {
+fn bad_tile_folders_exit_3_naming_the_problem() {
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let empty = tmp.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap_or_else(|e| panic!("{e}"));
-    let e = fails(&["scene", "info", &empty.to_string_lossy()]);
+    let e = fails(INPUT, &["scene", "info", &empty.to_string_lossy()]);
     assert!(e.contains("no tiles") && e.contains("empty"), "{e}");
     // Tiles of two exports in different frames.
     for (name, origin) in [("one", "0,0,0"), ("two", "100,0,0")] {
@@ -118,20 +119,23 @@ fn bad_tile_folders_exit_2_naming_the_problem() {
         write(&d.join("Data/Tile_a/Tile_a.obj"), &obj_grid(0.0, 0.0, 1));
     }
     let both = format!("{}/*/Data/*/*.obj", tmp.path().display());
-    let e = fails(&["scene", "info", &both]);
+    let e = fails(INPUT, &["scene", "info", &both]);
     assert!(e.contains("another frame") && e.contains("metadata.xml"), "{e}");
     // A damaged metadata.xml is named.
     let bad = tmp.path().join("bad");
     write(&bad.join("metadata.xml"), "<ModelMetadata><SRSOrigin>x</SRSOrigin></ModelMetadata>");
     write(&bad.join("Data/Tile_a/Tile_a.obj"), &obj_grid(0.0, 0.0, 1));
-    let e = fails(&["scene", "info", &bad.to_string_lossy()]);
+    let e = fails(INPUT, &["scene", "info", &bad.to_string_lossy()]);
     assert!(e.contains("metadata.xml") && e.contains("SRSOrigin"), "{e}");
     // A listed file that is missing.
-    let e = fails(&[
-        "scene",
-        "info",
-        &format!("{},{}/nope.obj", bad.join("Data/Tile_a/Tile_a.obj").display(), tmp.path().display()),
-    ]);
+    let e = fails(
+        INPUT,
+        &[
+            "scene",
+            "info",
+            &format!("{},{}/nope.obj", bad.join("Data/Tile_a/Tile_a.obj").display(), tmp.path().display()),
+        ],
+    );
     assert!(e.contains("nope.obj"), "{e}");
 }
 
@@ -248,8 +252,8 @@ fn three_d_tiles_load_through_every_command_with_their_frame() {
     assert_eq!(trees["frame"]["srs"].as_str(), Some("EPSG:4978"));
     let quadtree = json(&ok(&["scene", "info", "--json", "--tiles-finest", &p("1.1/SparseImplicitQuadtree")]));
     assert_eq!(quadtree["tiles"].as_array().map(Vec::len), Some(32), "the available content tiles");
-    // Seen from far away, the screen-space error selects no content at all: an error, exit 2.
-    let e = fails(&["scene", "info", "--tiles-distance-m", "100000", &p("1.1/SparseImplicitQuadtree")]);
+    // Seen from far away, the screen-space error selects no content at all: an error, exit 3.
+    let e = fails(INPUT, &["scene", "info", "--tiles-distance-m", "100000", &p("1.1/SparseImplicitQuadtree")]);
     assert!(e.contains("SparseImplicitQuadtree"), "{e}");
 
     // Plan, render and record the tileset's frame in the manifest.
@@ -322,7 +326,7 @@ fn the_gsd_level_of_detail_takes_the_coarsest_level_fine_enough() {
         assert_eq!(info["tiles"][0]["lod"].as_u64(), Some(want), "--lod {lod}: {}", info["tiles"]);
     }
     for bad in ["gsd:0", "gsd:x", "gsd:-1"] {
-        let e = fails(&["scene", "info", &scene, "--lod", bad]);
+        let e = fails(USAGE, &["scene", "info", &scene, "--lod", bad]);
         assert!(e.contains("gsd:METRES_PER_PIXEL"), "{bad}: {e}");
     }
 }

@@ -1,9 +1,10 @@
 //! Argument types shared by several commands, and the conversions from them to the
 //! libraries' settings. Commands import these, never each other.
 
+use crate::exit::usage;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, bail};
+use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use ref_capture::scene::{PrepareStage, PreparedScene};
 use ref_import::{ImportOptions, ObjMaterialMode, UpAxis};
@@ -162,7 +163,7 @@ pub fn parse_size(flag: &str, s: &str) -> anyhow::Result<(u32, u32)> {
     };
     match parse() {
         Some((w, h)) if w > 0 && h > 0 => Ok((w, h)),
-        _ => bail!("{flag} '{s}': expected WIDTHxHEIGHT, e.g. 640x480"),
+        _ => usage!("{flag} '{s}': expected WIDTHxHEIGHT, e.g. 640x480"),
     }
 }
 
@@ -174,7 +175,7 @@ pub fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>
 /// Loads and prepares a scene argument for capture, printing the loader's warnings; errors say
 /// which stage failed.
 pub fn prepare_scene(scene_arg: &str, import: &ImportArgs) -> anyhow::Result<PreparedScene> {
-    let label = ref_capture::scene::SceneSpec::parse(scene_arg).map(|s| s.label()).unwrap_or_else(|_| scene_arg.into());
+    let label = ref_capture::scene::SceneSpec::parse(scene_arg).map_err(crate::exit::as_usage)?.label();
     let prepared = PreparedScene::prepare_with(scene_arg, &import.options(scene_arg), import.tile_memory).map_err(
         |(stage, e)| {
             let what = match stage {

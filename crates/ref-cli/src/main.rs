@@ -3,10 +3,12 @@
 //! One module per subcommand under `commands/`; each turns its arguments into the library
 //! crates' config structs, calls the libraries and prints what they return. Argument types
 //! several commands share are in `args`, the progress bar in `progress`; commands never import
-//! each other. Any error exits with code 2.
+//! each other. Errors are one line on standard error; the exit code says what kind of error
+//! it was (`exit`).
 
 mod args;
 mod commands;
+mod exit;
 mod progress;
 
 use clap::{CommandFactory as _, Parser, Subcommand};
@@ -14,7 +16,7 @@ use std::process::ExitCode;
 
 /// Drone visual place recognition under yaw rotation: scenes, rendering, evaluation.
 #[derive(Debug, Parser)]
-#[command(name = "ref-dataset", version, about, long_about = None, propagate_version = true)]
+#[command(name = "ref-dataset", version, about, long_about = None, propagate_version = true, after_help = exit::HELP)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -65,6 +67,14 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    exit::catching_panics(move || run(cli))
+}
+
+fn run(cli: Cli) -> ExitCode {
+    // The test suite's way to check what a bug looks like to a user (`tests/cli.rs`).
+    if std::env::var_os("REF_DATASET_TEST_PANIC").is_some() {
+        panic!("REF_DATASET_TEST_PANIC is set");
+    }
     let result = match cli.command {
         Command::Scene(c) => commands::scene::run(c),
         Command::Traj(c) => commands::traj::run(c),
@@ -86,57 +96,8 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", message(&e));
-            ExitCode::from(2)
+            eprintln!("error: {}", exit::message(&e));
+            exit::code(&e).into()
         }
-    }
-}
-
-/// The error and its causes joined by ": ", leaving out a cause whose text the message so far
-/// already ends with (library errors often show their source in their own text, so anyhow's
-/// `{:#}` would repeat it: "scene is empty: ...: scene is empty: ...").
-fn message(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if out.ends_with(&text) {
-            continue;
-        }
-        if !out.is_empty() {
-            out.push_str(": ");
-        }
-        out.push_str(&text);
-    }
-    out
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn a_cause_already_in_the_message_is_not_repeated() {
-        #[derive(Debug)]
-        struct Inner;
-        impl std::fmt::Display for Inner {
-            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str("inner problem")
-            }
-        }
-        impl std::error::Error for Inner {}
-        #[derive(Debug)]
-        struct Outer(Inner);
-        impl std::fmt::Display for Outer {
-            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                write!(f, "f.obj: {}", self.0)
-            }
-        }
-        impl std::error::Error for Outer {
-            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-                Some(&self.0)
-            }
-        }
-        let e = anyhow::Error::new(Outer(Inner)).context("loading f.obj");
-        assert_eq!(super::message(&e), "loading f.obj: f.obj: inner problem");
-        let plain = anyhow::anyhow!("no such file").context("reading x");
-        assert_eq!(super::message(&plain), "reading x: no such file");
     }
 }

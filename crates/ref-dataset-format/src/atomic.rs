@@ -21,7 +21,7 @@ pub fn temporary_sibling(path: &Path) -> Result<PathBuf, FormatError> {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    std::fs::create_dir_all(dir).map_err(|e| FormatError::io(dir, format!("cannot create folder: {e}")))?;
+    std::fs::create_dir_all(dir).map_err(|e| FormatError::write(dir, format!("cannot create folder: {e}")))?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".to_owned());
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -77,7 +77,7 @@ pub fn remove_stale_temporaries(dir: &Path, recursive: bool) -> usize {
 /// Writes `bytes` to `path` atomically (see the module docs). The folder is created if needed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FormatError> {
     let mut file = AtomicFile::create(path)?;
-    file.write_all(bytes).map_err(|e| FormatError::io(file.temporary(), format!("cannot write: {e}")))?;
+    file.write_all(bytes).map_err(|e| FormatError::write(path, format!("cannot write: {e}")))?;
     file.commit()
 }
 
@@ -94,23 +94,31 @@ impl AtomicFile {
     /// Starts writing `path`.
     pub fn create(path: &Path) -> Result<AtomicFile, FormatError> {
         let tmp = temporary_sibling(path)?;
-        let file = std::fs::File::create(&tmp).map_err(|e| FormatError::io(&tmp, format!("cannot write: {e}")))?;
+        let file = std::fs::File::create(&tmp).map_err(|e| FormatError::write(path, format!("cannot write: {e}")))?;
         Ok(AtomicFile { target: path.to_owned(), tmp, file: Some(std::io::BufWriter::new(file)) })
     }
 
-    /// The temporary file's path (for error messages).
+    /// The temporary file's path.
     pub fn temporary(&self) -> &Path {
         &self.tmp
+    }
+
+    /// The destination's path (what error messages name: the temporary name means nothing to
+    /// a user).
+    pub fn target(&self) -> &Path {
+        &self.target
     }
 
     /// Flushes, syncs and renames the file into place.
     pub fn commit(mut self) -> Result<(), FormatError> {
         let Some(buffered) = self.file.take() else { return Ok(()) };
-        let file = buffered.into_inner().map_err(|e| FormatError::io(&self.tmp, format!("cannot write: {e}")))?;
-        file.sync_all().map_err(|e| FormatError::io(&self.tmp, format!("cannot write: {e}")))?;
+        let file = buffered
+            .into_inner()
+            .map_err(|e| FormatError::write(&self.target, format!("cannot write: {}", e.error())))?;
+        file.sync_all().map_err(|e| FormatError::write(&self.target, format!("cannot write: {e}")))?;
         drop(file);
         std::fs::rename(&self.tmp, &self.target)
-            .map_err(|e| FormatError::io(&self.target, format!("cannot rename into place: {e}")))
+            .map_err(|e| FormatError::write(&self.target, format!("cannot rename into place: {e}")))
     }
 }
 

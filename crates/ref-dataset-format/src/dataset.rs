@@ -45,7 +45,7 @@ impl Dataset {
     /// Opens a dataset folder: reads the manifest and every trajectory's `poses.csv`.
     pub fn open(root: &Path) -> Result<Dataset, FormatError> {
         let manifest = load_merged(root)?.ok_or_else(|| {
-            FormatError::damaged(root, "no manifest.json: not a dataset folder written by `ref-dataset render`")
+            FormatError::io(root, "no manifest.json: not a dataset folder written by `ref-dataset render`")
         })?;
         let mut trajectories = Vec::new();
         for (name, record) in &manifest.trajectories {

@@ -59,6 +59,15 @@ pub enum FormatError {
         /// What happened.
         problem: String,
     },
+    /// An output file or folder could not be written (no space, no permission, a file in the
+    /// way, a read-only file system).
+    #[error("{path}: {problem}")]
+    Write {
+        /// The file or folder being written (its final name, not the temporary one).
+        path: PathBuf,
+        /// What happened.
+        problem: String,
+    },
     /// A file is incomplete, altered or not what it should be.
     #[error("{path}: {problem}")]
     Damaged {
@@ -75,6 +84,14 @@ pub enum FormatError {
         /// What differs.
         problem: String,
     },
+    /// An output folder is locked by a running process (see [`DirLock`]).
+    #[error("{path}: {problem}")]
+    Locked {
+        /// The folder.
+        path: PathBuf,
+        /// Who holds it.
+        problem: String,
+    },
     /// Data that cannot be written (for example an image whose size does not match its pixels).
     #[error("{what}: {problem}")]
     Invalid {
@@ -88,6 +105,10 @@ pub enum FormatError {
 impl FormatError {
     pub(crate) fn io(path: impl Into<PathBuf>, e: impl std::fmt::Display) -> FormatError {
         FormatError::Io { path: path.into(), problem: e.to_string() }
+    }
+
+    pub(crate) fn write(path: impl Into<PathBuf>, e: impl std::fmt::Display) -> FormatError {
+        FormatError::Write { path: path.into(), problem: e.to_string() }
     }
 
     pub(crate) fn damaged(path: impl Into<PathBuf>, problem: impl Into<String>) -> FormatError {

@@ -64,7 +64,7 @@ impl DirLock {
     /// the folder locked).
     pub fn acquire(dir: &Path, part: Option<&str>, command: &str) -> Result<DirLock, FormatError> {
         let created = (!dir.exists()).then(|| dir.to_owned());
-        std::fs::create_dir_all(dir).map_err(|e| FormatError::io(dir, format!("cannot create folder: {e}")))?;
+        std::fs::create_dir_all(dir).map_err(|e| FormatError::write(dir, format!("cannot create folder: {e}")))?;
         let path = dir.join(lock_name(part));
         let me = host();
         let mut took_over = None;
@@ -74,7 +74,7 @@ impl DirLock {
                     let text = format!("pid={}\nhost={me}\ncommand={command}\n", std::process::id());
                     f.write_all(text.as_bytes())
                         .and_then(|()| f.sync_all())
-                        .map_err(|e| FormatError::io(&path, format!("cannot write the lock: {e}")))?;
+                        .map_err(|e| FormatError::write(&path, format!("cannot write the lock: {e}")))?;
                     // Only now may the folder's temporaries be judged: no live run of this
                     // host is writing the locked part, and dead processes' files are garbage.
                     let removed_temporaries = crate::atomic::remove_stale_temporaries(dir, true);
@@ -89,7 +89,7 @@ impl DirLock {
                             Some(p) => format!("process {p} on {host}"),
                             None => "another run".to_owned(),
                         };
-                        return Err(FormatError::Conflict {
+                        return Err(FormatError::Locked {
                             path: dir.to_owned(),
                             problem: format!(
                                 "in use by `{other}` ({who}); wait for it to finish (if it is gone, remove {})",
@@ -104,10 +104,10 @@ impl DirLock {
                         pid.unwrap_or_default()
                     ));
                 }
-                Err(e) => return Err(FormatError::io(&path, format!("cannot create the lock: {e}"))),
+                Err(e) => return Err(FormatError::write(&path, format!("cannot create the lock: {e}"))),
             }
         }
-        Err(FormatError::Conflict { path: dir.to_owned(), problem: "the lock keeps being taken".into() })
+        Err(FormatError::Locked { path: dir.to_owned(), problem: "the lock keeps being taken".into() })
     }
 }
 

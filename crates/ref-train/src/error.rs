@@ -55,6 +55,14 @@ pub enum TrainError {
     /// A tensor operation or the network failed.
     #[error("training: {0}")]
     Model(String),
+    /// A saved training state fails its checksum.
+    #[error("{path}: {problem}")]
+    Damaged {
+        /// The state file.
+        path: PathBuf,
+        /// What does not match.
+        problem: String,
+    },
     /// The output folder holds pairs made with another configuration or seed.
     #[error("{path}: {problem}")]
     Conflict {

@@ -302,11 +302,12 @@ impl Trainer {
             match meta(STATE_DIGEST_KEY) {
                 Some(saved) if saved == digest => {}
                 Some(_) => {
-                    return Err(TrainError::io(
-                        &state,
-                        "damaged: its checksum does not match its tensors and log.jsonl; \
-                         remove the folder to start again",
-                    ));
+                    return Err(TrainError::Damaged {
+                        path: state.clone(),
+                        problem: "damaged: its checksum does not match its tensors and log.jsonl; \
+                                  remove the folder to start again"
+                            .into(),
+                    });
                 }
                 None => t.warnings.push(format!(
                     "{}: written before training states carried a checksum, so it is resumed unverified; \

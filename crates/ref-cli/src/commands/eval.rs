@@ -19,9 +19,10 @@
 //! matches.h5` adds stored matches, verified by our RANSAC instead of MNN. Every image and
 //! pair is looked up before scoring starts. See docs/your-method.md.
 
+use crate::exit::usage;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, bail};
+use anyhow::Context as _;
 use clap::Args;
 use ref_dataset_format::write_atomic;
 use ref_eval::cache::{FeatureCache, read_image};
@@ -129,13 +130,13 @@ fn open_stored(a: &EvalArgs) -> anyhow::Result<Option<Stored>> {
     } else if is_h5(fp) {
         Box::new(HlocFeatures::open(fp).with_context(|| format!("--features {}", fp.display()))?)
     } else {
-        bail!("--features {}: give an hloc features file (.h5) or a folder of feature files", fp.display());
+        usage!("--features {}: give an hloc features file (.h5) or a folder of feature files", fp.display());
     };
     let matches: Option<Box<dyn MatchStore>> = match &a.matches {
         Some(mp) if is_h5(mp) => {
             Some(Box::new(HlocMatches::open(mp).with_context(|| format!("--matches {}", mp.display()))?))
         }
-        Some(mp) => bail!("--matches {}: give an hloc matches file (.h5)", mp.display()),
+        Some(mp) => usage!("--matches {}: give an hloc matches file (.h5)", mp.display()),
         None => None,
     };
     let label = match &a.matches {
@@ -165,6 +166,8 @@ fn dataset_name(p: &Path) -> String {
 
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let mut cfg: EvalConfig = read_config(a.config.as_deref())?;
+    // The file's settings are an input; what the flags change is the command line's.
+    cfg.validate()?;
     if let Some(ang) = &a.angles {
         cfg.angles_deg = ang.clone();
     }
@@ -175,7 +178,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     if a.max_queries.is_some() {
         cfg.max_queries = a.max_queries;
     }
-    cfg.validate()?;
+    cfg.validate().map_err(crate::exit::as_usage)?;
     let shard = a.shard.as_deref().map(ref_dataset_format::Shard::resolve).transpose()?;
     let cannot = || format!("{}: cannot evaluate", a.dataset.display());
     let ds = ref_dataset_format::Dataset::open(&a.dataset).with_context(cannot)?;
@@ -190,7 +193,7 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         .map(|s| s.parse::<u32>().with_context(|| format!("--viz: `{s}` is not an image_index")))
         .collect::<anyhow::Result<_>>()?;
     if let Some(qi) = viz.iter().find(|&&qi| !bench.queries.iter().any(|q| q.image.image_index == qi)) {
-        anyhow::bail!("--viz: no query with image_index {qi}");
+        usage!("--viz: no query with image_index {qi}");
     }
     let stored = open_stored(a)?;
     let methods = if stored.is_some() { None } else { Some(a.methods.build()?) };
@@ -308,7 +311,7 @@ pub fn match_pair(a: &MatchArgs) -> anyhow::Result<()> {
     cfg.validate()?;
     let methods = a.methods.build()?;
     if methods.methods.len() != 1 {
-        bail!("match takes one method (or one ensemble a+b)");
+        usage!("match takes one method (or one ensemble a+b)");
     }
     let (spec, cfg) = methods.spec(0, &cfg);
     let (ia, ib) = (read_image(&a.image_a)?, read_image(&a.image_b)?);
@@ -369,10 +372,10 @@ pub fn mma(a: &MmaArgs) -> anyhow::Result<()> {
         pairs.extend(ref_eval::mma::rendered_pairs(ds, a.pairs, 0.0)?);
     }
     if pairs.is_empty() {
-        bail!("give --hpatches SEQUENCE... or --dataset DIR");
+        usage!("give --hpatches SEQUENCE... or --dataset DIR");
     }
     if !(a.step_deg > 0.0 && a.step_deg <= 360.0) {
-        bail!("--step-deg must be in (0, 360]");
+        usage!("--step-deg must be in (0, 360]");
     }
     let cfg = ref_eval::mma::MmaConfig {
         angles_deg: (0..).map(|k| k as f64 * a.step_deg).take_while(|d| *d < 360.0).collect(),
@@ -383,7 +386,7 @@ pub fn mma(a: &MmaArgs) -> anyhow::Result<()> {
     for m in &methods.methods {
         let (name, parts) = (&m.folder, &m.extractors);
         if parts.len() != 1 {
-            bail!("mma takes single extractors, not the ensemble `{}`", m.label);
+            usage!("mma takes single extractors, not the ensemble `{}`", m.label);
         }
         let e = &methods.extractors[parts[0]].1;
         let r = ref_eval::mma::rotated_mma(e.as_ref(), &pairs, &cfg, &progress)?;

@@ -26,6 +26,7 @@
 //! images at positions `k % N == I` of that list; shards write disjoint files. A file already
 //! there with this extractor's fingerprint is kept, so an interrupted run resumes.
 
+use crate::exit::usage;
 use std::path::{Component, PathBuf};
 
 use anyhow::{Context as _, bail};
@@ -121,7 +122,7 @@ fn is_h5(p: &std::path::Path) -> bool {
 /// `--out features.h5`: every image's features into one hloc features file.
 fn run_h5(a: &ExtractArgs, out: &std::path::Path) -> anyhow::Result<()> {
     if a.shard.is_some() {
-        bail!("--out {}: an hloc file is written whole; --shard writes feature files (give a folder)", out.display());
+        usage!("--out {}: an hloc file is written whole; --shard writes feature files (give a folder)", out.display());
     }
     let extractor = a.extractor.build()?;
     let method = extractor.method().to_string();
@@ -191,7 +192,7 @@ pub fn run(a: &ExtractArgs) -> anyhow::Result<()> {
     let folder = match (&cache, &a.out) {
         (Some(c), _) => c.root.clone(),
         (None, Some(out)) => out.clone(),
-        (None, None) => bail!("give --out (or --cache with --dataset)"),
+        (None, None) => usage!("give --out (or --cache with --dataset)"),
     };
     let mut seen = std::collections::BTreeMap::new();
     let mut outputs = Vec::new();

@@ -1,6 +1,7 @@
 //! `ref-dataset publish`, `ref-dataset verify` and `ref-dataset export`.
 
-use anyhow::{Context as _, bail};
+use crate::exit::usage;
+use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use ref_dataset_format::Dataset;
 use ref_publish::archive::{verify_archive, write_archive};
@@ -44,7 +45,7 @@ pub struct PublishArgs {
 pub struct VerifyArgs {
     /// A `.tar.zst` archive, an `.mcap` file or a dataset folder.
     pub path: PathBuf,
-    /// Print the summary as JSON (a damaged input is still an error on stderr, exit 2).
+    /// Print the summary as JSON (a damaged input is still an error on stderr, exit 4).
     #[arg(long)]
     pub json: bool,
 }
@@ -180,7 +181,7 @@ pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
             }
             written.push(serde_json::json!({ "kind": "mcap", "report": r }));
         } else {
-            bail!("--out {name}: give a name ending in .tar.zst (archive) or .mcap (Foxglove)");
+            usage!("--out {name}: give a name ending in .tar.zst (archive) or .mcap (Foxglove)");
         }
     }
     if args.json {
@@ -210,7 +211,7 @@ pub fn verify(args: &VerifyArgs) -> anyhow::Result<()> {
         let files = ds.manifest.files.len();
         ("dataset", serde_json::json!({ "files": files }), format!("{name}: OK, {files} files match manifest.json"))
     } else {
-        bail!("{name}: give a .tar.zst archive, an .mcap file or a dataset folder");
+        usage!("{name}: give a .tar.zst archive, an .mcap file or a dataset folder");
     };
     if args.json {
         let report = serde_json::json!({ "path": args.path, "kind": kind, "ok": true, "summary": summary });

@@ -4,7 +4,8 @@
 //! `--traj yellow --cams 1` the queries with one nadir camera. When both trajectories of a
 //! query/reference pair are complete, the query's ground truth is (re)computed.
 
-use anyhow::{Context as _, bail};
+use crate::exit::usage;
+use anyhow::Context as _;
 use clap::Args;
 use ref_capture::dataset::{RenderJob, Shard, load_manifests, render_trajectory};
 use ref_capture::flights::Flights;
@@ -83,7 +84,7 @@ fn rig_for(args: &RenderArgs, is_query: bool) -> anyhow::Result<Rig> {
     };
     let cams = args.cams.unwrap_or(if args.rig.is_some() || !is_query { rig.cameras.len() } else { 1 });
     if cams == 0 || cams > rig.cameras.len() {
-        bail!(
+        usage!(
             "--cams {cams}: the {} has {} cameras",
             args.rig.as_ref().map_or("paper's reference rig".to_owned(), |p| format!("rig {}", p.display())),
             rig.cameras.len()
@@ -94,6 +95,8 @@ fn rig_for(args: &RenderArgs, is_query: bool) -> anyhow::Result<Rig> {
         let (w, h) = parse_size("--size", size)?;
         rig.model.width = w;
         rig.model.height = h;
+        // A loaded rig was checked as a file; what fails now is the --size given.
+        rig.validate().map_err(crate::exit::as_usage)?;
     }
     rig.validate()?;
     Ok(rig)
@@ -105,10 +108,10 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
         None => None,
     };
     if args.limit == Some(0) {
-        bail!("--limit must be at least 1");
+        usage!("--limit must be at least 1");
     }
     let raster = RasterConfig { samples: args.samples, antialiasing: args.aa.into(), ..RasterConfig::default() };
-    raster.validate().context("render")?;
+    raster.validate().map_err(crate::exit::as_usage)?;
     // Conditions files are checked before anything is loaded or written.
     let conditions_file = ref_conditions::ConditionsFile::from_arg(&args.conditions)?;
     let scene = prepare_scene(&args.scene, &args.import)?;

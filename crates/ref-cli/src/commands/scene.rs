@@ -1,6 +1,7 @@
 //! `ref-dataset scene info|synth`.
 
 use crate::args::{ImportArgs, UpArg};
+use crate::exit::usage;
 use anyhow::Context as _;
 use clap::{Args, Subcommand, ValueEnum};
 use ref_capture::scene::{DEFAULT_SCENE, SceneSpec};
@@ -120,7 +121,7 @@ fn mib(bytes: usize) -> String {
 }
 
 fn info(args: &InfoArgs) -> anyhow::Result<()> {
-    let spec = SceneSpec::parse(&args.scene)?;
+    let spec = SceneSpec::parse(&args.scene).map_err(crate::exit::as_usage)?;
     let start = Instant::now();
     let (scene, tiled) = spec.load_with_tiles(&args.import.options(&args.scene))?;
     let seconds = start.elapsed().as_secs_f64();
@@ -202,10 +203,10 @@ fn info(args: &InfoArgs) -> anyhow::Result<()> {
 /// `scene synth --kind tile --grid N`: N x N tiles into a new folder.
 fn synth_grid(args: &SynthArgs, n: u32) -> anyhow::Result<()> {
     if !matches!(args.kind, SynthKind::Tile) {
-        anyhow::bail!("--grid makes a tiled scene of benchmark tiles: give it with --kind tile");
+        usage!("--grid makes a tiled scene of benchmark tiles: give it with --kind tile");
     }
     if args.out.extension().is_some() || args.out.exists() {
-        anyhow::bail!("--out {}: with --grid give a new folder (no extension) for the tiles", args.out.display());
+        usage!("--out {}: with --grid give a new folder (no extension) for the tiles", args.out.display());
     }
     let d = ref_synth::TileConfig::default();
     let size_m = args.size_m.unwrap_or(d.size_m);
@@ -221,7 +222,8 @@ fn synth_grid(args: &SynthArgs, n: u32) -> anyhow::Result<()> {
                     texture_px: args.texture_px.unwrap_or(d.texture_px),
                     size_m,
                 };
-                let mut scene = ref_synth::tile(&config).context("generating a benchmark tile")?;
+                let mut scene = ref_synth::tile(&config)
+                    .map_err(|e| crate::exit::as_usage(anyhow::Error::new(e).context("generating a benchmark tile")))?;
                 let centre = |k: u32| (k as f32 + 0.5 - n as f32 / 2.0) * size_m;
                 let offset = glam::Vec3::new(centre(i), 0.0, centre(j));
                 for mesh in &mut scene.meshes {
@@ -264,10 +266,7 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
     }
     let ext = args.out.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     if ext != "glb" && ext != "obj" {
-        anyhow::bail!(
-            "--out {}: give a name ending in .glb or .obj (the formats scene synth writes)",
-            args.out.display()
-        );
+        usage!("--out {}: give a name ending in .glb or .obj (the formats scene synth writes)", args.out.display());
     }
     let scene = match args.kind {
         SynthKind::City => {
@@ -289,7 +288,8 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
                 texture_px: args.texture_px.unwrap_or(d.texture_px),
                 size_m: args.size_m.unwrap_or(d.size_m),
             };
-            ref_synth::tile(&config).context("generating the benchmark tile")?
+            ref_synth::tile(&config)
+                .map_err(|e| crate::exit::as_usage(anyhow::Error::new(e).context("generating the benchmark tile")))?
         }
     };
     let is_obj = ext == "obj";

@@ -1,6 +1,7 @@
 //! `ref-dataset train`: trains ReF or the RoRD-style baseline on rendered and synthetic pairs
 //! (`ref-train`), with a progress bar, periodic checkpoints, a loss log and `--resume`.
 
+use crate::exit::usage;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -92,13 +93,13 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         // The same bounds as the configuration's check, named as the flag.
         let (min, max) = (ref_train::data::MIN_SIDE_PX, ref_raster::MAX_IMAGE_SIDE);
         if w.min(h) < min || w.max(h) > max {
-            bail!("--render-size {s}: each side must be {min}..={max} pixels");
+            usage!("--render-size {s}: each side must be {min}..={max} pixels");
         }
         config.data.view.render_width = w;
         config.data.view.render_height = h;
     }
     if args.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
-        bail!("{}: --out must name a .safetensors file", args.out.display());
+        usage!("{}: --out must name a .safetensors file", args.out.display());
     }
     let _lock = crate::args::lock(&state_dir(&args.out), None, "ref-dataset train")?;
     crate::args::sweep_beside(&args.out);

@@ -1,6 +1,7 @@
 //! `ref-dataset traj plan` and `ref-dataset traj show`.
 
-use anyhow::{Context as _, bail};
+use crate::exit::usage;
+use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use ref_capture::dataset::{image_indices, sample_checked};
 use ref_capture::map::{MapConfig, MapTrack};
@@ -118,7 +119,6 @@ fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
     let pick = |given: u32, default: u32, preset: u32| if benchmark && given == default { preset } else { given };
     let query_positions = pick(args.query_positions, defaults.query_positions, 100);
     let reference_positions = pick(args.reference_positions, defaults.reference_positions, 500);
-    let scene = prepare_scene(&args.scene, &args.import)?;
     let config = PlanConfig {
         altitude_m: args.altitude_m,
         reference_positions,
@@ -128,6 +128,9 @@ fn plan_cmd(args: &PlanArgs) -> anyhow::Result<()> {
         prefer: args.prefer.into(),
         ..PlanConfig::default()
     };
+    // Every value here is a flag's: checked before the scene is loaded.
+    config.validate().map_err(crate::exit::as_usage)?;
+    let scene = prepare_scene(&args.scene, &args.import)?;
     let planned = plan(&scene.surface, &config).with_context(|| format!("planning over {}", scene.spec.label()))?;
     // Check what was planned the way `render` will.
     let brown = sample_checked(&planned.reference, &scene.surface)?;
@@ -182,7 +185,7 @@ fn show(args: &ShowArgs) -> anyhow::Result<()> {
         loaded.push((t, poses, indices));
     }
     if loaded.is_empty() {
-        bail!("nothing to draw");
+        usage!("nothing to draw");
     }
     const COLOURS: [[u8; 3]; 4] = [[150, 90, 40], [235, 190, 20], [40, 120, 220], [200, 40, 60]];
     let labels: Vec<String> = loaded

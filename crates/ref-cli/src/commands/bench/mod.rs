@@ -9,6 +9,7 @@
 mod extract;
 
 use crate::args::{AaArg, ImportArgs, parse_size};
+use crate::exit::usage;
 use anyhow::{Context as _, bail};
 use clap::{Args, Subcommand};
 use glam::DVec3;
@@ -159,7 +160,7 @@ fn rig_cameras(bounds: &ref_scene::Bounds, width: u32, height: u32, fov_x_deg: f
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let (width, height) = parse_size("--size", &args.size)?;
     if args.repeats == 0 {
-        bail!("--repeats must be at least 1");
+        usage!("--repeats must be at least 1");
     }
     let views = match &args.views_file {
         Some(path) => Some(read_views(path)?),
@@ -175,8 +176,9 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         None => (width, height, args.samples),
     };
     let config = RasterConfig { samples, antialiasing: args.aa.into(), ..RasterConfig::default() };
-    config.validate().context("bench render")?;
-    let spec = SceneSpec::parse(&scene_arg)?;
+    // A views file is an input; without one the samples are the command line's.
+    config.validate().map_err(|e| if views.is_some() { anyhow::Error::from(e) } else { crate::exit::as_usage(e) })?;
+    let spec = SceneSpec::parse(&scene_arg).map_err(crate::exit::as_usage)?;
     let scene = spec.load(&args.import.options(&scene_arg)).with_context(|| format!("loading {}", spec.label()))?;
     let bounds = scene.bounds().with_context(|| format!("{}: the scene has no geometry", spec.label()))?;
     let cameras = match &views {
