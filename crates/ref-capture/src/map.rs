@@ -273,14 +273,14 @@ fn draw_labels(pixmap: &mut Pixmap, track: &MapTrack<'_>, pts: &[(f32, f32)], di
     }
 }
 
-/// The legend in the top-left corner: a swatch and name per track, a scale bar, "UP = -Z".
+/// The legend in the top-left corner: a swatch and name per track, a scale bar, "up = -Z".
 fn draw_legend(pixmap: &mut Pixmap, tracks: &[MapTrack<'_>], px_per_m: f64) {
     let (pad, row_h, swatch_w) = (6.0, 7.0 * TEXT_SCALE_PX + 6.0, 24.0);
     let bar_m = round_length_m(f64::from(pixmap.width()) / px_per_m / 5.0);
     let bar_px = (bar_m * px_per_m) as f32;
-    let bar_label = format!("{} M", format!("{bar_m:.3}").trim_end_matches('0').trim_end_matches('.'));
-    let note = "UP = -Z";
-    let names: Vec<String> = tracks.iter().map(|t| t.name.to_uppercase()).collect();
+    let bar_label = format!("{} m", format!("{bar_m:.3}").trim_end_matches('0').trim_end_matches('.'));
+    let note = "up = -Z";
+    let names: Vec<String> = tracks.iter().map(|t| t.name.to_owned()).collect();
     let inner_w = names
         .iter()
         .map(|n| swatch_w + 6.0 + text_width_px(n))
@@ -313,12 +313,12 @@ fn round_length_m(target_m: f64) -> f64 {
 }
 
 fn text_width_px(text: &str) -> f32 {
-    ref_figures::font::text_width_px(text, TEXT_SCALE_PX)
+    ref_figures::text_width_px(text, TEXT_SCALE_PX)
 }
 
 /// Draws `text` with the 5x7 font at the map's text scale, top-left corner at `(x, y)`.
 fn draw_text(pixmap: &mut Pixmap, x: f32, y: f32, text: &str, rgb: [u8; 3]) {
-    ref_figures::font::draw_text(pixmap, x, y, text, TEXT_SCALE_PX, rgb);
+    ref_figures::draw_text(pixmap, x, y, text, TEXT_SCALE_PX, rgb);
 }
 
 #[cfg(test)]
@@ -430,10 +430,11 @@ mod tests {
             pixmap.data().to_vec()
         };
         let (zero, one) = (draw("0"), draw("1"));
-        let dark = |d: &[u8]| d.chunks(4).filter(|p| p[0] == DARK[0]).count();
+        let dark = |d: &[u8]| d.chunks(4).filter(|p| p[0] < 128).count();
         assert!(dark(&zero) > 0 && dark(&one) > 0);
         assert_ne!(zero, one);
-        assert_eq!(ref_figures::font::glyph('a'), ref_figures::font::glyph('A'));
+        // Real letters: lower case is not upper case.
+        assert_ne!(draw("a"), draw("A"));
     }
 
     #[test]

@@ -312,11 +312,66 @@ pub fn csv(r: &MmaResult) -> String {
     csv
 }
 
-/// Writes `mma.json` and `mma.csv` into `dir`.
+/// The MMA curves: MMA against the rotation angle, one colour per pixel threshold (1, 3, 5 and
+/// 10 px where the study has them, else its first four), solid over all matches and dashed over
+/// RANSAC inliers (`mma.csv` has every threshold).
+pub fn figure(r: &MmaResult) -> Result<ref_figures::Figure, EvalError> {
+    use ref_figures::chart::{LineChart, PALETTE, Series};
+    let angles: Vec<f64> = r.rows.iter().map(|row| row.angle_deg).collect();
+    let (Some(lo), Some(hi)) = (angles.iter().copied().reduce(f64::min), angles.iter().copied().reduce(f64::max))
+    else {
+        return Err(EvalError::Config("no MMA rows to plot".into()));
+    };
+    let pad = ((hi - lo) * 0.03).max(2.0);
+    let ts = &r.config.thresholds_px;
+    let mut shown: Vec<usize> = (0..ts.len()).filter(|&k| [1.0, 3.0, 5.0, 10.0].contains(&ts[k])).collect();
+    if shown.is_empty() {
+        shown = (0..ts.len().min(4)).collect();
+    }
+    let mut series = Vec::new();
+    for (c, &k) in shown.iter().enumerate() {
+        let (t, rgb) = (ts[k], PALETTE[c % PALETTE.len()]);
+        for (ransac, what) in [(false, "matches"), (true, "RANSAC inliers")] {
+            let pts = r
+                .rows
+                .iter()
+                .filter_map(|row| {
+                    let v = if ransac { row.mma_ransac.get(k) } else { row.mma.get(k) };
+                    v.map(|v| (row.angle_deg, v * 100.0))
+                })
+                .collect();
+            let mut s = Series::line(rgb, pts);
+            s.dashed = ransac;
+            s.markers = !ransac;
+            s.label = format!("{t} px, {what}");
+            series.push(s);
+        }
+    }
+    let chart = LineChart {
+        title: format!("Mean matching accuracy of {} under rotation", r.method),
+        subtitle: format!("{} image pairs, each rotated by every angle", r.pairs.len()),
+        x_label: "rotation of the second image (degrees)".into(),
+        y_label: "MMA (%)".into(),
+        x: (lo - pad, hi + pad),
+        y: (0.0, 100.0),
+        x_ticks: if angles.len() <= 16 { angles } else { Vec::new() },
+        y_ticks: vec![0.0, 20.0, 40.0, 60.0, 80.0, 100.0],
+        width: 1000,
+        height: 600,
+        series,
+    };
+    chart.figure().map_err(|e| EvalError::Config(e.to_string()))
+}
+
+/// Writes `mma.json`, `mma.csv` and the figure `mma.{svg,png,pdf}` into `dir`.
 pub fn write_results(dir: &Path, r: &MmaResult) -> Result<(), EvalError> {
     let json = serde_json::to_string_pretty(r).map_err(|e| EvalError::io(dir, e))?;
     crate::report::write_atomic(&dir.join("mma.json"), json.as_bytes())?;
-    crate::report::write_atomic(&dir.join("mma.csv"), csv(r).as_bytes())
+    crate::report::write_atomic(&dir.join("mma.csv"), csv(r).as_bytes())?;
+    if !r.rows.is_empty() {
+        crate::plot::write_figure(&dir.join("mma"), &figure(r)?)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -205,9 +205,10 @@ pub const FORMAT: &str = "ref-eval/3";
 /// Every `format` [`read_results`] reads.
 pub const READS: [&str; 3] = ["ref-eval/1", "ref-eval/2", FORMAT];
 
-/// Redraws `<out>/recall_vs_angle.png` from every `<out>/*/recall.json` of the per-angle
-/// protocol; returns the plot's path, `None` when there is nothing to draw.
-pub fn plot_all(out: &Path) -> Result<Option<std::path::PathBuf>, EvalError> {
+/// Redraws `<out>/recall_vs_angle.{svg,png,pdf}` from every `<out>/*/recall.json` of the
+/// per-angle protocol, titled `title` over `subtitle`; returns the figure's paths, empty when
+/// there is nothing to draw.
+pub fn plot_all(out: &Path, title: &str, subtitle: &str) -> Result<Vec<std::path::PathBuf>, EvalError> {
     let mut results: Vec<EvalResult> = Vec::new();
     let mut dirs: Vec<std::path::PathBuf> =
         std::fs::read_dir(out).map_err(|e| EvalError::io(out, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
@@ -222,12 +223,9 @@ pub fn plot_all(out: &Path) -> Result<Option<std::path::PathBuf>, EvalError> {
         }
     }
     if results.is_empty() {
-        return Ok(None);
+        return Ok(Vec::new());
     }
-    let title = format!("RECALL@1 ON {}", results[0].dataset);
-    let path = out.join("recall_vs_angle.png");
-    crate::plot::write_recall_plot(&path, &results, &title)?;
-    Ok(Some(path))
+    crate::plot::write_recall_figure(&out.join("recall_vs_angle"), &results, title, subtitle)
 }
 
 /// Reads a `recall.json`.
@@ -321,7 +319,8 @@ mod tests {
         assert_eq!(col("recall_at_1"), Some("25.00"));
         assert_eq!(col("recall_at_1_ci95_lo"), Some("4.56"));
         assert_eq!(col("within_10_m_at_1_ci95_hi"), Some("69.94"));
-        assert!(crate::plot::recall_plot(&[r], "T").is_ok_and(|png| png.starts_with(b"\x89PNG")));
+        let f = crate::plot::recall_figure(&[r], "T", "").unwrap_or_else(|e| panic!("{e}"));
+        assert!(f.svg.contains("Recall@1 (%), bars: 95 % interval"));
     }
 
     #[test]
@@ -361,7 +360,8 @@ mod tests {
         let md = markdown(&old);
         assert!(md.contains("| m | 100.00 | 25.00 | 62.50 |") && !md.contains("In brackets"), "{md}");
         assert!(csv(&old).lines().all(|l| !l.contains("within_")));
-        assert!(crate::plot::recall_plot(&[old], "T").is_ok());
+        let f = crate::plot::recall_figure(&[old], "T", "").unwrap_or_else(|e| panic!("{e}"));
+        assert!(f.svg.contains("Recall@1 (%)") && !f.svg.contains("95 % interval"));
         // An unknown format is refused, naming what this build reads.
         std::fs::write(&old_path, text.replace("ref-eval/2", "ref-eval/9")).unwrap_or_else(|e| panic!("{e}"));
         let e = read_results(&old_path).err().map(|e| e.to_string()).unwrap_or_default();

@@ -2,7 +2,7 @@
 //! retrieval strip per query (the query, then its top-k candidates framed green when correct).
 
 use ref_features::RgbImage;
-use ref_figures::font::{draw_text, text_width_px};
+use ref_figures::{draw_text, text_width_px};
 use ref_match::Correspondence;
 use tiny_skia::{Color, IntSize, Paint, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke, Transform};
 
@@ -90,7 +90,10 @@ pub fn match_picture(
     pm.draw_pixmap(0, BAND as i32, pa.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
     let bx = (a.width + 10) as f32;
     pm.draw_pixmap(bx as i32, BAND as i32, pbm.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
-    draw_text(&mut pm, 8.0, 10.0, title, TEXT, [20, 20, 20]);
+    // The title shrinks (to half size at most) to fit a narrow picture.
+    let fit = (w as f32 - 16.0) / text_width_px(title, TEXT).max(1.0);
+    let scale = TEXT * fit.clamp(0.5, 1.0);
+    draw_text(&mut pm, 8.0, 10.0 + (TEXT - scale) * 3.5, title, scale, [20, 20, 20]);
     let mut is_in = vec![false; corr.len()];
     for &i in inliers {
         if let Some(v) = is_in.get_mut(i as usize) {
@@ -152,15 +155,17 @@ pub fn retrieval_strip(
     encode(&pm)
 }
 
-/// Up to two lines of label text, broken at a space, within `width`.
+/// Up to two lines of label text, broken at the last space, within `width`.
 fn draw_label(pm: &mut Pixmap, x: f32, y: f32, text: &str, width: f32) {
     let fits = |s: &str| text_width_px(s, TEXT) <= width;
     let (l1, l2) = match text.rsplit_once(' ') {
         Some((a, b)) if !fits(text) => (a.to_string(), b.to_string()),
         _ => (text.to_string(), String::new()),
     };
-    draw_text(pm, x, y, &l1, TEXT, [20, 20, 20]);
-    draw_text(pm, x, y + 7.0 * TEXT + 4.0, &l2, TEXT, [20, 20, 20]);
+    // Lines wider than the thumbnail shrink to fit (to half size at most).
+    let scale = |l: &str| TEXT * (width / text_width_px(l, TEXT).max(1.0)).clamp(0.5, 1.0);
+    draw_text(pm, x, y, &l1, scale(&l1), [20, 20, 20]);
+    draw_text(pm, x, y + 7.0 * TEXT + 4.0, &l2, scale(&l2), [20, 20, 20]);
 }
 
 /// Match pictures and retrieval strips of the queries `queries` (image_index) for one
@@ -199,11 +204,11 @@ pub fn draw_queries(
                     .ok_or_else(|| EvalError::Config(format!("candidate image {cam} {idx} is not in the benchmark")))?;
                 items.push(StripItem {
                     image: read_image(&bench.root.join(&img.path))?,
-                    label: format!("{idx} {inl} INL"),
+                    label: format!("{idx}: {inl} inliers"),
                     correct: idx.abs_diff(qi) <= cfg.index_tolerance,
                 });
             }
-            let strip = retrieval_strip(&qimg, &format!("QUERY {qi} {yaw}"), &items, 4)?;
+            let strip = retrieval_strip(&qimg, &format!("query {qi}, {yaw}"), &items, 4)?;
             write_atomic(&dir.join("strips").join(format!("query{qi:05}_{yaw}.png")), &strip)?;
             // Matches with the true reference and with the retrieved one.
             let angle = r.yaw_deg.and_then(|y| bench.angles.iter().find(|a| a.yaw_deg == y));
@@ -222,7 +227,7 @@ pub fn draw_queries(
                 let pr = spec.score(&parts, &q.image.path, &img.path, cfg, true)?;
                 let inl = pr.verification.as_ref().map(|v| v.inliers.clone()).unwrap_or_default();
                 let title = format!(
-                    "{} QUERY {qi} VS {} {idx}: {} INLIERS OF {} MATCHES",
+                    "{}: query {qi} vs {} {idx}, {} inliers of {} matches",
                     spec.name, img.camera, pr.inliers, pr.matches
                 );
                 let pic = match_picture(

@@ -150,9 +150,12 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
     let (rp, _) = evaluate(&bench, &single, &cache, &pooled, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(rp.rows.len(), 1);
     assert_eq!(rp.pairs_scored, 4 * 240);
-    // A plot of several results decodes.
-    let png = ref_eval::plot::recall_plot(&[r1.clone(), re], "RECALL").unwrap_or_else(|e| panic!("{e}"));
-    assert!(png.starts_with(b"\x89PNG"));
+    // A figure of several results: one legend entry each, and PNG and PDF renderings.
+    let f = ref_eval::plot::recall_figure(&[r1.clone(), re.clone()], "Recall@1 on tiny", "query yellow")
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(f.svg.contains(&format!("{} (mean", r1.method)) && f.svg.contains(&format!("{} (mean", re.method)));
+    assert!(f.png(1.0).unwrap_or_default().starts_with(b"\x89PNG"));
+    assert!(f.pdf().unwrap_or_default().starts_with(b"%PDF-"));
 }
 
 #[test]
@@ -234,4 +237,15 @@ fn rotated_mma_on_rendered_and_homography_pairs() {
     // MMA grows with the threshold.
     assert!(r.rows[0].mma.windows(2).all(|w| w[0] <= w[1] + 1e-12));
     assert!(ref_eval::mma::hpatches_pairs(&tmp.path().join("nothing")).is_err());
+    // The results and their figure: the 1, 3, 5 and 10 px curves of both kinds, in three formats.
+    let out = tmp.path().join("mma-out");
+    ref_eval::mma::write_results(&out, &r).unwrap_or_else(|e| panic!("{e}"));
+    for f in ["mma.json", "mma.csv", "mma.svg", "mma.png", "mma.pdf"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let svg = std::fs::read_to_string(out.join("mma.svg")).unwrap_or_default();
+    for label in ["1 px, matches", "3 px, RANSAC inliers", "10 px, matches"] {
+        assert!(svg.contains(label), "{label}");
+    }
+    assert!(!svg.contains("2 px, matches"), "only the four usual thresholds are drawn");
 }

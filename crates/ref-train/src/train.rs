@@ -477,7 +477,10 @@ impl Trainer {
         meta.insert(STATE_DIGEST_KEY.to_string(), digest);
         write_atomic(&self.dir.join("log.jsonl"), log.as_bytes())?;
         let title = format!("{} training loss ({} steps)", self.config.arch.name(), self.step);
-        write_atomic(&self.dir.join("loss.svg"), crate::plot::loss_svg(&title, &self.log).as_bytes())?;
+        let figure = crate::plot::loss_figure(&title, &self.log).map_err(|e| TrainError::Model(e.to_string()))?;
+        for (ext, bytes) in figure.files().map_err(|e| TrainError::Model(e.to_string()))? {
+            write_atomic(&self.dir.join(format!("loss.{ext}")), &bytes)?;
+        }
         save_safetensors(&state, &entries, meta)?;
         let (tensors, mut meta) = self.model.export()?;
         meta.insert("steps".into(), self.step.to_string());

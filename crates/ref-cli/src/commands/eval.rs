@@ -164,6 +164,25 @@ fn dataset_name(p: &Path) -> String {
         .unwrap_or_else(|| "dataset".into())
 }
 
+/// The recall figure's title (the scene) and subtitle (the dataset, both flights' conditions,
+/// the queries per angle), so a figure says what it measured without its folder.
+fn figure_titles(ds: &ref_dataset_format::Dataset, bench: &Benchmark) -> (String, String) {
+    let source = &ds.manifest.scene.source;
+    let scene = Path::new(source).file_name().map_or(source.clone(), |n| n.to_string_lossy().into_owned());
+    let conditions = |t: &str| ds.manifest.trajectories.get(t).map_or("?".to_owned(), |r| r.conditions.name.clone());
+    let (q, r) = (&bench.query_trajectory, &bench.reference_trajectory);
+    let per_angle = bench.queries.len();
+    (
+        format!("Recall@1 on {scene}"),
+        format!(
+            "dataset {}: query {q} under `{}`, reference {r} under `{}` conditions; {per_angle} queries per angle",
+            ds.name,
+            conditions(q),
+            conditions(r)
+        ),
+    )
+}
+
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     let mut cfg: EvalConfig = read_config(a.config.as_deref())?;
     // The file's settings are an input; what the flags change is the command line's.
@@ -281,11 +300,13 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let plot = ref_eval::report::plot_all(&out)?;
+    let (title, subtitle) = figure_titles(&ds, &bench);
+    let plot = ref_eval::report::plot_all(&out, &title, &subtitle)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "methods": summary, "plot": plot }))?);
-    } else if let Some(plot) = plot {
-        println!("plot: {}", plot.display());
+    } else if !plot.is_empty() {
+        let names: Vec<String> = plot.iter().map(|p| p.display().to_string()).collect();
+        println!("plot: {}", names.join(", "));
     }
     Ok(())
 }
@@ -320,7 +341,7 @@ pub fn match_pair(a: &MatchArgs) -> anyhow::Result<()> {
     let parts: Vec<_> = fa.iter().zip(&fb).collect();
     let pr = ref_eval::score::score_pair(&parts, &cfg, true)?;
     let inl = pr.verification.as_ref().map(|v| v.inliers.clone()).unwrap_or_default();
-    let title = format!("{}: {} INLIERS OF {} MATCHES", spec.name, pr.inliers, pr.matches);
+    let title = format!("{}: {} inliers of {} matches", spec.name, pr.inliers, pr.matches);
     write_atomic(&a.out, &ref_eval::viz::match_picture(&ia, &ib, &pr.correspondences, &inl, &title, 300)?)?;
     let kp: Vec<String> = fa
         .iter()
