@@ -4,7 +4,9 @@
 # fuzz/artifacts/<target>/; logs in fuzz/logs/<target>.log (last line: libFuzzer's totals);
 # each run's wall, user and system seconds are appended to fuzz/logs/<target>.cpu, which
 # `bash fuzz/stats.sh` sums. NICE=19 runs the fuzzers at the lowest priority, so they use only
-# what other work leaves idle (their CPU time, not the wall time, is then what counts).
+# what other work leaves idle (their CPU time, not the wall time, is then what counts); a
+# starved fuzzer's per-input clock is wall time, so NICE also raises the timeout to 120 s
+# (a texture input reported at 10 s under NICE=19 ran in 0.6 s on its own).
 #   bash fuzz/seed.sh && bash fuzz/run.sh [SECONDS] [JOBS] [TARGET...]
 set -uo pipefail
 cd "$(dirname "$0")"
@@ -35,7 +37,7 @@ run_one() {
   mkdir -p "corpus/$t" "artifacts/$t"
   /usr/bin/time -a -o "logs/$t.cpu" -f '%e %U %S' nice -n "${NICE:-0}" \
     cargo +nightly fuzz run -O "$t" "corpus/$t" -- -max_total_time="$SECONDS_EACH" -rss_limit_mb=2048 \
-    -timeout=10 -max_len="$(max_len "$t")" -print_final_stats=1 $(extra "$t") >>"logs/$t.log" 2>&1
+    -timeout="$( [ "${NICE:-0}" -gt 0 ] && echo 120 || echo 10 )" -max_len="$(max_len "$t")" -print_final_stats=1 $(extra "$t") >>"logs/$t.log" 2>&1
   echo "$t: exit $? ($(grep -c '' "logs/$t.log") log lines; $(ls "artifacts/$t" | wc -l) artifacts)"
 }
 export -f run_one max_len extra

@@ -55,6 +55,9 @@ struct Case {
     rewritten: &'static [&'static str],
     /// Files (by name) that hold timings or counts of this run's own work: never compared.
     own: &'static [&'static str],
+    /// Top-level keys of JSON files that hold this run's own timings and counts (a shard's
+    /// part file records its `run`, which the merge sums): left out of the comparison.
+    own_keys: &'static [&'static str],
 }
 
 impl Case {
@@ -70,6 +73,26 @@ impl Case {
         let o = self.command(out, extra).output().unwrap_or_else(|e| panic!("{e}"));
         assert!(o.status.success(), "{} in {}: {}", self.name, out.display(), String::from_utf8_lossy(&o.stderr));
         t.elapsed()
+    }
+
+    /// `bytes` as compared: JSON without [`Case::own_keys`].
+    fn normalised(&self, rel: &str, bytes: &[u8]) -> Vec<u8> {
+        if self.own_keys.is_empty() || !rel.ends_with(".json") {
+            return bytes.to_vec();
+        }
+        match serde_json::from_slice::<serde_json::Value>(bytes) {
+            Ok(serde_json::Value::Object(mut m)) => {
+                for k in self.own_keys {
+                    m.remove(*k);
+                }
+                serde_json::to_vec(&m).unwrap_or_default()
+            }
+            _ => bytes.to_vec(),
+        }
+    }
+
+    fn same(&self, rel: &str, a: &[u8], b: &[u8]) -> bool {
+        a == b || self.normalised(rel, a) == self.normalised(rel, b)
     }
 
     fn compared(&self, rel: &str) -> bool {
@@ -111,14 +134,16 @@ fn check(case: &Case, scratch: &Path) {
         let _ = child.wait();
         let killed = files(&out);
         temporaries += killed.keys().filter(|k| is_temporary(k)).count();
-        let done = |f: &Files| f.iter().filter(|(k, v)| case.compared(k) && whole.get(*k) == Some(v)).count();
+        let done = |f: &Files| {
+            f.iter().filter(|(k, v)| case.compared(k) && whole.get(*k).is_some_and(|w| case.same(k, w, v))).count()
+        };
         interrupted += usize::from(done(&killed) < done(&whole));
         for (rel, bytes) in &killed {
             if is_temporary(rel) || !case.compared(rel) {
                 continue;
             }
             match whole.get(rel) {
-                Some(w) if w == bytes => {}
+                Some(w) if case.same(rel, w, bytes) => {}
                 Some(_) if case.rewritten.contains(&file_name(rel)) => {
                     assert!(complete(rel, bytes), "{} killed at {at}: {rel} is incomplete", case.name);
                 }
@@ -134,7 +159,7 @@ fn check(case: &Case, scratch: &Path) {
         assert_eq!(compared(&after), compared(&whole), "{} killed at {at}: other files", case.name);
         for (rel, bytes) in &after {
             if case.compared(rel) {
-                assert!(bytes == &whole[rel], "{} killed at {at}, then rerun: {rel} differs", case.name);
+                assert!(case.same(rel, bytes, &whole[rel]), "{} killed at {at}, then rerun: {rel} differs", case.name);
             }
         }
     }
@@ -167,11 +192,18 @@ fn render_and_traj_plan_killed_anywhere_finish_with_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let render = ["render", "--traj", "brown", "--size", "64x48", "--samples", "1", "--limit", "12", "--out", "{OUT}"];
     check(
-        &Case { name: "render", args: args(&render), rerun: none, rewritten: &["manifest.json"], own: &[] },
+        &Case {
+            name: "render",
+            args: args(&render),
+            rerun: none,
+            rewritten: &["manifest.json"],
+            own: &[],
+            own_keys: &[],
+        },
         dir.path(),
     );
     let plan = ["traj", "plan", "--out-dir", "{OUT}"];
-    check(&Case { name: "plan", args: args(&plan), rerun: none, rewritten: &[], own: &[] }, dir.path());
+    check(&Case { name: "plan", args: args(&plan), rerun: none, rewritten: &[], own: &[], own_keys: &[] }, dir.path());
 }
 
 #[test]
@@ -179,11 +211,26 @@ fn extract_eval_and_publish_killed_anywhere_finish_with_the_same_bytes() {
     let (dir, ds) = scratch();
     let d = s(&ds);
     let extract = ["extract", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
-    check(&Case { name: "extract", args: args(&extract), rerun: none, rewritten: &[], own: &[] }, dir.path());
+    check(
+        &Case { name: "extract", args: args(&extract), rerun: none, rewritten: &[], own: &[], own_keys: &[] },
+        dir.path(),
+    );
     let eval = ["eval", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
-    check(&Case { name: "eval", args: args(&eval), rerun: none, rewritten: &[], own: &["run.json"] }, dir.path());
+    check(
+        &Case { name: "eval", args: args(&eval), rerun: none, rewritten: &[], own: &["run.json"], own_keys: &[] },
+        dir.path(),
+    );
+    // One shard of a sharded evaluation (its part file and its share of the cache).
+    let mut shard = eval.to_vec();
+    shard.extend(["--shard", "1/2"]);
+    let case =
+        Case { name: "eval-shard", args: args(&shard), rerun: none, rewritten: &[], own: &[], own_keys: &["run"] };
+    check(&case, dir.path());
     let publish = ["publish", "--dataset", &d, "--out", "{OUT}/ds.tar.zst", "--out", "{OUT}/ds.mcap"];
-    check(&Case { name: "publish", args: args(&publish), rerun: none, rewritten: &[], own: &[] }, dir.path());
+    check(
+        &Case { name: "publish", args: args(&publish), rerun: none, rewritten: &[], own: &[], own_keys: &[] },
+        dir.path(),
+    );
     // What publish packed still verifies, and nothing was left in the dataset.
     assert!(!files(&ds).keys().any(|k| is_temporary(k) || k.ends_with(".lock")));
 }
@@ -198,14 +245,16 @@ fn train_killed_anywhere_resumes_to_the_same_weights() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let mut train = ref_testkit::cli::TINY_TRAIN.to_vec();
     train.extend(["--out", "{OUT}/w.safetensors", "--steps", "4"]);
-    // The log and its plot carry each step's elapsed seconds; the weights and the state
+    // The log carries each step's elapsed seconds, and its figures are redrawn at each
+    // checkpoint (a kill may leave an earlier one); the weights and the state
     // (parameters, Adam moments, step, and the checksum over them and the log's losses) do not.
     let case = Case {
         name: "train",
         args: args(&train),
         rerun: resume_if_started,
         rewritten: &["w.safetensors", "state.safetensors", "config.json"],
-        own: &["log.jsonl", "loss.svg"],
+        own: &["log.jsonl", "loss.svg", "loss.png", "loss.pdf"],
+        own_keys: &[],
     };
     check(&case, dir.path());
 }
