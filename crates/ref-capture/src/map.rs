@@ -1,9 +1,10 @@
 //! A top-down map of the scene with the trajectories drawn on it, like the paper's trajectory
 //! figure: the scene rendered from above with [`top_down_camera`] and lightened, each track as
 //! an outlined polyline with a dot per pose, a start marker with an arrow along the first
-//! heading, image indices of every n-th pose (embedded 5x7 bitmap font), and a legend with a
-//! scale bar. Image x is world +X, image y is world +Z (up on the map = world -Z). Drawing
-//! uses tiny-skia and is deterministic: the same inputs give the same PNG bytes.
+//! heading, image indices of every n-th pose (DejaVu Sans, through `ref-figures`), and a
+//! legend with a scale bar. Image x is world +X, image y is world +Z (up on the map = world
+//! -Z). Drawing uses tiny-skia and resvg and is deterministic: the same inputs give the same
+//! PNG bytes.
 
 use glam::{DVec2, DVec3};
 use ref_raster::{Camera, MAX_IMAGE_SIDE, RasterConfig};
