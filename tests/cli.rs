@@ -1006,6 +1006,7 @@ fn errors_are_one_line_with_the_position_and_no_repeated_clause() {
         p.to_string_lossy().into_owned()
     };
     let out = tmp.path().join("ds").to_string_lossy().into_owned();
+    let picture = tmp.path().join("matches.svg").to_string_lossy().into_owned();
     let rig = write("r.toml", "[model]\nwidth = \"x\"\n");
     let traj = write("t.toml", "name = \"t\"\nwaypoints_m = [[0,0],[1,\n");
     let cond = write("c.toml", "[x\n");
@@ -1014,7 +1015,7 @@ fn errors_are_one_line_with_the_position_and_no_repeated_clause() {
         (vec!["render", "--traj", "brown", "--rig", &rig, "--out", &out, "--limit", "1"], "line 2, column 9"),
         (vec!["render", "--traj", &traj, "--out", &out, "--limit", "1"], "line 2, column 25"),
         (vec!["render", "--traj", "brown", "--conditions", &cond, "--out", &out, "--limit", "1"], "line 1, column 3"),
-        (vec!["match", "a.png", "b.png", "--method", &method, "--out", &out], "line 2, column 11"),
+        (vec!["match", "a.png", "b.png", "--method", &method, "--out", &picture], "line 2, column 11"),
     ];
     for (args, position) in &cases {
         let o = run(args);

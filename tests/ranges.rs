@@ -66,6 +66,9 @@ fn base(command: &[String], tmp: &Path, ds: &Path, image: &Path) -> Vec<(String,
             vec![("--out", t("s.glb")), ("--texture-px", v("16")), ("--triangles", v("2"))]
         }
         ["bench", "render"] => vec![("--size", v("32x24")), ("--repeats", v("1"))],
+        ["export", "colmap"] => {
+            vec![("--dataset", Some(ds.to_string_lossy().into_owned())), ("--out", t("c")), ("--database", None)]
+        }
         other => panic!("the test has no arguments for `{}`: add them", other.join(" ")),
     };
     pairs.into_iter().map(|(k, v)| (k.to_owned(), v)).collect()

@@ -2,7 +2,7 @@
 //! retrieval strip per query (the query, then its top-k candidates framed green when correct).
 
 use ref_features::RgbImage;
-use ref_figures::{draw_text, text_width_px};
+use ref_figures::{Figure, draw_text, png_element, text_element, text_width_px};
 use ref_match::Correspondence;
 use tiny_skia::{Color, IntSize, Paint, PathBuilder, Pixmap, PixmapPaint, Rect, Stroke, Transform};
 
@@ -46,18 +46,6 @@ pub fn downscale(img: &RgbImage, factor: u32) -> RgbImage {
     RgbImage { width: w, height: h, data }
 }
 
-fn stroke_line(pm: &mut Pixmap, a: (f32, f32), b: (f32, f32), rgb: [u8; 3], alpha: u8, width: f32) {
-    let mut pb = PathBuilder::new();
-    pb.move_to(a.0, a.1);
-    pb.line_to(b.0, b.1);
-    if let Some(path) = pb.finish() {
-        let mut p = Paint::default();
-        p.set_color_rgba8(rgb[0], rgb[1], rgb[2], alpha);
-        p.anti_alias = true;
-        pm.stroke_path(&path, &p, &Stroke { width, ..Stroke::default() }, Transform::identity(), None);
-    }
-}
-
 fn frame(pm: &mut Pixmap, x: f32, y: f32, w: f32, h: f32, rgb: [u8; 3], width: f32) {
     if let Some(r) = Rect::from_xywh(x, y, w, h) {
         let mut p = Paint::default();
@@ -73,7 +61,9 @@ fn frame(pm: &mut Pixmap, x: f32, y: f32, w: f32, h: f32, rgb: [u8; 3], width: f
 }
 
 /// The two images side by side under a title band, with a line per correspondence: green for
-/// RANSAC inliers, red for the others (at most `max_outliers` of them, drawn faint).
+/// RANSAC inliers, red for the others (at most `max_outliers` of them, drawn faint). A figure:
+/// the images embedded as PNG under vector lines and a text title, so the SVG and PDF stay
+/// sharp at any zoom; its PNG (at one pixel per unit) shows each image pixel as one pixel.
 pub fn match_picture(
     a: &RgbImage,
     b: &RgbImage,
@@ -81,19 +71,23 @@ pub fn match_picture(
     inliers: &[u32],
     title: &str,
     max_outliers: usize,
-) -> Result<Vec<u8>, EvalError> {
+) -> Result<Figure, EvalError> {
+    use std::fmt::Write as _;
     let (w, h) = (a.width + b.width + 10, a.height.max(b.height) + BAND);
-    let mut pm = Pixmap::new(w, h).ok_or_else(|| EvalError::Config("picture size".into()))?;
-    pm.fill(Color::WHITE);
-    let pa = to_pixmap(a)?;
-    let pbm = to_pixmap(b)?;
-    pm.draw_pixmap(0, BAND as i32, pa.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
     let bx = (a.width + 10) as f32;
-    pm.draw_pixmap(bx as i32, BAND as i32, pbm.as_ref(), &PixmapPaint::default(), Transform::identity(), None);
+    let mut svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\">\n\
+         <rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>\n"
+    );
+    for (img, x) in [(a, 0.0), (b, bx)] {
+        let png =
+            ref_dataset_format::image::encode_png_rgb8(&img.data, img.width, img.height).map_err(EvalError::Config)?;
+        let _ = writeln!(svg, "{}", png_element(x, BAND as f32, img.width, img.height, &png));
+    }
     // The title shrinks (to half size at most) to fit a narrow picture.
     let fit = (w as f32 - 16.0) / text_width_px(title, TEXT).max(1.0);
     let scale = TEXT * fit.clamp(0.5, 1.0);
-    draw_text(&mut pm, 8.0, 10.0 + (TEXT - scale) * 3.5, title, scale, [20, 20, 20]);
+    let _ = writeln!(svg, "{}", text_element(8.0, 10.0 + (TEXT - scale) * 3.5, title, scale, [20, 20, 20]));
     let mut is_in = vec![false; corr.len()];
     for &i in inliers {
         if let Some(v) = is_in.get_mut(i as usize) {
@@ -101,14 +95,29 @@ pub fn match_picture(
         }
     }
     // Pixel-index keypoints: the centre of pixel (0, 0) is drawn at (0.5, 0.5).
-    let at = |p: [f64; 2], dx: f32| (p[0] as f32 + 0.5 + dx, p[1] as f32 + 0.5 + BAND as f32);
+    let line = |svg: &mut String, c: &Correspondence| {
+        let (x1, y1) = (c.a[0] as f32 + 0.5, c.a[1] as f32 + 0.5 + BAND as f32);
+        let (x2, y2) = (c.b[0] as f32 + 0.5 + bx, c.b[1] as f32 + 0.5 + BAND as f32);
+        let _ = writeln!(svg, "<line x1=\"{x1}\" y1=\"{y1}\" x2=\"{x2}\" y2=\"{y2}\"/>");
+    };
+    svg.push_str("<g stroke=\"rgb(220,30,30)\" stroke-opacity=\"0.35\" stroke-width=\"1\">\n");
     for (c, _) in corr.iter().zip(&is_in).filter(|(_, i)| !**i).take(max_outliers) {
-        stroke_line(&mut pm, at(c.a, 0.0), at(c.b, bx), [220, 30, 30], 90, 1.0);
+        line(&mut svg, c);
     }
+    svg.push_str("</g>\n<g stroke=\"rgb(20,200,40)\" stroke-opacity=\"0.86\" stroke-width=\"1.5\">\n");
     for (c, _) in corr.iter().zip(&is_in).filter(|(_, i)| **i) {
-        stroke_line(&mut pm, at(c.a, 0.0), at(c.b, bx), [20, 200, 40], 220, 1.5);
+        line(&mut svg, c);
     }
-    encode(&pm)
+    svg.push_str("</g>\n</svg>\n");
+    Ok(Figure { svg })
+}
+
+/// Writes a figure of an image picture as `<stem>.svg`, `.pdf` and `.png` (one pixel per unit).
+fn write_picture(figure: &Figure, stem: &std::path::Path) -> Result<(), EvalError> {
+    for (ext, bytes) in figure.files_at(1.0).map_err(|e| EvalError::Config(e.to_string()))? {
+        crate::report::write_atomic(&stem.with_extension(ext), &bytes)?;
+    }
+    Ok(())
 }
 
 /// One candidate of a retrieval strip.
@@ -170,8 +179,8 @@ fn draw_label(pm: &mut Pixmap, x: f32, y: f32, text: &str, width: f32) {
 
 /// Match pictures and retrieval strips of the queries `queries` (image_index) for one
 /// method's results: `<dir>/strips/query<q>_<yaw>.png` (the top `strip_k` candidates, green
-/// when correct) and `<dir>/matches/query<q>_<camera>_<ref>.png` (the matches with the true
-/// reference and, when another was retrieved, with that one).
+/// when correct) and `<dir>/matches/query<q>_<camera>_<ref>.{svg,pdf,png}` (the matches with
+/// the true reference and, when another was retrieved, with that one).
 #[allow(clippy::too_many_arguments)]
 pub fn draw_queries(
     bench: &crate::protocol::Benchmark,
@@ -238,9 +247,53 @@ pub fn draw_queries(
                     &title,
                     300,
                 )?;
-                write_atomic(&dir.join("matches").join(format!("query{qi:05}_{}_{idx:05}.png", img.camera)), &pic)?;
+                write_picture(&pic, &dir.join("matches").join(format!("query{qi:05}_{}_{idx:05}", img.camera)))?;
             }
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn noise(w: u32, h: u32, seed: u32) -> RgbImage {
+        let data = (0..w * h * 3).map(|i| (i.wrapping_mul(2_654_435_761).wrapping_add(seed) >> 13) as u8).collect();
+        RgbImage { width: w, height: h, data }
+    }
+
+    #[test]
+    fn a_match_picture_is_vector_lines_over_the_exact_images() {
+        let (a, b) = (noise(40, 30, 1), noise(36, 30, 2));
+        let corr = [
+            Correspondence { a: [3.0, 4.0], b: [10.0, 12.0] },
+            Correspondence { a: [20.0, 9.0], b: [5.0, 25.0] },
+            Correspondence { a: [30.0, 28.0], b: [1.0, 1.0] },
+        ];
+        let fig = match_picture(&a, &b, &corr, &[0, 2], "sift: <3> & more", 300).unwrap_or_else(|e| panic!("{e}"));
+        // Vector: one line element per correspondence, grouped by inlier, the title as text.
+        assert_eq!(fig.svg.matches("<line ").count(), 3);
+        assert!(fig.svg.contains(">sift: &lt;3&gt; &amp; more</text>"), "{}", fig.svg);
+        assert_eq!(fig.svg.matches("data:image/png;base64,").count(), 2);
+        // The PNG at one pixel per unit shows the images' own pixels where no line crosses.
+        let (w, h, px) = ref_dataset_format::image::decode_rgb8(&fig.png(1.0).unwrap_or_else(|e| panic!("{e}")))
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((w, h), (40 + 36 + 10, 30 + BAND));
+        let at = |x: u32, y: u32| px[((y * w + x) * 3) as usize..][..3].to_vec();
+        // A pixel no line passes near: image a's corner, image b's bottom right.
+        assert_eq!(at(0, BAND + 29), a.pixel(0, 29).to_vec());
+        assert_eq!(at(50 + 35, BAND + 29), b.pixel(35, 29).to_vec());
+        // Negative control: the gap between the images is white, not an image.
+        assert_eq!(at(42, BAND + 29), vec![255, 255, 255]);
+        let pdf = fig.pdf().unwrap_or_else(|e| panic!("{e}"));
+        assert!(pdf.starts_with(b"%PDF") && pdf.windows(13).any(|w| w == b"/Subtype /Ima"), "images in the PDF");
+        // Same inputs, same bytes.
+        let again = match_picture(&a, &b, &corr, &[0, 2], "sift: <3> & more", 300).unwrap_or_else(|e| panic!("{e}"));
+        let (x, y) = (again.files_at(1.0).unwrap_or_default(), fig.files_at(1.0).unwrap_or_default());
+        assert_eq!(x.len(), 3);
+        for ((ext, a), (_, b)) in x.iter().zip(&y) {
+            assert!(a == b, "{ext} differs between runs");
+        }
+    }
 }

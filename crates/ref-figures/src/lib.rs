@@ -2,7 +2,8 @@
 //!
 //! - [`chart`]: line charts (recall against yaw with intervals, MMA curves, loss curves) laid
 //!   out by `plotters` as SVG;
-//! - [`Figure`]: an SVG document, rendered to PNG by `resvg` and to PDF by `svg2pdf`;
+//! - [`Figure`]: an SVG document, rendered to PNG by `resvg` and to PDF by `svg2pdf`; pictures
+//!   of images (match pictures) embed them as PNG ([`png_element`]) under vector lines and text;
 //! - [`text`]: labels on raster pictures (maps, match pictures), drawn by `resvg` onto
 //!   `tiny_skia` pixmaps.
 //!
@@ -16,8 +17,8 @@ pub mod render;
 pub mod text;
 
 pub use chart::{LineChart, Series};
-pub use render::{Figure, FigureError};
-pub use text::{draw_text, text_height_px, text_width_px};
+pub use render::{Figure, FigureError, png_element};
+pub use text::{draw_text, text_element, text_height_px, text_width_px};
 
 /// The family all text is set in.
 pub const FONT_FAMILY: &str = "DejaVu Sans";

@@ -16,10 +16,12 @@ fn font_size(scale: f32) -> f32 {
     7.0 * scale / CAP_HEIGHT_EM
 }
 
-fn text_svg(x: f32, y: f32, text: &str, scale: f32, rgb: [u8; 3], w: u32, h: u32) -> String {
+/// An SVG `<text>` element of `text` at `scale` with the top of its capitals at `y` and its
+/// start at `x`, as [`draw_text`] draws it (for figures composed as SVG).
+pub fn text_element(x: f32, y: f32, text: &str, scale: f32, rgb: [u8; 3]) -> String {
     format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\"><text x=\"{x}\" y=\"{}\" \
-         font-family=\"{}\" font-size=\"{}\" fill=\"rgb({},{},{})\" xml:space=\"preserve\">{}</text></svg>",
+        "<text x=\"{x}\" y=\"{}\" font-family=\"{}\" font-size=\"{}\" fill=\"rgb({},{},{})\" \
+         xml:space=\"preserve\">{}</text>",
         y + 7.0 * scale,
         crate::FONT_FAMILY,
         font_size(scale),
@@ -27,6 +29,13 @@ fn text_svg(x: f32, y: f32, text: &str, scale: f32, rgb: [u8; 3], w: u32, h: u32
         rgb[1],
         rgb[2],
         escape(text)
+    )
+}
+
+fn text_svg(x: f32, y: f32, text: &str, scale: f32, rgb: [u8; 3], w: u32, h: u32) -> String {
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\">{}</svg>",
+        text_element(x, y, text, scale, rgb)
     )
 }
 

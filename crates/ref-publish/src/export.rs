@@ -82,15 +82,94 @@ fn rig_calibration(t: &TrajectoryData) -> Result<Vec<Option<DAffine3>>, PublishE
     Ok(sensor_from_rig)
 }
 
-/// Writes `cameras.txt`, `images.txt` and `points3D.txt` for the given trajectories (all when
-/// empty) into `out`, and with `rig` the rigs and frames (`rigs.txt`, `frames.txt`). Returns
-/// the files written.
-pub fn export_colmap(
-    ds: &Dataset,
-    trajectories: &[String],
-    rig: bool,
-    out: &Path,
-) -> Result<Vec<PathBuf>, PublishError> {
+/// One camera of a COLMAP model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelCamera {
+    /// `CAMERA_ID`, from 1.
+    pub id: u32,
+    /// The camera (size and pinhole) of every image taken with it.
+    pub camera: ref_raster::Camera,
+    /// Its lens distortion, if the flight had one.
+    pub lens: Option<ref_conditions::RadTan>,
+}
+
+impl ModelCamera {
+    /// COLMAP's model name, its id in a database (`CameraModelId`) and its parameters.
+    pub fn colmap(&self) -> (&'static str, i64, Vec<f64>) {
+        let c = &self.camera;
+        let pinhole = [c.fx_px, c.fy_px, c.cx_px, c.cy_px];
+        match &self.lens {
+            None => ("PINHOLE", 1, pinhole.to_vec()),
+            Some(l) if l.k3 == 0.0 => ("OPENCV", 4, [&pinhole[..], &[l.k1, l.k2, l.p1, l.p2]].concat()),
+            Some(l) => ("FULL_OPENCV", 6, [&pinhole[..], &[l.k1, l.k2, l.p1, l.p2, l.k3, 0.0, 0.0, 0.0]].concat()),
+        }
+    }
+}
+
+/// One image of a COLMAP model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelImage {
+    /// `IMAGE_ID`, from 1.
+    pub id: u32,
+    /// The image path relative to the dataset root.
+    pub name: String,
+    /// The camera it was taken with.
+    pub camera_id: u32,
+    /// World-to-camera transform of the OpenCV camera frame.
+    pub cam_from_world: DAffine3,
+    /// Its trajectory (index into the dataset's trajectories).
+    pub trajectory: usize,
+    /// Camera index in the trajectory's rig.
+    pub camera_index: usize,
+    /// Pose index along the trajectory.
+    pub pose_index: u32,
+    /// Image index (the file name).
+    pub image_index: u32,
+}
+
+/// One rig: a trajectory's cameras.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelRig {
+    /// `RIG_ID`, from 1.
+    pub id: u32,
+    /// The reference sensor (the trajectory's camera 0).
+    pub ref_camera_id: u32,
+    /// Every other camera with its `sensor_from_rig`, `None` when no pose shows it next to
+    /// camera 0.
+    pub sensors: Vec<(u32, Option<DAffine3>)>,
+}
+
+/// One frame: the images of one pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelFrame {
+    /// `FRAME_ID`, from 1.
+    pub id: u32,
+    /// The rig.
+    pub rig_id: u32,
+    /// The rig's pose (its reference camera's world-to-camera).
+    pub rig_from_world: DAffine3,
+    /// `(camera id, image id)` of each image of the pose.
+    pub data: Vec<(u32, u32)>,
+}
+
+/// A COLMAP model of a dataset's ground-truth poses: what `export colmap` writes as text and,
+/// with a database, the ids its tables use.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ColmapModel {
+    /// Cameras, one per trajectory and rig camera, in order.
+    pub cameras: Vec<ModelCamera>,
+    /// Images, in the trajectories' view order.
+    pub images: Vec<ModelImage>,
+    /// Rigs, one per trajectory (empty without the rig).
+    pub rigs: Vec<ModelRig>,
+    /// Frames, one per pose (empty without the rig).
+    pub frames: Vec<ModelFrame>,
+}
+
+/// The COLMAP model of the given trajectories (all when empty): ids from 1 in the dataset's
+/// order of trajectories, rig cameras and views; with `rig`, one rig per trajectory and one
+/// frame per pose (a pose whose cameras all lack a measured mount is left out of the frames).
+pub fn colmap_model(ds: &Dataset, trajectories: &[String], rig: bool) -> Result<ColmapModel, PublishError> {
     for t in trajectories {
         if ds.trajectory(t).is_none() {
             return Err(PublishError::Invalid {
@@ -102,8 +181,78 @@ pub fn export_colmap(
             });
         }
     }
-    let chosen: Vec<_> =
-        ds.trajectories.iter().filter(|t| trajectories.is_empty() || trajectories.contains(&t.name)).collect();
+    let mut model = ColmapModel::default();
+    for (index, t) in ds.trajectories.iter().enumerate() {
+        if !(trajectories.is_empty() || trajectories.contains(&t.name)) {
+            continue;
+        }
+        let first_id = model.cameras.len() as u32 + 1;
+        for _ in &t.record.rig.cameras {
+            model.cameras.push(ModelCamera {
+                id: model.cameras.len() as u32 + 1,
+                camera: t.record.rig.model.camera(DAffine3::IDENTITY),
+                lens: t.record.conditions.camera.distortion,
+            });
+        }
+        // Image ids of each pose's views, for its frame.
+        let mut poses: std::collections::BTreeMap<u32, Vec<(usize, u32, &View)>> = std::collections::BTreeMap::new();
+        for v in &t.views {
+            let id = model.images.len() as u32 + 1;
+            model.images.push(ModelImage {
+                id,
+                name: v.image.clone(),
+                camera_id: first_id + v.camera_index as u32,
+                cam_from_world: v.world_from_camera.inverse(),
+                trajectory: index,
+                camera_index: v.camera_index,
+                pose_index: v.pose_index,
+                image_index: v.image_index,
+            });
+            poses.entry(v.pose_index).or_default().push((v.camera_index, id, v));
+        }
+        if !rig {
+            continue;
+        }
+        let calibration = rig_calibration(t)?;
+        let rig_id = model.rigs.len() as u32 + 1;
+        model.rigs.push(ModelRig {
+            id: rig_id,
+            ref_camera_id: first_id,
+            sensors: (1..calibration.len()).map(|k| (first_id + k as u32, calibration[k])).collect(),
+        });
+        for views in poses.values() {
+            // The rig's pose from its reference camera, or from any camera with a known mount.
+            let Some(rig_from_world) =
+                views.iter().find_map(|(k, _, v)| calibration[*k].map(|s| s.inverse() * v.world_from_camera.inverse()))
+            else {
+                continue;
+            };
+            model.frames.push(ModelFrame {
+                id: model.frames.len() as u32 + 1,
+                rig_id,
+                rig_from_world,
+                data: views.iter().map(|(k, id, _)| (first_id + *k as u32, *id)).collect(),
+            });
+        }
+    }
+    Ok(model)
+}
+
+/// Writes `cameras.txt`, `images.txt` and `points3D.txt` for the given trajectories (all when
+/// empty) into `out`, and with `rig` the rigs and frames (`rigs.txt`, `frames.txt`). Returns
+/// the files written.
+pub fn export_colmap(
+    ds: &Dataset,
+    trajectories: &[String],
+    rig: bool,
+    out: &Path,
+) -> Result<Vec<PathBuf>, PublishError> {
+    let model = colmap_model(ds, trajectories, rig)?;
+    write_colmap_text(&model, rig, out)
+}
+
+/// Writes a model as COLMAP text files into `out` (see [`export_colmap`]).
+pub fn write_colmap_text(model: &ColmapModel, rig: bool, out: &Path) -> Result<Vec<PathBuf>, PublishError> {
     let mut cameras = String::from(
         "# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n",
     );
@@ -116,63 +265,30 @@ pub fn export_colmap(
     let mut frames = String::from(
         "# Frame list with one line of data per frame:\n#   FRAME_ID, RIG_ID, RIG_FROM_WORLD[QW, QX, QY, QZ, TX, TY, TZ], NUM_DATA_IDS, DATA_IDS[] as (SENSOR_TYPE, SENSOR_ID, DATA_ID)\n",
     );
-    let mut camera_id = 0u32;
-    let mut image_id = 0u32;
-    let mut frame_id = 0u32;
-    let mut n_cameras = 0;
-    let mut n_images = 0;
-    for (rig_id, t) in chosen.iter().enumerate() {
-        let first_id = camera_id + 1;
-        for _ in &t.record.rig.cameras {
-            camera_id += 1;
-            let c = t.record.rig.model.camera(glam::DAffine3::IDENTITY);
-            let _ =
-                writeln!(cameras, "{camera_id} {}", colmap_camera(&c, t.record.conditions.camera.distortion.as_ref()));
-            n_cameras += 1;
-        }
-        // Image ids of each pose's views, for its frame.
-        let mut poses: std::collections::BTreeMap<u32, Vec<(usize, u32, &View)>> = std::collections::BTreeMap::new();
-        for v in &t.views {
-            image_id += 1;
-            let camera_from_world = v.world_from_camera.inverse();
-            let _ = writeln!(
-                images,
-                "{image_id} {} {} {}\n",
-                qt(&camera_from_world),
-                first_id + v.camera_index as u32,
-                v.image
-            );
-            n_images += 1;
-            poses.entry(v.pose_index).or_default().push((v.camera_index, image_id, v));
-        }
-        if !rig {
-            continue;
-        }
-        let calibration = rig_calibration(t)?;
-        let rig_id = rig_id + 1;
+    for c in &model.cameras {
+        let _ = writeln!(cameras, "{} {}", c.id, colmap_camera(&c.camera, c.lens.as_ref()));
+    }
+    for i in &model.images {
+        let _ = writeln!(images, "{} {} {} {}\n", i.id, qt(&i.cam_from_world), i.camera_id, i.name);
+    }
+    for r in &model.rigs {
         // A camera that no pose shows next to camera 0 has no measured mount: left unposed.
-        let sensors: Vec<String> = (1..calibration.len())
-            .map(|k| match &calibration[k] {
-                Some(a) => format!("CAMERA {} 1 {}", first_id + k as u32, qt(a)),
-                None => format!("CAMERA {} 0", first_id + k as u32),
+        let sensors: Vec<String> = r
+            .sensors
+            .iter()
+            .map(|(id, mount)| match mount {
+                Some(a) => format!("CAMERA {id} 1 {}", qt(a)),
+                None => format!("CAMERA {id} 0"),
             })
             .collect();
-        let _ = writeln!(rigs, "{rig_id} {} CAMERA {first_id} {}", calibration.len(), sensors.join(" "));
-        for views in poses.values() {
-            // The rig's pose from its reference camera, or from any camera with a known mount.
-            let Some(rig_from_world) =
-                views.iter().find_map(|(k, _, v)| calibration[*k].map(|s| s.inverse() * v.world_from_camera.inverse()))
-            else {
-                continue;
-            };
-            frame_id += 1;
-            let data: Vec<String> =
-                views.iter().map(|(k, id, _)| format!("CAMERA {} {id}", first_id + *k as u32)).collect();
-            let _ = writeln!(frames, "{frame_id} {rig_id} {} {} {}", qt(&rig_from_world), views.len(), data.join(" "));
-        }
+        let _ = writeln!(rigs, "{} {} CAMERA {} {}", r.id, r.sensors.len() + 1, r.ref_camera_id, sensors.join(" "));
     }
-    let _ = writeln!(cameras, "# Number of cameras: {n_cameras}");
-    let _ = writeln!(images, "# Number of images: {n_images}");
+    for f in &model.frames {
+        let data: Vec<String> = f.data.iter().map(|(camera, image)| format!("CAMERA {camera} {image}")).collect();
+        let _ = writeln!(frames, "{} {} {} {} {}", f.id, f.rig_id, qt(&f.rig_from_world), f.data.len(), data.join(" "));
+    }
+    let _ = writeln!(cameras, "# Number of cameras: {}", model.cameras.len());
+    let _ = writeln!(images, "# Number of images: {}", model.images.len());
     std::fs::create_dir_all(out).map_err(|e| PublishError::io(out, format!("cannot create folder: {e}")))?;
     let mut written = vec![
         write(out, "cameras.txt", &cameras)?,
@@ -184,8 +300,8 @@ pub fn export_colmap(
         )?,
     ];
     if rig {
-        let _ = writeln!(rigs, "# Number of rigs: {}", chosen.len());
-        let _ = writeln!(frames, "# Number of frames: {frame_id}");
+        let _ = writeln!(rigs, "# Number of rigs: {}", model.rigs.len());
+        let _ = writeln!(frames, "# Number of frames: {}", model.frames.len());
         written.push(write(out, "rigs.txt", &rigs)?);
         written.push(write(out, "frames.txt", &frames)?);
     } else {
@@ -248,18 +364,11 @@ pub fn export_pairs(ds: &Dataset, positives_only: bool, out: &Path) -> Result<Ve
     Ok(written)
 }
 
-/// A COLMAP camera: `PINHOLE w h fx fy cx cy`, or with lens distortion `OPENCV w h fx fy cx cy
-/// k1 k2 p1 p2` (COLMAP's OPENCV model has no k3; a non-zero k3 is written as `FULL_OPENCV`).
+/// A COLMAP camera line after its id: `PINHOLE w h fx fy cx cy`, or with lens distortion
+/// `OPENCV w h fx fy cx cy k1 k2 p1 p2` (COLMAP's OPENCV model has no k3; a non-zero k3 is
+/// written as `FULL_OPENCV`).
 fn colmap_camera(c: &ref_raster::Camera, lens: Option<&ref_conditions::RadTan>) -> String {
-    match lens {
-        None => format!("PINHOLE {} {} {:.9} {:.9} {:.9} {:.9}", c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px),
-        Some(l) if l.k3 == 0.0 => format!(
-            "OPENCV {} {} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9}",
-            c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px, l.k1, l.k2, l.p1, l.p2
-        ),
-        Some(l) => format!(
-            "FULL_OPENCV {} {} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9} 0 0 0",
-            c.width, c.height, c.fx_px, c.fy_px, c.cx_px, c.cy_px, l.k1, l.k2, l.p1, l.p2, l.k3
-        ),
-    }
+    let (name, _, params) = ModelCamera { id: 0, camera: *c, lens: lens.copied() }.colmap();
+    let params: Vec<String> = params.iter().map(|p| format!("{p:.9}")).collect();
+    format!("{name} {} {} {}", c.width, c.height, params.join(" "))
 }

@@ -8,9 +8,12 @@
 //! - [`mcap`]: an MCAP file readable by Foxglove (images, calibrations, transforms, poses,
 //!   depth; manifest, trajectories and ground truth attached; the card as metadata).
 //! - [`export`]: COLMAP text model of the ground-truth poses and hloc-style pair lists.
+//! - [`database`]: a COLMAP `database.db` for that model: keypoints, descriptors, matches and
+//!   verified two-view geometries, for triangulating on the ground-truth poses.
 
 pub mod archive;
 pub mod card;
+pub mod database;
 pub mod export;
 pub mod mcap;
 

@@ -319,7 +319,8 @@ pub struct MatchArgs {
     pub image_a: PathBuf,
     /// Reference image.
     pub image_b: PathBuf,
-    /// Picture of the matches (PNG).
+    /// Picture of the matches: `.svg` (vector lines and text over the embedded images), `.pdf`
+    /// or `.png`.
     #[arg(long)]
     pub out: PathBuf,
     /// A JSON file with the EvalConfig (matching, RANSAC, ensemble).
@@ -328,6 +329,10 @@ pub struct MatchArgs {
 }
 
 pub fn match_pair(a: &MatchArgs) -> anyhow::Result<()> {
+    let extension = a.out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if !["svg", "pdf", "png"].contains(&extension.as_str()) {
+        usage!("--out {}: give a name ending in .svg, .pdf or .png", a.out.display());
+    }
     let cfg: EvalConfig = read_config(a.config.as_deref())?;
     cfg.validate()?;
     let methods = a.methods.build()?;
@@ -342,7 +347,9 @@ pub fn match_pair(a: &MatchArgs) -> anyhow::Result<()> {
     let pr = ref_eval::score::score_pair(&parts, &cfg, true)?;
     let inl = pr.verification.as_ref().map(|v| v.inliers.clone()).unwrap_or_default();
     let title = format!("{}: {} inliers of {} matches", spec.name, pr.inliers, pr.matches);
-    write_atomic(&a.out, &ref_eval::viz::match_picture(&ia, &ib, &pr.correspondences, &inl, &title, 300)?)?;
+    let figure = ref_eval::viz::match_picture(&ia, &ib, &pr.correspondences, &inl, &title, 300)?;
+    let bytes = figure.file(&extension, 1.0)?.with_context(|| format!("--out {}", a.out.display()))?;
+    write_atomic(&a.out, &bytes)?;
     let kp: Vec<String> = fa
         .iter()
         .zip(&fb)

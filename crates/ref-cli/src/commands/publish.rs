@@ -1,12 +1,13 @@
 //! `ref-dataset publish`, `ref-dataset verify` and `ref-dataset export`.
 
+use crate::args::KindArg;
 use crate::exit::usage;
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use ref_dataset_format::Dataset;
 use ref_publish::archive::{verify_archive, write_archive};
 use ref_publish::card::{SourceInfo, dataset_card};
-use ref_publish::export::{export_colmap, export_pairs};
+use ref_publish::export::export_pairs;
 use ref_publish::mcap::{McapOptions, verify_mcap, write_mcap};
 use std::path::{Path, PathBuf};
 
@@ -53,7 +54,8 @@ pub struct VerifyArgs {
 #[derive(Debug, Subcommand)]
 pub enum ExportCommand {
     /// A COLMAP text model of the poses: cameras.txt, images.txt, empty points3D.txt, and the
-    /// rig (rigs.txt, frames.txt: one rig per trajectory, one frame per pose).
+    /// rig (rigs.txt, frames.txt: one rig per trajectory, one frame per pose); with
+    /// --database, a database.db with features, matches and verified geometries as well.
     Colmap(ColmapArgs),
     /// hloc-style pair lists (query, reference) for the evaluation protocol.
     Pairs(PairsArgs),
@@ -74,6 +76,32 @@ pub struct ColmapArgs {
     /// own).
     #[arg(long)]
     pub no_rig: bool,
+    /// Also write `database.db`: the same cameras, rigs, frames and images, each image's
+    /// keypoints (and u8 descriptors for SIFT), the mutual nearest-neighbour matches of each
+    /// pair and their RANSAC-verified fundamental-matrix inliers (pairs: each camera's images
+    /// up to --overlap poses apart, each query with its +-2 positives in every reference
+    /// camera), ready for COLMAP's point_triangulator or pycolmap.triangulate_points.
+    #[arg(long)]
+    pub database: bool,
+    /// Feature method of the database.
+    #[arg(long, value_enum, default_value = "sift", requires = "database")]
+    pub method: KindArg,
+    /// Network weights for --method (ref and rord default to the shipped weights).
+    #[arg(long, requires = "database")]
+    pub weights: Option<PathBuf>,
+    /// Keypoints per image in the database (eval's 2048 by default, so eval's feature cache
+    /// is shared).
+    #[arg(long, value_parser = crate::args::keypoints(), requires = "database")]
+    pub top_k: Option<usize>,
+    /// Within each trajectory, match each camera's images up to this many poses apart.
+    #[arg(long, default_value_t = ref_publish::database::DEFAULT_OVERLAP, value_parser = clap::value_parser!(u32).range(1..=1000), requires = "database")]
+    pub overlap: u32,
+    /// Feature cache [default: results/<dataset>/cache, the one `eval` uses].
+    #[arg(long, requires = "database")]
+    pub cache: Option<PathBuf>,
+    /// Threads for extraction and matching.
+    #[arg(long, value_parser = crate::args::threads(), requires = "database")]
+    pub jobs: Option<usize>,
     /// Print the files written as JSON.
     #[arg(long)]
     pub json: bool,
@@ -222,16 +250,93 @@ pub fn verify(args: &VerifyArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn export(command: &ExportCommand) -> anyhow::Result<()> {
-    let (files, json) = match command {
-        ExportCommand::Colmap(a) => (export_colmap(&open_verified(&a.dataset)?, &a.trajs, !a.no_rig, &a.out)?, a.json),
-        ExportCommand::Pairs(a) => (export_pairs(&open_verified(&a.dataset)?, a.positives_only, &a.out)?, a.json),
+/// `export colmap --database`: features of every image of the model (through the feature
+/// cache), matches and verification of every pair, then the database file.
+fn colmap_database(
+    a: &ColmapArgs,
+    ds: &Dataset,
+    model: &ref_publish::export::ColmapModel,
+) -> anyhow::Result<ref_publish::database::DatabaseReport> {
+    use ref_publish::database;
+    let extractor = crate::args::ExtractorArgs {
+        method: a.method,
+        weights: a.weights.clone(),
+        top_k: a.top_k,
+        single_scale: false,
+        unpooled: false,
+        config: None,
+    }
+    .eval_config()?
+    .build()?;
+    let cache_dir = a.cache.clone().unwrap_or_else(|| Path::new("results").join(&ds.name).join("cache"));
+    crate::args::sweep(&cache_dir, true);
+    let cache = ref_eval::cache::FeatureCache::new(cache_dir);
+    let images: Vec<ref_eval::protocol::Image> = model
+        .images
+        .iter()
+        .map(|i| {
+            Ok(ref_eval::protocol::Image {
+                image_index: i.image_index,
+                camera: String::new(),
+                path: i.name.clone(),
+                sha256: ds.sha256(&i.name)?.to_owned(),
+                camera_in_world: i.cam_from_world.inverse().translation,
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let jobs = a.jobs.unwrap_or_else(rayon::current_num_threads);
+    let bar = crate::progress::Bar::new("{msg:>12} [{bar:30}] {pos}/{len}  {rate}  ETA {eta_precise}");
+    let refs: Vec<&ref_eval::protocol::Image> = images.iter().collect();
+    cache.ensure(extractor.as_ref(), &ds.root, &refs, jobs, &bar)?;
+    let mut features = std::collections::BTreeMap::new();
+    for (m, i) in model.images.iter().zip(&images) {
+        let f = cache.get(extractor.as_ref(), &i.sha256)?.with_context(|| format!("{}: no features", i.path))?;
+        features.insert(m.id, f);
+    }
+    let settings = database::DatabaseSettings {
+        overlap: a.overlap,
+        descriptors: a.method == KindArg::Sift,
+        ..database::DatabaseSettings::default()
     };
+    let pairs = database::database_pairs(ds, model, settings.overlap);
+    let bar = crate::progress::Bar::new("{msg:>12} [{bar:30}] {pos}/{len} pairs  {rate}  ETA {eta_precise}");
+    bar.begin(pairs.len() as u64, &format!("match {}", extractor.method()));
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
+    let geometries = pool.install(|| database::match_pairs(&pairs, &features, &settings, &|| bar.0.inc(1)))?;
+    bar.0.finish_and_clear();
+    let stored = database::database_images(&features, settings.descriptors)?;
+    Ok(database::write_database(&a.out.join("database.db"), model, &stored, &geometries)?)
+}
+
+pub fn export(command: &ExportCommand) -> anyhow::Result<()> {
+    let (mut files, json, database) = match command {
+        ExportCommand::Colmap(a) => {
+            let ds = open_verified(&a.dataset)?;
+            let model = ref_publish::export::colmap_model(&ds, &a.trajs, !a.no_rig)?;
+            let files = ref_publish::export::write_colmap_text(&model, !a.no_rig, &a.out)?;
+            let database = if a.database { Some(colmap_database(a, &ds, &model)?) } else { None };
+            (files, a.json, database)
+        }
+        ExportCommand::Pairs(a) => (export_pairs(&open_verified(&a.dataset)?, a.positives_only, &a.out)?, a.json, None),
+    };
+    if let Some(d) = &database {
+        files.push(d.path.clone());
+    }
     if json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "files": files }))?);
+        let report = match &database {
+            Some(d) => serde_json::json!({ "files": files, "database": d }),
+            None => serde_json::json!({ "files": files }),
+        };
+        println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        for f in files {
+        for f in &files {
             println!("wrote {}", f.display());
+        }
+        if let Some(d) = &database {
+            println!(
+                "database: {} images, {} keypoints; {} pairs, {} matches; {} pairs verified with {} inliers",
+                d.images, d.keypoints, d.pairs, d.matches, d.verified_pairs, d.inliers
+            );
         }
     }
     Ok(())
