@@ -1,4 +1,5 @@
-//! `kill -9` at several moments of render, traj plan, extract, eval, publish and train: a
+//! `kill -9` at several moments of render, traj plan, extract, eval (whole, one shard, and the
+//! merge of the shards), publish and train: a
 //! killed run leaves nothing incomplete under a final name (every file there is either the
 //! finished run's file, byte for byte, or a complete file the command rewrites as it goes),
 //! and the next run removes the killed run's temporary files and ends with the bytes of an
@@ -58,9 +59,24 @@ struct Case {
     /// Top-level keys of JSON files that hold this run's own timings and counts (a shard's
     /// part file records its `run`, which the merge sums): left out of the comparison.
     own_keys: &'static [&'static str],
+    /// A folder copied into the output folder before each run (what the command works on
+    /// there: the shards' part files for `eval --merge`).
+    prepared: Option<PathBuf>,
 }
 
 impl Case {
+    /// Puts [`Case::prepared`] into a new output folder.
+    fn prepare(&self, out: &Path) {
+        let Some(from) = &self.prepared else { return };
+        for (rel, bytes) in files(from) {
+            let to = out.join(&rel);
+            if let Some(parent) = to.parent() {
+                std::fs::create_dir_all(parent).unwrap_or_else(|e| panic!("{e}"));
+            }
+            std::fs::write(&to, bytes).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+
     fn command(&self, out: &Path, extra: &[String]) -> std::process::Command {
         let mut c = ref_testkit::cli::command(BIN, &[]);
         c.args(self.args.iter().map(|a| a.replace("{OUT}", &s(out)))).args(extra);
@@ -122,12 +138,14 @@ fn complete(rel: &str, bytes: &[u8]) -> bool {
 
 fn check(case: &Case, scratch: &Path) {
     let reference = scratch.join(format!("{}-whole", case.name));
+    case.prepare(&reference);
     let took = case.run(&reference, &[]);
     let whole = files(&reference);
     assert!(!whole.is_empty() && !whole.keys().any(|k| is_temporary(k)), "{}: {:?}", case.name, whole.keys());
     let (mut interrupted, mut temporaries) = (0, 0);
     for (k, at) in KILL_AT.iter().enumerate() {
         let out = scratch.join(format!("{}-killed{k}", case.name));
+        case.prepare(&out);
         let mut child = case.command(&out, &[]).spawn().unwrap_or_else(|e| panic!("{e}"));
         std::thread::sleep(took.mul_f64(*at));
         let _ = child.kill(); // SIGKILL
@@ -199,11 +217,15 @@ fn render_and_traj_plan_killed_anywhere_finish_with_the_same_bytes() {
             rewritten: &["manifest.json"],
             own: &[],
             own_keys: &[],
+            prepared: None,
         },
         dir.path(),
     );
     let plan = ["traj", "plan", "--out-dir", "{OUT}"];
-    check(&Case { name: "plan", args: args(&plan), rerun: none, rewritten: &[], own: &[], own_keys: &[] }, dir.path());
+    check(
+        &Case { name: "plan", args: args(&plan), rerun: none, rewritten: &[], own: &[], own_keys: &[], prepared: None },
+        dir.path(),
+    );
 }
 
 #[test]
@@ -212,23 +234,74 @@ fn extract_eval_and_publish_killed_anywhere_finish_with_the_same_bytes() {
     let d = s(&ds);
     let extract = ["extract", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
     check(
-        &Case { name: "extract", args: args(&extract), rerun: none, rewritten: &[], own: &[], own_keys: &[] },
+        &Case {
+            name: "extract",
+            args: args(&extract),
+            rerun: none,
+            rewritten: &[],
+            own: &[],
+            own_keys: &[],
+            prepared: None,
+        },
         dir.path(),
     );
     let eval = ["eval", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
     check(
-        &Case { name: "eval", args: args(&eval), rerun: none, rewritten: &[], own: &["run.json"], own_keys: &[] },
+        &Case {
+            name: "eval",
+            args: args(&eval),
+            rerun: none,
+            rewritten: &[],
+            own: &["run.json"],
+            own_keys: &[],
+            prepared: None,
+        },
         dir.path(),
     );
     // One shard of a sharded evaluation (its part file and its share of the cache).
     let mut shard = eval.to_vec();
     shard.extend(["--shard", "1/2"]);
-    let case =
-        Case { name: "eval-shard", args: args(&shard), rerun: none, rewritten: &[], own: &[], own_keys: &["run"] };
+    let case = Case {
+        name: "eval-shard",
+        args: args(&shard),
+        rerun: none,
+        rewritten: &[],
+        own: &[],
+        own_keys: &["run"],
+        prepared: None,
+    };
+    check(&case, dir.path());
+    // The merge of both shards' part files (prepared by two shard runs into one folder).
+    let parts = dir.path().join("parts");
+    for k in ["0/2", "1/2"] {
+        let mut a: Vec<String> = args(&eval).iter().map(|x| x.replace("{OUT}", &s(&parts))).collect();
+        a.extend(args(&["--shard", k]));
+        let o = ref_testkit::cli::command(BIN, &[]).args(&a).output().unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "shard {k}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let mut merge = eval.to_vec();
+    merge.push("--merge");
+    let case = Case {
+        name: "eval-merge",
+        args: args(&merge),
+        rerun: none,
+        rewritten: &[],
+        own: &["run.json"],
+        own_keys: &[],
+        prepared: Some(parts),
+    };
     check(&case, dir.path());
     let publish = ["publish", "--dataset", &d, "--out", "{OUT}/ds.tar.zst", "--out", "{OUT}/ds.mcap"];
     check(
-        &Case { name: "publish", args: args(&publish), rerun: none, rewritten: &[], own: &[], own_keys: &[] },
+        &Case {
+            name: "publish",
+            args: args(&publish),
+            rerun: none,
+            rewritten: &[],
+            own: &[],
+            own_keys: &[],
+            prepared: None,
+        },
         dir.path(),
     );
     // What publish packed still verifies, and nothing was left in the dataset.
@@ -255,6 +328,7 @@ fn train_killed_anywhere_resumes_to_the_same_weights() {
         rewritten: &["w.safetensors", "state.safetensors", "config.json"],
         own: &["log.jsonl", "loss.svg", "loss.png", "loss.pdf"],
         own_keys: &[],
+        prepared: None,
     };
     check(&case, dir.path());
 }
