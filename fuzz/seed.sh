@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 BIN=${1:-target/release/ref-dataset}
 SHARED=../shared
 C=fuzz/corpus
-mkdir -p "$C"/{gltf,obj,texture,plan_files,checkpoint,features,manifest,archive,mcap,tileset}
+mkdir -p "$C"/{gltf,obj,texture,plan_files,checkpoint,features,manifest,archive,mcap,tileset,hloc}
 small() { find "$@" -type f -size -4M 2>/dev/null | sort | head -n 200; }
 n=0
 for f in $(small "$SHARED/assets/khronos" "$SHARED/assets/gltf_asset_generator" -name '*.glb'); do
@@ -42,6 +42,9 @@ T=$(mktemp -d); trap 'rm -rf "$T"' EXIT
 cp "$T/ds/manifest.json" "$C/manifest/seed"
 "$BIN" extract --method sift --top-k 64 --out "$T/f" "$(find "$T/ds/yellow" -name '*.png' | sort | head -n 1)" >/dev/null
 for f in "$T"/f/*.safetensors; do cp "$f" "$C/features/"; done
+# hloc: a features.h5 of a few images (our writer; h5py's layout is the same groups).
+"$BIN" extract --method sift --top-k 16 --out "$T/features.h5" $(find "$T/ds/brown/cam0_yaw0" -name '*.png' | sort | head -n 3) >/dev/null
+cp "$T/features.h5" "$C/hloc/seed-features"
 "$BIN" publish --dataset "$T/ds" --out "$T/x.tar.zst" --out "$T/x.mcap" >/dev/null
 head -c 4000000 "$T/x.tar.zst" > "$C/archive/seed-head"
 cp "$T/x.mcap" "$C/mcap/seed" 2>/dev/null || true

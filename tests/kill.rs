@@ -1,5 +1,5 @@
-//! `kill -9` at several moments of render, traj plan, extract, eval (whole, one shard, and the
-//! merge of the shards), publish and train: a
+//! `kill -9` at several moments of render, traj plan, extract (into a folder, and one shard
+//! into eval's cache), eval (whole, one shard, and the merge of the shards), publish and train: a
 //! killed run leaves nothing incomplete under a final name (every file there is either the
 //! finished run's file, byte for byte, or a complete file the command rewrites as it goes),
 //! and the next run removes the killed run's temporary files and ends with the bytes of an
@@ -237,6 +237,20 @@ fn extract_eval_and_publish_killed_anywhere_finish_with_the_same_bytes() {
         &Case {
             name: "extract",
             args: args(&extract),
+            rerun: none,
+            rewritten: &[],
+            own: &[],
+            own_keys: &[],
+            prepared: None,
+        },
+        dir.path(),
+    );
+    // One shard of an extraction into eval's feature cache (what a cluster job runs).
+    let cache = ["extract", "--dataset", &d, "--cache", "{OUT}", "--method", "sift", "--top-k", "96", "--shard", "1/2"];
+    check(
+        &Case {
+            name: "extract-cache-shard",
+            args: args(&cache),
             rerun: none,
             rewritten: &[],
             own: &[],
