@@ -65,6 +65,11 @@ struct Case {
 }
 
 impl Case {
+    /// A command compared whole: no rewritten or own files, nothing prepared, no rerun flags.
+    fn new(name: &'static str, a: &[&str]) -> Case {
+        Case { name, args: args(a), rerun: none, rewritten: &[], own: &[], own_keys: &[], prepared: None }
+    }
+
     /// Puts [`Case::prepared`] into a new output folder.
     fn prepare(&self, out: &Path) {
         let Some(from) = &self.prepared else { return };
@@ -209,23 +214,9 @@ fn scratch() -> (tempfile::TempDir, PathBuf) {
 fn render_and_traj_plan_killed_anywhere_finish_with_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let render = ["render", "--traj", "brown", "--size", "64x48", "--samples", "1", "--limit", "12", "--out", "{OUT}"];
-    check(
-        &Case {
-            name: "render",
-            args: args(&render),
-            rerun: none,
-            rewritten: &["manifest.json"],
-            own: &[],
-            own_keys: &[],
-            prepared: None,
-        },
-        dir.path(),
-    );
+    check(&Case { rewritten: &["manifest.json"], ..Case::new("render", &render) }, dir.path());
     let plan = ["traj", "plan", "--out-dir", "{OUT}"];
-    check(
-        &Case { name: "plan", args: args(&plan), rerun: none, rewritten: &[], own: &[], own_keys: &[], prepared: None },
-        dir.path(),
-    );
+    check(&Case::new("plan", &plan), dir.path());
 }
 
 #[test]
@@ -233,57 +224,16 @@ fn extract_eval_and_publish_killed_anywhere_finish_with_the_same_bytes() {
     let (dir, ds) = scratch();
     let d = s(&ds);
     let extract = ["extract", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
-    check(
-        &Case {
-            name: "extract",
-            args: args(&extract),
-            rerun: none,
-            rewritten: &[],
-            own: &[],
-            own_keys: &[],
-            prepared: None,
-        },
-        dir.path(),
-    );
+    check(&Case::new("extract", &extract), dir.path());
     // One shard of an extraction into eval's feature cache (what a cluster job runs).
     let cache = ["extract", "--dataset", &d, "--cache", "{OUT}", "--method", "sift", "--top-k", "96", "--shard", "1/2"];
-    check(
-        &Case {
-            name: "extract-cache-shard",
-            args: args(&cache),
-            rerun: none,
-            rewritten: &[],
-            own: &[],
-            own_keys: &[],
-            prepared: None,
-        },
-        dir.path(),
-    );
+    check(&Case::new("extract-cache-shard", &cache), dir.path());
     let eval = ["eval", "--dataset", &d, "--out", "{OUT}", "--method", "sift", "--top-k", "96"];
-    check(
-        &Case {
-            name: "eval",
-            args: args(&eval),
-            rerun: none,
-            rewritten: &[],
-            own: &["run.json"],
-            own_keys: &[],
-            prepared: None,
-        },
-        dir.path(),
-    );
+    check(&Case { own: &["run.json"], ..Case::new("eval", &eval) }, dir.path());
     // One shard of a sharded evaluation (its part file and its share of the cache).
     let mut shard = eval.to_vec();
     shard.extend(["--shard", "1/2"]);
-    let case = Case {
-        name: "eval-shard",
-        args: args(&shard),
-        rerun: none,
-        rewritten: &[],
-        own: &[],
-        own_keys: &["run"],
-        prepared: None,
-    };
+    let case = Case { own_keys: &["run"], ..Case::new("eval-shard", &shard) };
     check(&case, dir.path());
     // The merge of both shards' part files (prepared by two shard runs into one folder).
     let parts = dir.path().join("parts");
@@ -295,29 +245,10 @@ fn extract_eval_and_publish_killed_anywhere_finish_with_the_same_bytes() {
     }
     let mut merge = eval.to_vec();
     merge.push("--merge");
-    let case = Case {
-        name: "eval-merge",
-        args: args(&merge),
-        rerun: none,
-        rewritten: &[],
-        own: &["run.json"],
-        own_keys: &[],
-        prepared: Some(parts),
-    };
+    let case = Case { own: &["run.json"], prepared: Some(parts), ..Case::new("eval-merge", &merge) };
     check(&case, dir.path());
     let publish = ["publish", "--dataset", &d, "--out", "{OUT}/ds.tar.zst", "--out", "{OUT}/ds.mcap"];
-    check(
-        &Case {
-            name: "publish",
-            args: args(&publish),
-            rerun: none,
-            rewritten: &[],
-            own: &[],
-            own_keys: &[],
-            prepared: None,
-        },
-        dir.path(),
-    );
+    check(&Case::new("publish", &publish), dir.path());
     // What publish packed still verifies, and nothing was left in the dataset.
     assert!(!files(&ds).keys().any(|k| is_temporary(k) || k.ends_with(".lock")));
 }
@@ -336,13 +267,10 @@ fn train_killed_anywhere_resumes_to_the_same_weights() {
     // checkpoint (a kill may leave an earlier one); the weights and the state
     // (parameters, Adam moments, step, and the checksum over them and the log's losses) do not.
     let case = Case {
-        name: "train",
-        args: args(&train),
         rerun: resume_if_started,
         rewritten: &["w.safetensors", "state.safetensors", "config.json"],
         own: &["log.jsonl", "loss.svg", "loss.png", "loss.pdf"],
-        own_keys: &[],
-        prepared: None,
+        ..Case::new("train", &train)
     };
     check(&case, dir.path());
 }
