@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use hdf5_metno::{Dataset, Group};
 use ref_features::{Features, Keypoint};
 
-use crate::{Error, Pending, file_error, group_error, path_exists};
+use crate::{Error, Pending, check_storage, file_error, group_error, path_exists};
 
 /// A descriptor row whose norm differs from 1 by more than this is divided by its norm.
 pub const NORM_TOLERANCE: f32 = 1e-5;
@@ -136,6 +136,7 @@ impl FeaturesFile {
 
     fn floats(&self, g: &Group, name: &str, image: &str) -> Result<Option<Vec<f32>>, Error> {
         let Some(d) = dataset(&self.path, g, name, image)? else { return Ok(None) };
+        check_storage(&self.path, image, name, &d)?;
         let v = d
             .read_raw::<f32>()
             .map_err(|e| group_error(&self.path, image, format!("`{name}` cannot be read as numbers: {e}")))?;
@@ -156,11 +157,15 @@ impl FeaturesFile {
         let scales = self.floats(&g, "scales", image)?.unwrap_or_else(|| vec![1.0; n]);
         let orientations_deg = self.floats(&g, "orientations_deg", image)?.unwrap_or_default();
         let octaves = match dataset(&self.path, &g, "octaves", image)? {
-            Some(d) => d.read_raw::<i32>().map_err(|e| bad(format!("`octaves` cannot be read as integers: {e}")))?,
+            Some(d) => {
+                check_storage(&self.path, image, "octaves", &d)?;
+                d.read_raw::<i32>().map_err(|e| bad(format!("`octaves` cannot be read as integers: {e}")))?
+            }
             None => Vec::new(),
         };
         let image_size = match dataset(&self.path, &g, "image_size", image)? {
             Some(d) => {
+                check_storage(&self.path, image, "image_size", &d)?;
                 let v = d.read_raw::<f64>().map_err(|e| bad(format!("`image_size` cannot be read: {e}")))?;
                 let ok = |x: f64| x >= 0.0 && x <= f64::from(u32::MAX) && x.fract() == 0.0;
                 if !v.iter().all(|&x| ok(x)) {

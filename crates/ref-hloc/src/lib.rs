@@ -52,6 +52,30 @@ pub(crate) fn group_error(path: &Path, group: &str, problem: impl Into<String>) 
     Error::Group { path: path.to_path_buf(), group: group.to_string(), problem: problem.into() }
 }
 
+/// Checks that a dataset's stored bytes can hold its values before they are read: a compact or
+/// contiguous dataset stores exactly `values x type size` bytes (a chunked one, possibly
+/// compressed, any number). libhdf5 1.10 trusts the header: a compact dataset whose header
+/// declares 16 x 2 values but holds no bytes made `H5Dread` copy from a null pointer (a crash
+/// the `hloc` fuzz target found, `tests/fuzz_findings.rs`).
+pub(crate) fn check_storage(path: &Path, group: &str, name: &str, d: &hdf5_metno::Dataset) -> Result<(), Error> {
+    use hdf5_metno::dataset::Layout;
+    if !matches!(d.layout(), Layout::Compact | Layout::Contiguous) {
+        return Ok(());
+    }
+    let values: u64 = d.shape().iter().map(|&n| n as u64).product();
+    let size = d.dtype().map(|t| t.size() as u64).map_err(|e| group_error(path, group, format!("`{name}`: {e}")))?;
+    let want = values.saturating_mul(size);
+    let stored = d.storage_size();
+    if stored != want {
+        return Err(group_error(
+            path,
+            group,
+            format!("`{name}` declares {values} values of {size} bytes but stores {stored} bytes: the file is damaged"),
+        ));
+    }
+    Ok(())
+}
+
 /// Whether the path of groups `name` (segments joined by `/`) exists under the file's root.
 /// Checked segment by segment: HDF5 1.10 reports a missing intermediate group as an error.
 pub(crate) fn path_exists(file: &hdf5_metno::File, name: &str) -> bool {

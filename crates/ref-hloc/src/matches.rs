@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use hdf5_metno::Group;
 
 use crate::names::{PairNaming, candidates};
-use crate::{Error, Pending, file_error, group_error, path_exists};
+use crate::{Error, Pending, check_storage, file_error, group_error, path_exists};
 
 /// One match: keypoint `first` of the first image with keypoint `second` of the second.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,14 +94,14 @@ impl MatchesFile {
         let (n_first, n_second) = if reversed { (n1, n0) } else { (n0, n1) };
         self.len_checked(&key, &g, n_first)?;
         let bad = |p: String| group_error(&self.path, &key, p);
-        let m = g
-            .dataset("matches0")
-            .and_then(|d| d.read_raw::<i64>())
-            .map_err(|e| bad(format!("`matches0` cannot be read as integers: {e}")))?;
+        let d = g.dataset("matches0").map_err(|e| bad(format!("`matches0` is not a dataset: {e}")))?;
+        check_storage(&self.path, &key, "matches0", &d)?;
+        let m = d.read_raw::<i64>().map_err(|e| bad(format!("`matches0` cannot be read as integers: {e}")))?;
         let scores = if g.link_exists("matching_scores0") {
-            g.dataset("matching_scores0")
-                .and_then(|d| d.read_raw::<f32>())
-                .map_err(|e| bad(format!("`matching_scores0` cannot be read as numbers: {e}")))?
+            let d =
+                g.dataset("matching_scores0").map_err(|e| bad(format!("`matching_scores0` is not a dataset: {e}")))?;
+            check_storage(&self.path, &key, "matching_scores0", &d)?;
+            d.read_raw::<f32>().map_err(|e| bad(format!("`matching_scores0` cannot be read as numbers: {e}")))?
         } else {
             vec![1.0; m.len()]
         };

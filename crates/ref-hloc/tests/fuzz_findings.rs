@@ -54,3 +54,18 @@ fn a_features_file_whose_size_field_makes_libhdf5_ask_for_16_eib_is_refused() {
     // H5MM_realloc()".
     assert!(what.iter().any(|w| w.contains("fuzz-hloc-2.h5") && w.contains("group `00001.png`")), "{what:?}");
 }
+
+#[test]
+fn a_compact_dataset_without_its_bytes_is_refused_before_libhdf5_reads_from_null() {
+    // The first image's `keypoints` is a compact dataset whose header declares 16 x 2 floats
+    // but holds no bytes: libhdf5 1.10's H5Dread copied from a null pointer (SIGSEGV, in the
+    // normal build too). The storage is now checked before any read.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz-hloc-3.h5");
+    let what = read_all(&path);
+    eprintln!("{what:?}");
+    assert!(
+        what.iter().any(|w| w.contains("group `00000.png`")
+            && w.contains("`keypoints` declares 32 values of 4 bytes but stores 0 bytes")),
+        "{what:?}"
+    );
+}
