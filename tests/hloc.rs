@@ -7,7 +7,7 @@
 //! stored reversed). Missing images and pairs are named before anything is scored, and
 //! `--shard`/`--merge` work on stored methods.
 
-use ref_testkit::cli::code::{INPUT, USAGE};
+use ref_testkit::cli::code::{DAMAGED, INPUT, USAGE};
 use std::path::Path;
 use std::process::{Output, Stdio};
 use std::sync::{Mutex, MutexGuard};
@@ -276,4 +276,29 @@ fn the_python_recipe_writes_hloc_files_that_score_as_ours() {
     let v = recipe("py-orb", &["--method", "orb", "--nfeatures", "200", "--as-half"]);
     let results = Path::new(v["results"].as_str().unwrap_or_default()).to_path_buf();
     assert!(results.join("recall.json").is_file(), "{v}");
+}
+
+#[test]
+fn hloc_files_libhdf5_crashes_on_are_refused_as_damaged_not_a_crash() {
+    // Two inputs of the `hloc` fuzz target on which libhdf5 1.10 dies (SIGSEGV: a null read in
+    // its metadata cache while it lists a group); `eval` walks every h5 file in a child process
+    // first and refuses these with exit 4 and the file named.
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("ds");
+    ref_testkit::fixture::tiny_dataset(&ds);
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../ref-hloc/tests/data");
+    for k in [4, 5] {
+        let f = data.join(format!("fuzz-hloc-{k}.h5"));
+        let out = s(&tmp.path().join(format!("out{k}")));
+        let e = fails(DAMAGED, &["eval", "--dataset", &s(&ds), "--out", &out, "--features", &s(&f)]);
+        assert!(e.contains(&format!("fuzz-hloc-{k}.h5")) && e.contains("libhdf5 crashed"), "{e}");
+        let e =
+            fails(DAMAGED, &["eval", "--dataset", &s(&ds), "--out", &out, "--features", &s(&f), "--matches", &s(&f)]);
+        assert!(e.contains("libhdf5 crashed"), "{e}");
+    }
+    // Negative control: a damaged file libhdf5 survives is left to the reader (exit 3, the
+    // group named), not called a crash.
+    let f = data.join("fuzz-hloc-3.h5");
+    let e = fails(INPUT, &["eval", "--dataset", &s(&ds), "--out", &s(&tmp.path().join("o3")), "--features", &s(&f)]);
+    assert!(!e.contains("libhdf5 crashed") && e.contains("fuzz-hloc-3.h5"), "{e}");
 }

@@ -403,6 +403,45 @@ impl MethodArgs {
     }
 }
 
+/// The variable that makes `ref-dataset` a child that only walks one HDF5 file
+/// ([`hdf5_child`]): set by [`hdf5_readable`].
+pub const HDF5_CHILD: &str = "REF_DATASET_HDF5_WALK";
+
+/// Whether libhdf5 survives reading `path`'s metadata: [`ref_hloc::walk`] runs in a child
+/// process of this binary first, so that a damaged file on which libhdf5 1.10 crashes (a null
+/// read while it lists a group, found by the `hloc` fuzz target) is refused as damaged (exit
+/// 4) instead of killing this command. A clean error of the child is left to the reader that
+/// follows, which reports it with its context.
+pub fn hdf5_readable(path: &Path) -> anyhow::Result<()> {
+    let exe = std::env::current_exe().context("cannot find this program to check an HDF5 file")?;
+    let status = std::process::Command::new(exe)
+        .env(HDF5_CHILD, path)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .with_context(|| format!("{}: cannot start the check of this HDF5 file", path.display()))?;
+    if status.code().is_none() {
+        use std::os::unix::process::ExitStatusExt as _;
+        let signal = status.signal().map_or_else(|| "a signal".to_string(), |s| format!("signal {s}"));
+        return Err(ref_dataset_format::FormatError::Damaged {
+            path: path.to_owned(),
+            problem: format!("a damaged HDF5 file: libhdf5 crashed ({signal}) reading its groups and datasets"),
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// The child of [`hdf5_readable`]: walks the file, exit 0 when libhdf5 read it all, 1 for an
+/// error (which the parent's reader reports itself).
+pub fn hdf5_child(path: &Path) -> std::process::ExitCode {
+    match ref_hloc::walk(path) {
+        Ok(_) => std::process::ExitCode::SUCCESS,
+        Err(_) => std::process::ExitCode::FAILURE,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

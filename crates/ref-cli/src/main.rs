@@ -66,6 +66,9 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    if let Some(path) = std::env::var_os(args::HDF5_CHILD) {
+        return args::hdf5_child(std::path::Path::new(&path));
+    }
     let cli = Cli::parse();
     exit::catching_panics(move || run(cli))
 }

@@ -76,6 +76,38 @@ pub(crate) fn check_storage(path: &Path, group: &str, name: &str, d: &hdf5_metno
     Ok(())
 }
 
+/// Most groups and datasets [`walk`] visits.
+pub const MAX_OBJECTS: usize = 1_000_000;
+
+/// Walks every group and dataset of an HDF5 file reading only metadata (names, shapes, types,
+/// layouts, stored sizes), as opening and listing it for features or matches would: returns
+/// the objects seen. libhdf5 1.10 can crash (a null read in its metadata cache) on a damaged
+/// symbol table while listing a group; `ref-dataset` runs this in a child process first, so
+/// such a file is refused with an error instead of taking the command down.
+pub fn walk(path: &Path) -> Result<usize, Error> {
+    ref_files::regular_file(path, u64::MAX).map_err(|e| file_error(path, e))?;
+    let file = hdf5_metno::File::open(path).map_err(|e| file_error(path, format!("not an HDF5 file: {e}")))?;
+    let mut seen = 0usize;
+    let mut stack = vec![String::from("/")];
+    while let Some(name) = stack.pop() {
+        let g = file.group(&name).map_err(|e| group_error(path, &name, e.to_string()))?;
+        for m in g.member_names().map_err(|e| group_error(path, &name, e.to_string()))? {
+            seen += 1;
+            if seen > MAX_OBJECTS {
+                return Err(file_error(path, format!("more than {MAX_OBJECTS} groups and datasets")));
+            }
+            let full = if name == "/" { m.clone() } else { format!("{name}/{m}") };
+            if let Ok(d) = g.dataset(&m) {
+                let _ = (d.shape(), d.dtype().map(|t| t.size()), d.layout());
+                check_storage(path, &name, &m, &d)?;
+            } else if g.group(&m).is_ok() {
+                stack.push(full);
+            }
+        }
+    }
+    Ok(seen)
+}
+
 /// Whether the path of groups `name` (segments joined by `/`) exists under the file's root.
 /// Checked segment by segment: HDF5 1.10 reports a missing intermediate group as an error.
 pub(crate) fn path_exists(file: &hdf5_metno::File, name: &str) -> bool {

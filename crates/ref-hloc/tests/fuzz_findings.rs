@@ -69,3 +69,14 @@ fn a_compact_dataset_without_its_bytes_is_refused_before_libhdf5_reads_from_null
         "{what:?}"
     );
 }
+
+#[test]
+fn the_metadata_walk_reads_a_good_file_and_names_what_is_damaged() {
+    // What `ref-dataset` runs in a child before opening an h5 file (the files libhdf5 crashes on
+    // are tested through the binary, tests/hloc.rs: here they would take the test down).
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let seen = ref_hloc::walk(&data.join("fuzz-hloc-1.h5")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(seen >= 3 * 6, "three image groups and their datasets: {seen}");
+    let e = ref_hloc::walk(&data.join("fuzz-hloc-3.h5")).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("`keypoints` declares 32 values"), "{e}");
+}

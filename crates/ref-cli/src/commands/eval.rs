@@ -128,12 +128,14 @@ fn open_stored(a: &EvalArgs) -> anyhow::Result<Option<Stored>> {
     let features: Box<dyn FeatureStore> = if fp.is_dir() {
         Box::new(FeatureFolder::open(fp).with_context(|| format!("--features {}", fp.display()))?)
     } else if is_h5(fp) {
+        crate::args::hdf5_readable(fp).with_context(|| format!("--features {}", fp.display()))?;
         Box::new(HlocFeatures::open(fp).with_context(|| format!("--features {}", fp.display()))?)
     } else {
         usage!("--features {}: give an hloc features file (.h5) or a folder of feature files", fp.display());
     };
     let matches: Option<Box<dyn MatchStore>> = match &a.matches {
         Some(mp) if is_h5(mp) => {
+            crate::args::hdf5_readable(mp).with_context(|| format!("--matches {}", mp.display()))?;
             Some(Box::new(HlocMatches::open(mp).with_context(|| format!("--matches {}", mp.display()))?))
         }
         Some(mp) => usage!("--matches {}: give an hloc matches file (.h5)", mp.display()),
