@@ -280,14 +280,14 @@ fn the_python_recipe_writes_hloc_files_that_score_as_ours() {
 
 #[test]
 fn hloc_files_libhdf5_crashes_on_are_refused_as_damaged_not_a_crash() {
-    // Two inputs of the `hloc` fuzz target on which libhdf5 1.10 dies (SIGSEGV: a null read in
-    // its metadata cache while it lists a group); `eval` walks every h5 file in a child process
-    // first and refuses these with exit 4 and the file named.
+    // Three inputs of the `hloc` fuzz target on which libhdf5 1.10 dies (SIGSEGV: a null read
+    // in its metadata cache while it lists a group; a memcpy of size -1): `eval` walks every h5
+    // file in a child process first and refuses these with exit 4 and the file named.
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let ds = tmp.path().join("ds");
     ref_testkit::fixture::tiny_dataset(&ds);
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../ref-hloc/tests/data");
-    for k in [4, 5] {
+    for k in [4, 5, 6] {
         let f = data.join(format!("fuzz-hloc-{k}.h5"));
         let out = s(&tmp.path().join(format!("out{k}")));
         let e = fails(DAMAGED, &["eval", "--dataset", &s(&ds), "--out", &out, "--features", &s(&f)]);
