@@ -36,7 +36,7 @@ use std::path::{Path, PathBuf};
 
 use crate::PublishError;
 use crate::export::ColmapModel;
-use glam::{DAffine3, DQuat};
+use glam::DAffine3;
 use ref_dataset_format::{Dataset, FormatError};
 use ref_features::Features;
 use ref_match::{GeometricModel, MatchConfig, RansacConfig};
@@ -261,10 +261,7 @@ fn u32_blob(rows: &[[u32; 2]]) -> Vec<u8> {
 
 /// `qw qx qy qz tx ty tz` (qw >= 0) as COLMAP stores a `Rigid3d`.
 fn rigid_blob(a: &DAffine3) -> Vec<u8> {
-    let q = DQuat::from_mat3(&a.matrix3).normalize();
-    let q = if q.w < 0.0 { -q } else { q };
-    let t = a.translation;
-    f64_blob(&[q.w, q.x, q.y, q.z, t.x, t.y, t.z])
+    f64_blob(&crate::export::colmap_rigid(a))
 }
 
 /// Writes `path` (a new COLMAP database, replacing any file there) with the model's cameras,

@@ -38,10 +38,17 @@ const RIG_TOLERANCE: f64 = 1e-6;
 /// A transform as COLMAP writes it: `QW QX QY QZ TX TY TZ` (quaternion with qw >= 0, COLMAP's
 /// convention).
 fn qt(a: &DAffine3) -> String {
+    let [qw, qx, qy, qz, tx, ty, tz] = colmap_rigid(a);
+    format!("{qw:.12} {qx:.12} {qy:.12} {qz:.12} {tx:.9} {ty:.9} {tz:.9}")
+}
+
+/// A rigid transform as COLMAP stores one: `[qw, qx, qy, qz, tx, ty, tz]`, the unit quaternion
+/// with `qw >= 0` (the text model and the database alike).
+pub(crate) fn colmap_rigid(a: &DAffine3) -> [f64; 7] {
     let q = DQuat::from_mat3(&a.matrix3).normalize();
     let q = if q.w < 0.0 { -q } else { q };
     let t = a.translation;
-    format!("{:.12} {:.12} {:.12} {:.12} {:.9} {:.9} {:.9}", q.w, q.x, q.y, q.z, t.x, t.y, t.z)
+    [q.w, q.x, q.y, q.z, t.x, t.y, t.z]
 }
 
 fn same_transform(a: &DAffine3, b: &DAffine3) -> bool {
