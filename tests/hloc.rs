@@ -296,9 +296,15 @@ fn hloc_files_libhdf5_crashes_on_are_refused_as_damaged_not_a_crash() {
             fails(DAMAGED, &["eval", "--dataset", &s(&ds), "--out", &out, "--features", &s(&f), "--matches", &s(&f)]);
         assert!(e.contains("libhdf5 crashed"), "{e}");
     }
-    // Negative control: a damaged file libhdf5 survives is left to the reader (exit 3, the
-    // group named), not called a crash.
+    // A 27 KB file on which libhdf5 allocates 4.2 GB over 10 s while opening it: the walk's
+    // memory bound stops it at once, and `eval` refuses it as damaged without opening it.
+    let f = data.join("fuzz-hloc-7.h5");
+    let e = fails(DAMAGED, &["eval", "--dataset", &s(&ds), "--out", &s(&tmp.path().join("o7")), "--features", &s(&f)]);
+    assert!(e.contains("fuzz-hloc-7.h5") && e.contains("needs more than 1024 MiB of memory"), "{e}");
+    // Negative control: a damaged file libhdf5 survives is refused with the walk's own error
+    // (exit 3, the group named), not called a crash or a memory bomb.
     let f = data.join("fuzz-hloc-3.h5");
     let e = fails(INPUT, &["eval", "--dataset", &s(&ds), "--out", &s(&tmp.path().join("o3")), "--features", &s(&f)]);
-    assert!(!e.contains("libhdf5 crashed") && e.contains("fuzz-hloc-3.h5"), "{e}");
+    assert!(!e.contains("libhdf5 crashed") && !e.contains("memory") && e.contains("fuzz-hloc-3.h5"), "{e}");
+    assert!(e.contains("group `"), "{e}");
 }

@@ -407,38 +407,111 @@ impl MethodArgs {
 /// ([`hdf5_child`]): set by [`hdf5_readable`].
 pub const HDF5_CHILD: &str = "REF_DATASET_HDF5_WALK";
 
+/// The memory the child of [`hdf5_readable`] may use (`RLIMIT_DATA`): a metadata walk of a
+/// real hloc file needs a few megabytes; a 27 KB file the `hloc` fuzz target found makes
+/// libhdf5 1.10 allocate 4.2 GB over 10 s while opening it.
+pub const HDF5_WALK_MEMORY: u64 = 1 << 30;
+
+/// The time the child of [`hdf5_readable`] may take.
+pub const HDF5_WALK_SECONDS: u64 = 300;
+
 /// Whether libhdf5 survives reading `path`'s metadata: [`ref_hloc::walk`] runs in a child
-/// process of this binary first, so that a damaged file on which libhdf5 1.10 crashes (a null
-/// read while it lists a group, found by the `hloc` fuzz target) is refused as damaged (exit
-/// 4) instead of killing this command. A clean error of the child is left to the reader that
-/// follows, which reports it with its context.
+/// process of this binary first, bounded to [`HDF5_WALK_MEMORY`] of memory and
+/// [`HDF5_WALK_SECONDS`], and only a file it read completely is opened by this process. A file
+/// on which libhdf5 1.10 crashes (a null read while it lists a group, found by the `hloc` fuzz
+/// target), runs out of the bound or out of time is refused as damaged (exit 4); one the walk
+/// rejects cleanly is refused with the walk's own error (exit 3, the file and group named).
 pub fn hdf5_readable(path: &Path) -> anyhow::Result<()> {
+    use std::io::Read as _;
     let exe = std::env::current_exe().context("cannot find this program to check an HDF5 file")?;
-    let status = std::process::Command::new(exe)
+    let mut child = std::process::Command::new(exe)
         .env(HDF5_CHILD, path)
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status()
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .with_context(|| format!("{}: cannot start the check of this HDF5 file", path.display()))?;
+    // The child's message, read as it comes (libhdf5 may print a long error stack: a full pipe
+    // would stall the child), the first 4 KiB kept.
+    let reader = child.stderr.take().map(|mut err| {
+        std::thread::spawn(move || {
+            let mut kept = Vec::new();
+            let mut buf = [0u8; 8192];
+            while let Ok(n @ 1..) = err.read(&mut buf) {
+                kept.extend_from_slice(&buf[..n.min(4096usize.saturating_sub(kept.len()))]);
+            }
+            String::from_utf8_lossy(&kept).into_owned()
+        })
+    });
+    let start = std::time::Instant::now();
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break Some(status),
+            Ok(None) if start.elapsed().as_secs() >= HDF5_WALK_SECONDS => {
+                let _ = child.kill();
+                let _ = child.wait();
+                break None;
+            }
+            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(5)),
+            Err(e) => return Err(anyhow::anyhow!("{}: cannot check this HDF5 file: {e}", path.display())),
+        }
+    };
+    let message = reader.and_then(|r| r.join().ok()).unwrap_or_default();
+    let damaged = |problem: String| -> anyhow::Error {
+        ref_dataset_format::FormatError::Damaged { path: path.to_owned(), problem }.into()
+    };
+    let Some(status) = status else {
+        return Err(damaged(format!(
+            "a damaged HDF5 file: libhdf5 did not finish reading its groups and datasets in {HDF5_WALK_SECONDS} s"
+        )));
+    };
+    // Rust's allocator aborts with "memory allocation of N bytes failed"; libhdf5's failures
+    // are marked by the child.
+    if message.contains("memory allocation of") || message.contains(OUT_OF_MEMORY) {
+        return Err(damaged(format!(
+            "a damaged HDF5 file: reading its groups and datasets needs more than {} MiB of memory",
+            HDF5_WALK_MEMORY >> 20
+        )));
+    }
     if status.code().is_none() {
         use std::os::unix::process::ExitStatusExt as _;
         let signal = status.signal().map_or_else(|| "a signal".to_string(), |s| format!("signal {s}"));
-        return Err(ref_dataset_format::FormatError::Damaged {
-            path: path.to_owned(),
-            problem: format!("a damaged HDF5 file: libhdf5 crashed ({signal}) reading its groups and datasets"),
-        }
-        .into());
+        return Err(damaged(format!(
+            "a damaged HDF5 file: libhdf5 crashed ({signal}) reading its groups and datasets"
+        )));
     }
-    Ok(())
+    match message.trim() {
+        _ if status.success() => Ok(()),
+        "" => Err(anyhow::anyhow!("{}: not a readable HDF5 file", path.display())),
+        m => Err(anyhow::anyhow!("{m}")),
+    }
 }
 
-/// The child of [`hdf5_readable`]: walks the file, exit 0 when libhdf5 read it all, 1 for an
-/// error (which the parent's reader reports itself).
+/// What the child of [`hdf5_readable`] prints when libhdf5 reports that memory ran out.
+const OUT_OF_MEMORY: &str = "out of the walk's memory";
+
+/// The child of [`hdf5_readable`]: bounds its own memory, walks the file, and exits 0 when
+/// libhdf5 read it all, or 1 with the walk's error on stderr.
 pub fn hdf5_child(path: &Path) -> std::process::ExitCode {
+    let limit = rustix::process::Rlimit { current: Some(HDF5_WALK_MEMORY), maximum: Some(HDF5_WALK_MEMORY) };
+    if let Err(e) = rustix::process::setrlimit(rustix::process::Resource::Data, limit) {
+        eprintln!("{}: cannot bound the memory of the check of this HDF5 file: {e}", path.display());
+        return std::process::ExitCode::FAILURE;
+    }
     match ref_hloc::walk(path) {
         Ok(_) => std::process::ExitCode::SUCCESS,
-        Err(_) => std::process::ExitCode::FAILURE,
+        Err(e) => {
+            let text = e.to_string();
+            // libhdf5's own words for a failed allocation, under the bound above.
+            let oom = ["allocation failed", "unable to allocate", "out of memory", "after h5mm_", "h5mm_malloc"];
+            let lower = text.to_lowercase();
+            if oom.iter().any(|w| lower.contains(w)) {
+                eprintln!("{OUT_OF_MEMORY}: {text}");
+            } else {
+                eprintln!("{text}");
+            }
+            std::process::ExitCode::FAILURE
+        }
     }
 }
 
