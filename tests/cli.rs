@@ -1096,3 +1096,28 @@ fn a_full_disk_is_an_output_error_naming_the_output_and_leaving_nothing() {
     ok(&["scene", "synth", "--out", &out.to_string_lossy()]);
     assert!(out.is_file());
 }
+
+#[test]
+fn eval_runs_the_pydegensac_verifier_and_says_so() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("ds");
+    common::fixture::tiny_dataset(&ds);
+    let (d, out) = (ds.to_string_lossy().into_owned(), tmp.path().join("res").to_string_lossy().into_owned());
+    let args = ["eval", "--dataset", &d, "--out", &out, "--method", "sift", "--top-k", "128", "--max-queries", "2"];
+    let mut with: Vec<&str> = args.to_vec();
+    with.extend(["--verifier", "pydegensac"]);
+    ok(&with);
+    let md = std::fs::read_to_string(Path::new(&out).join("sift/recall.md")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(md.contains("pydegensac-equivalent RANSAC (Sampson error, symmetric check, MSAC)"), "{md}");
+    let json = std::fs::read_to_string(Path::new(&out).join("sift/recall.json")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(json.contains(r#""verifier": "pydegensac""#), "the choice is recorded with the results");
+    // The default run records no verifier field (results of earlier versions read the same).
+    let out2 = tmp.path().join("res2").to_string_lossy().into_owned();
+    let mut without: Vec<&str> = args.to_vec();
+    without[4] = &out2;
+    ok(&without);
+    let json = std::fs::read_to_string(Path::new(&out2).join("sift/recall.json")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!json.contains("verifier"), "{json}");
+    let e = run(&[&args[..], &["--verifier", "opencv"]].concat());
+    assert_eq!(e.status.code(), Some(USAGE));
+}

@@ -32,6 +32,8 @@ pub mod source;
 pub mod viz;
 
 pub use config::{EvalConfig, Protocol};
+/// The verifier choice of [`EvalConfig::ransac`], for the command line.
+pub use ref_match::Verifier;
 pub use run::{EvalResult, MethodSpec, evaluate};
 
 use std::path::PathBuf;

@@ -166,7 +166,7 @@ pub fn markdown(r: &EvalResult) -> String {
     let rc = &r.config.ransac;
     let _ = writeln!(
         s,
-        "\nExtractors: {}. Matching: mutual nearest neighbours{}{}. Verification: RANSAC {:?}, {} px, confidence {}, at most {} iterations, seed {}{}. Protocol: {:?}; {} pairs scored.",
+        "\nExtractors: {}. Matching: mutual nearest neighbours{}{}. Verification: {} {:?}, {} px, confidence {}, at most {} iterations, seed {}{}. Protocol: {:?}; {} pairs scored.",
         ex.join(", "),
         r.config.matching.ratio.map_or(String::new(), |x| format!(", ratio {x}")),
         if r.extractors.len() > 1 {
@@ -174,12 +174,20 @@ pub fn markdown(r: &EvalResult) -> String {
         } else {
             String::new()
         },
+        match rc.verifier {
+            ref_match::Verifier::LoRansac => "RANSAC",
+            ref_match::Verifier::Pydegensac => "pydegensac-equivalent RANSAC (Sampson error, symmetric check, MSAC)",
+        },
         rc.model,
         rc.threshold_px,
         rc.confidence,
         rc.max_iterations,
         rc.seed,
-        if rc.local_optimisation { ", local optimisation" } else { "" },
+        if rc.local_optimisation || rc.verifier == ref_match::Verifier::Pydegensac {
+            ", local optimisation"
+        } else {
+            ""
+        },
         r.config.protocol,
         r.pairs_scored
     );

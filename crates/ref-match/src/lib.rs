@@ -50,7 +50,7 @@ mod similarity;
 
 pub use ensemble::{EnsemblePart, PooledMatch, ensemble};
 pub use mnn::{Match, MatchConfig, correspondences, match_features, mutual_nearest_neighbours};
-pub use ransac::{Correspondence, GeometricModel, RansacConfig, Verification, verify};
+pub use ransac::{Correspondence, GeometricModel, RansacConfig, Verification, Verifier, verify};
 
 /// Errors of this crate.
 #[derive(Debug, thiserror::Error)]

@@ -138,6 +138,13 @@ fn config_serialises_with_defaults_and_rejects_unknown_fields() {
         serde_json::from_str(r#"{"model": "fundamental", "threshold_px": 1.0}"#).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((f.model, f.threshold_px, f.max_iterations), (GeometricModel::Fundamental, 1.0, 10000));
     assert!(serde_json::from_str::<RansacConfig>(r#"{"treshold_px": 1.0}"#).is_err());
+    // The verifier is written only when it is not the default, and read back.
+    let p = RansacConfig { verifier: ref_match::Verifier::Pydegensac, ..Default::default() };
+    let text = serde_json::to_string(&p).unwrap_or_else(|e| panic!("{e}"));
+    assert!(text.ends_with(r#","verifier":"pydegensac"}"#), "{text}");
+    assert_eq!(serde_json::from_str::<RansacConfig>(&text).ok(), Some(p));
+    let bad = RansacConfig { model: GeometricModel::Fundamental, ..p };
+    assert!(bad.validate().is_err(), "pydegensac fits homographies only");
 }
 
 /// A two-view scene: points 4-12 m in front of camera a, camera b rotated by a few degrees and

@@ -83,6 +83,7 @@ impl Default for DatabaseSettings {
                 seed: 0,
                 local_optimisation: true,
                 model: GeometricModel::Fundamental,
+                verifier: ref_match::Verifier::LoRansac,
             },
             min_inliers: 15,
             descriptors: false,

@@ -55,6 +55,12 @@ pub struct EvalArgs {
     /// Evaluate only the first N queries.
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub max_queries: Option<usize>,
+    /// The geometric verifier: lo-ransac (ours: forward reprojection error, as OpenCV) or
+    /// pydegensac (pydegensac 0.3.0's homography RANSAC, as RoRD's evaluation ran it: Sampson
+    /// error, symmetric check, MSAC) [default: the --config file's, else lo-ransac]. A method
+    /// file's own `[verification]` wins.
+    #[arg(long, value_enum)]
+    pub verifier: Option<VerifierArg>,
     /// Queries (image_index) to draw match pictures and retrieval strips for (with --shard:
     /// drawn by --merge).
     #[arg(long, value_delimiter = ',', default_value = "")]
@@ -155,6 +161,12 @@ pub enum ProtocolArg {
     Pooled,
 }
 
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum VerifierArg {
+    LoRansac,
+    Pydegensac,
+}
+
 fn bar() -> Bar {
     Bar::new("{msg:>14} [{bar:30}] {pos}/{len}  {rate}  ETA {eta_precise}")
 }
@@ -198,6 +210,12 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
     };
     if a.max_queries.is_some() {
         cfg.max_queries = a.max_queries;
+    }
+    if let Some(v) = a.verifier {
+        cfg.ransac.verifier = match v {
+            VerifierArg::LoRansac => ref_eval::Verifier::LoRansac,
+            VerifierArg::Pydegensac => ref_eval::Verifier::Pydegensac,
+        };
     }
     cfg.validate().map_err(crate::exit::as_usage)?;
     let shard = a.shard.as_deref().map(ref_dataset_format::Shard::resolve).transpose()?;

@@ -25,6 +25,7 @@
 //! the thread pool. (Evaluation runs image pairs in parallel instead.)
 
 mod consensus;
+mod degensac;
 mod fundamental;
 mod homography;
 mod linalg;
@@ -56,6 +57,25 @@ pub enum GeometricModel {
     Fundamental,
 }
 
+/// Which RANSAC runs: ours, or the verifier of pydegensac 0.3.0 that RoRD's evaluation used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verifier {
+    /// This module's LO-RANSAC (forward reprojection error, as OpenCV's `findHomography`).
+    #[default]
+    LoRansac,
+    /// pydegensac 0.3.0's `findHomography` (Sampson error, symmetric check at 3 x the
+    /// threshold, MSAC score, its local optimisation and sampler; homography only). The query
+    /// image is its first image. `local_optimisation` does not apply: it always optimises.
+    Pydegensac,
+}
+
+impl Verifier {
+    fn is_default(&self) -> bool {
+        *self == Verifier::default()
+    }
+}
+
 /// Settings of [`verify`]. The defaults are RoRD's evaluation settings (8 px, 0.99 confidence,
 /// 10000 iterations), with a homography.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -75,6 +95,10 @@ pub struct RansacConfig {
     pub local_optimisation: bool,
     /// The model to fit.
     pub model: GeometricModel,
+    /// The algorithm (left out of the serialised settings when it is the default, so that
+    /// results written before it existed read the same).
+    #[serde(skip_serializing_if = "Verifier::is_default")]
+    pub verifier: Verifier,
 }
 
 impl Default for RansacConfig {
@@ -86,6 +110,7 @@ impl Default for RansacConfig {
             seed: 0,
             local_optimisation: true,
             model: GeometricModel::Homography,
+            verifier: Verifier::LoRansac,
         }
     }
 }
@@ -105,6 +130,13 @@ impl RansacConfig {
                 field: "confidence",
                 value: self.confidence.to_string(),
                 reason: "must be in [0, 1]",
+            });
+        }
+        if self.verifier == Verifier::Pydegensac && self.model != GeometricModel::Homography {
+            return Err(Error::Config {
+                field: "verifier",
+                value: "pydegensac".into(),
+                reason: "fits a homography only (model = \"homography\")",
             });
         }
         if self.max_iterations == 0 {
@@ -140,6 +172,18 @@ pub fn verify(correspondences: &[Correspondence], config: &RansacConfig) -> Resu
     }
     if u32::try_from(correspondences.len()).is_err() {
         return Err(Error::Shape { what: format!("{} correspondences do not fit u32 indices", correspondences.len()) });
+    }
+    if config.verifier == Verifier::Pydegensac {
+        // pydegensac takes the seed as a C `unsigned`.
+        let seed = config.seed as u32;
+        return Ok(degensac::verify(
+            correspondences,
+            config.threshold_px,
+            config.confidence,
+            config.max_iterations,
+            seed,
+        )
+        .map(|o| Verification { model: o.h, inliers: o.inliers, iterations: o.samples }));
     }
     Ok(match config.model {
         GeometricModel::Homography => consensus::run(&homography::Homography, correspondences, config),

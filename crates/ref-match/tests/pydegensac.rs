@@ -1,0 +1,138 @@
+//! The `pydegensac` verifier against pydegensac 0.3.0 itself (through
+//! `tests/helpers/pydegensac_verify.py`), on the same correspondences and seeds:
+//! `pydegensac.findHomography(a, b, 8.0, 0.99, 10000, seed=s)` (Sampson error, symmetric check:
+//! its defaults, as RoRD's evaluation calls it) against [`verify`] with
+//! `verifier = Pydegensac` and the same seed.
+//!
+//! Skipped, with a message, when no Python with pydegensac is found (`REF_PYTHON`, else
+//! `python3`); a failure when `REF_REQUIRE_PEERS=1`.
+
+use ref_testkit::matching as common;
+
+use common::*;
+use ref_match::{Correspondence, RansacConfig, Verifier, verify};
+use std::path::PathBuf;
+
+const HELPER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/helpers/pydegensac_verify.py");
+
+fn python() -> Option<PathBuf> {
+    let python = std::env::var_os("REF_PYTHON").map(PathBuf::from).unwrap_or_else(|| "python3".into());
+    let ok = std::process::Command::new(&python)
+        .args(["-c", "import numpy, pydegensac"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python);
+    }
+    let msg = format!("skipped: no Python with pydegensac (set REF_PYTHON; tried {})", python.display());
+    if std::env::var("REF_REQUIRE_PEERS").is_ok_and(|v| v == "1") {
+        panic!("{msg} (REF_REQUIRE_PEERS=1)");
+    }
+    eprintln!("{msg}");
+    None
+}
+
+/// pydegensac's masks for `sets` (each run with its seed).
+fn pydegensac(python: &PathBuf, sets: &[(Vec<Correspondence>, u64)]) -> Vec<Option<Vec<bool>>> {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let flat: Vec<(Vec<f64>, Vec<f64>)> = sets
+        .iter()
+        .map(|(c, _)| (c.iter().flat_map(|c| c.a).collect(), c.iter().flat_map(|c| c.b).collect()))
+        .collect();
+    let names: Vec<(String, String)> = (0..sets.len()).map(|k| (format!("src{k}"), format!("dst{k}"))).collect();
+    let mut arrays = Vec::new();
+    for ((src, dst), (ns, nd)) in flat.iter().zip(&names) {
+        arrays.push(Array::F64(ns, src, [src.len() / 2, 2]));
+        arrays.push(Array::F64(nd, dst, [dst.len() / 2, 2]));
+    }
+    let input = dir.path().join("in.bin");
+    let seeds: Vec<u64> = sets.iter().map(|s| s.1).collect();
+    let params = serde_json::json!({"sets": sets.len(), "threshold": 8.0, "confidence": 0.99, "max_iters": 10000, "seeds": seeds});
+    write_peer_file(&input, params, &arrays);
+    let output = dir.path().join("out.json");
+    let o = std::process::Command::new(python).arg(HELPER).arg(&input).arg(&output).output();
+    let o = o.unwrap_or_else(|e| panic!("{HELPER}: {e}"));
+    assert!(o.status.success(), "pydegensac_verify.py failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&output).unwrap_or_else(|e| panic!("{}: {e}", output.display()));
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}"));
+    (0..sets.len())
+        .map(|k| {
+            let set = &v["sets"][k];
+            set["H"].is_array().then(|| {
+                set["mask"].as_array().map(|m| m.iter().map(|x| x.as_u64() == Some(1)).collect()).unwrap_or_default()
+            })
+        })
+        .collect()
+}
+
+fn ours(c: &[Correspondence], seed: u64) -> Option<Vec<bool>> {
+    let config = RansacConfig { verifier: Verifier::Pydegensac, seed, ..Default::default() };
+    let v = verify(c, &config).unwrap_or_else(|e| panic!("{e}"))?;
+    let mut mask = vec![false; c.len()];
+    v.inliers.iter().for_each(|&i| mask[i as usize] = true);
+    Some(mask)
+}
+
+#[test]
+fn pydegensac_verifier_gives_pydegensacs_inliers() {
+    let Some(python) = python() else { return };
+    // Clean pairs: (correspondences, outlier ratio, noise px), outliers at least 30 px off.
+    let clean = [(600, 0.2, 0.5), (600, 0.5, 1.0), (600, 0.7, 0.5), (800, 0.5, 2.0), (300, 0.4, 1.0), (120, 0.6, 1.0)];
+    let mut sets: Vec<(Vec<Correspondence>, u64)> = Vec::new();
+    for (k, &(n, o, noise)) in clean.iter().enumerate() {
+        for seed in [1u64, 7, 12345] {
+            sets.push((homography_scene(900 + k as u64, n, o, noise, 30.0).correspondences, seed));
+        }
+    }
+    let n_clean = sets.len();
+    // Wrong pairs (what most retrieval candidates are): uncorrelated points; the inlier count
+    // is what retrieval ranks by.
+    for k in 0..12u64 {
+        sets.push((uncorrelated_correspondences(700 + k, 200 + 50 * k as usize), 3 + k));
+    }
+    let theirs = pydegensac(&python, &sets);
+    let (mut same, mut count_same) = (0, 0);
+    for (k, ((c, seed), t)) in sets.iter().zip(&theirs).enumerate() {
+        let o = ours(c, *seed);
+        let count = |m: &Option<Vec<bool>>| m.as_ref().map_or(0, |m| m.iter().filter(|&&x| x).count());
+        let diff = match (&o, t) {
+            (Some(a), Some(b)) => a.iter().zip(b).filter(|(x, y)| x != y).count(),
+            (None, None) => 0,
+            _ => usize::MAX,
+        };
+        eprintln!(
+            "set {k} ({} correspondences, seed {seed}): ours {} inliers, pydegensac {}, {} differ",
+            c.len(),
+            count(&o),
+            count(t),
+            if diff == usize::MAX { "model found by one only".to_string() } else { diff.to_string() }
+        );
+        same += usize::from(diff == 0);
+        count_same += usize::from(count(&o) == count(t));
+        if k < n_clean {
+            assert_eq!(diff, 0, "clean set {k}: the inlier sets differ");
+        }
+    }
+    eprintln!("identical inlier sets: {same} of {}; identical counts: {count_same}", sets.len());
+    // Negative control: our own LO-RANSAC (another error, score and sampler) gives other
+    // inlier sets on some of these, so agreement is not a property of the data.
+    let other = sets
+        .iter()
+        .zip(&theirs)
+        .filter(|((c, seed), t)| {
+            let v = verify(c, &RansacConfig { seed: *seed, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
+            let mask = v.map(|v| {
+                let mut m = vec![false; c.len()];
+                v.inliers.iter().for_each(|&i| m[i as usize] = true);
+                m
+            });
+            mask != **t
+        })
+        .count();
+    eprintln!("LO-RANSAC's inlier sets differ from pydegensac's on {other} of {}", sets.len());
+    assert!(other >= sets.len() / 3, "the comparison cannot tell verifiers apart: {other}");
+    // Measured: every clean set identical, and 11 of the 12 wrong pairs (the one left: 11
+    // inliers here, 7 in pydegensac, where rounding-level differences of the least-squares
+    // fits lead the local optimisation elsewhere on points with no consensus). Margin: one more.
+    assert!(same + 2 >= sets.len(), "{same} of {} identical", sets.len());
+}
