@@ -29,17 +29,20 @@ max_len() {
 # libhdf5 (C, Debian 1.10) leaks a few KiB on the error paths of a damaged file; a command
 # opens one file, so it cannot accumulate: leak detection is off for the hloc target only. It
 # also asks for impossible sizes (realloc of (size_t)-2096) and handles the failure, which
-# AddressSanitizer turns into an abort unless told to return null (asan_env below).
+# AddressSanitizer turns into an abort unless told to return null (asan_env below). libhdf5
+# also crashes outright on some damaged files (guarded by the child walk of `eval`), so hloc runs
+# in fork mode, going on past each crash; fork mode's children take the leak setting from
+# ASAN_OPTIONS only.
 extra() {
   case $1 in
     mcap) echo "-malloc_limit_mb=4200" ;;
-    hloc) echo "-detect_leaks=0" ;;
+    hloc) echo "-detect_leaks=0 -fork=1 -ignore_crashes=1" ;;
     *) echo "" ;;
   esac
 }
 asan_env() {
   case $1 in
-    hloc) echo "allocator_may_return_null=1" ;;
+    hloc) echo "allocator_may_return_null=1:detect_leaks=0" ;;
     *) echo "${ASAN_OPTIONS:-}" ;;
   esac
 }
