@@ -17,22 +17,8 @@ use std::path::{Path, PathBuf};
 
 const HELPER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/helpers/opencv_match.py");
 
-/// A Python with numpy and cv2, or `None` after saying so (a panic under `REF_REQUIRE_PEERS=1`).
 fn python() -> Option<PathBuf> {
-    let python = std::env::var_os("REF_PYTHON").map(PathBuf::from).unwrap_or_else(|| "python3".into());
-    let ok = std::process::Command::new(&python)
-        .args(["-c", "import numpy, cv2"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(python);
-    }
-    let msg = format!("skipped: no Python with cv2 (set REF_PYTHON; tried {})", python.display());
-    if std::env::var("REF_REQUIRE_PEERS").is_ok_and(|v| v == "1") {
-        panic!("{msg} (REF_REQUIRE_PEERS=1)");
-    }
-    eprintln!("{msg}");
-    None
+    peer_python("numpy, cv2")
 }
 
 fn run_helper(python: &Path, mode: &str, input: &Path, output: &Path) -> serde_json::Value {

@@ -16,20 +16,7 @@ use std::path::PathBuf;
 const HELPER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/helpers/pydegensac_verify.py");
 
 fn python() -> Option<PathBuf> {
-    let python = std::env::var_os("REF_PYTHON").map(PathBuf::from).unwrap_or_else(|| "python3".into());
-    let ok = std::process::Command::new(&python)
-        .args(["-c", "import numpy, pydegensac"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(python);
-    }
-    let msg = format!("skipped: no Python with pydegensac (set REF_PYTHON; tried {})", python.display());
-    if std::env::var("REF_REQUIRE_PEERS").is_ok_and(|v| v == "1") {
-        panic!("{msg} (REF_REQUIRE_PEERS=1)");
-    }
-    eprintln!("{msg}");
-    None
+    peer_python("numpy, pydegensac")
 }
 
 /// pydegensac's masks for `sets` (each run with its seed).

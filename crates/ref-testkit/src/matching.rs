@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use ref_match::Correspondence;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Image size of the synthetic scenes, pixels.
 pub const WIDTH: f64 = 640.0;
@@ -189,4 +189,23 @@ pub fn write_peer_file(path: &Path, params: serde_json::Value, arrays: &[Array<'
     }
     let mut f = std::fs::File::create(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     f.write_all(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+}
+
+/// A Python that imports `modules` (comma-separated, e.g. `"numpy, cv2"`): `REF_PYTHON`, else
+/// `python3`. `None` after saying the test is skipped, or a panic under `REF_REQUIRE_PEERS=1`.
+pub fn peer_python(modules: &str) -> Option<PathBuf> {
+    let python = std::env::var_os("REF_PYTHON").map(PathBuf::from).unwrap_or_else(|| "python3".into());
+    let ok = std::process::Command::new(&python)
+        .args(["-c", &format!("import {modules}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python);
+    }
+    let msg = format!("skipped: no Python with {modules} (set REF_PYTHON; tried {})", python.display());
+    if std::env::var("REF_REQUIRE_PEERS").is_ok_and(|v| v == "1") {
+        panic!("{msg} (REF_REQUIRE_PEERS=1)");
+    }
+    eprintln!("{msg}");
+    None
 }
