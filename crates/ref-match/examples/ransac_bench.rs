@@ -3,8 +3,12 @@
 //!
 //! ```text
 //! cargo run --release -p ref-match --example ransac_bench -- \
-//!     [--correspondences 500] [--model homography|fundamental] [--repeats 100] [--seed 17]
+//!     [--correspondences 500] [--model homography|fundamental] [--repeats 100] [--seed 17] \
+//!     [--verifier lo_ransac|pydegensac]
 //! ```
+//!
+//! With `RANSAC_BENCH_DUMP=FILE` the correspondences are written there as JSON (`{"a": [[x, y],
+//! ...], "b": [...]}`), for `bench/pydegensac_time.py` to time pydegensac on the same points.
 //!
 //! Prints the median wall-clock time per `verify` call, the mean thread CPU time per call (from
 //! `/proc/thread-self/schedstat`, which leaves out time spent descheduled on a loaded machine
@@ -43,6 +47,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn run() -> Result<(), String> {
     let (mut n, mut repeats, mut seed, mut model) = (500usize, 100usize, 17u64, GeometricModel::Homography);
+    let mut verifier = "lo_ransac".to_string();
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
@@ -58,13 +63,25 @@ fn run() -> Result<(), String> {
                     _ => return Err(format!("--model {value}: homography or fundamental")),
                 }
             }
+            "--verifier" => verifier = value,
             _ => return Err(format!("unknown flag {flag}")),
         }
     }
     let mut rng = Pcg64::seed_from_u64(seed);
     let mut point = || [rng.random_range(0.0..640.0), rng.random_range(0.0..480.0)];
     let data: Vec<Correspondence> = (0..n).map(|_| Correspondence { a: point(), b: point() }).collect();
-    let config = RansacConfig { model, ..Default::default() };
+    // Through serde, so that the default settings build against versions without `verifier`.
+    let mut config = RansacConfig { model, ..Default::default() };
+    if verifier != "lo_ransac" {
+        let mut v = serde_json::to_value(config).map_err(|e| e.to_string())?;
+        v["verifier"] = serde_json::Value::String(verifier.clone());
+        config = serde_json::from_value(v).map_err(|e| format!("--verifier {verifier}: {e}"))?;
+    }
+    if let Some(path) = std::env::var_os("RANSAC_BENCH_DUMP") {
+        let a: Vec<[f64; 2]> = data.iter().map(|c| c.a).collect();
+        let b: Vec<[f64; 2]> = data.iter().map(|c| c.b).collect();
+        std::fs::write(&path, serde_json::json!({"a": a, "b": b}).to_string()).map_err(|e| e.to_string())?;
+    }
 
     let mut digest = DefaultHasher::new();
     let mut wall = Vec::new();
@@ -95,7 +112,7 @@ fn run() -> Result<(), String> {
         _ => "n/a".to_string(),
     };
     println!(
-        "{model:?}, {n} uncorrelated correspondences, {repeats} repeats: median wall {:.3} ms, mean cpu {cpu}; \
+        "{model:?} ({verifier}), {n} uncorrelated correspondences, {repeats} repeats: median wall {:.3} ms, mean cpu {cpu}; \
          {summary}; digest {:016x}",
         median(&mut wall) * 1e3,
         digest.finish()

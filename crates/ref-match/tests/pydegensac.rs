@@ -118,8 +118,40 @@ fn pydegensac_verifier_gives_pydegensacs_inliers() {
         .count();
     eprintln!("LO-RANSAC's inlier sets differ from pydegensac's on {other} of {}", sets.len());
     assert!(other >= sets.len() / 3, "the comparison cannot tell verifiers apart: {other}");
-    // Measured: every clean set identical, and 11 of the 12 wrong pairs (the one left: 11
-    // inliers here, 7 in pydegensac, where rounding-level differences of the least-squares
-    // fits lead the local optimisation elsewhere on points with no consensus). Margin: one more.
-    assert!(same + 2 >= sets.len(), "{same} of {} identical", sets.len());
+    // Measured: all 30 identical. Margin: one.
+    assert!(same + 1 >= sets.len(), "{same} of {} identical", sets.len());
+}
+
+#[test]
+fn pydegensac_verifier_gives_pydegensacs_inliers_on_real_benchmark_pairs() {
+    // Real SIFT matches (with the duplicate keypoints SIFT produces at one location, which make
+    // four-point subsets rank-deficient) and 10-35 inliers among 130-200 matches: the regime in
+    // which most retrieval candidates are, and where all 10,000 samples and several local
+    // optimisations run.
+    let Some(python) = python() else { return };
+    // `tests/data/benchmark_pairs.f32`: SIFT's mutual-nearest-neighbour matches of 24 top-3
+    // candidate pairs (every 10th of 240) of `eval --method sift` on the default dataset
+    // (revisit conditions), 2026-12-24. Per pair: a u32 count n, then n x (query x, y,
+    // reference x, y) as little-endian f32 (the keypoints are f32: exact).
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/benchmark_pairs.f32");
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let mut sets: Vec<(Vec<Correspondence>, u64)> = Vec::new();
+    let mut at = 0;
+    let word = |at: usize| u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
+    while at < bytes.len() {
+        let n = word(at) as usize;
+        at += 4;
+        let f = |k: usize| f64::from(f32::from_bits(word(at + 4 * k)));
+        sets.push((
+            (0..n).map(|i| Correspondence { a: [f(4 * i), f(4 * i + 1)], b: [f(4 * i + 2), f(4 * i + 3)] }).collect(),
+            0,
+        ));
+        at += 16 * n;
+    }
+    assert_eq!(sets.len(), 24);
+    let theirs = pydegensac(&python, &sets);
+    let same = sets.iter().zip(&theirs).filter(|((c, seed), t)| ours(c, *seed) == **t).count();
+    eprintln!("real benchmark pairs: identical inlier sets on {same} of {}", sets.len());
+    // Measured: 24 of 24 (238 of 240 on the whole sample these come from, docs/benchmarks.md).
+    assert!(same + 1 >= sets.len(), "{same} of {} identical", sets.len());
 }

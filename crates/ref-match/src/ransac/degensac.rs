@@ -26,16 +26,21 @@
 //!
 //! The query image is pydegensac's first image (`pts1`), the reference its second.
 //!
-//! Known differences, at rounding level: least-squares fits use our Hartley-normalised DLT and
-//! Jacobi eigensolver (pydegensac: LAPACK `dsyev`), minimal samples our elimination with full
-//! pivoting (pydegensac: Gauss-Jordan with partial pivoting). One deliberate difference: when
-//! pydegensac checks a locally optimised model's symmetric inliers it counts over the inlier
-//! set of an earlier error buffer (a pointer rotation in its C code); this counts over the
-//! model's own.
+//! Two behaviours of pydegensac's C code are reproduced because they change results: its
+//! least squares on exactly four points returns a dead model (see [`DEAD_FOUR_POINT_FIT`]), and
+//! the symmetric check of a locally optimised model counts over the inliers of whatever the
+//! error buffer the LO step started in holds by then (a pointer rotation; modelled by
+//! [`Run`]'s buffers). Minimal samples use its Gauss-Jordan elimination with partial
+//! pivoting, so the same samples are rejected as rank-deficient.
+//!
+//! Known differences, at rounding level: least-squares fits on more than four points solve
+//! the same normalised system with our Jacobi eigensolver (pydegensac: LAPACK `dsyev`). Where
+//! that system is rank-deficient (SIFT's duplicate keypoints), the two pick different vectors
+//! of the null space, and the local optimisation can go elsewhere: on 240 real benchmark pairs
+//! the inlier sets are identical on 238 (`docs/benchmarks.md`).
 
 use super::Correspondence;
-use super::homography::dlt;
-use super::linalg::{null_vector_8x9, transpose3, unit_frobenius};
+use super::linalg::{Normalisation, mul3, normal_matrix, symmetric_eigen, transpose3, unit_frobenius};
 use std::collections::HashMap;
 
 /// pydegensac's constants: LO starts at sample 50, 10 inner rounds, 4 refinement fits.
@@ -208,26 +213,105 @@ fn orientations_agree(s: &[Correspondence; 4]) -> bool {
     true
 }
 
-/// The minimal solution in raw pixel coordinates, `None` when the system's rank is not 8.
-fn minimal(s: &[Correspondence; 4]) -> Option<H> {
-    let mut rows = [[0.0; 9]; 8];
-    for (k, c) in s.iter().enumerate() {
-        let ([x1, y1], [x2, y2]) = (c.a, c.b);
-        rows[2 * k] = [x2, 0.0, -x1 * x2, y2, 0.0, -x1 * y2, 1.0, 0.0, -x1];
-        rows[2 * k + 1] = [0.0, x2, -y1 * x2, 0.0, y2, -y1 * y2, 0.0, 1.0, -y1];
-    }
-    null_vector_8x9(rows)
+/// The two rows of the linear system `a x hᵀ b = 0` of one correspondence, in pydegensac's
+/// raw pixel coordinates (`h` in its layout).
+fn rows_of(c: &Correspondence) -> [[f64; 9]; 2] {
+    let ([x1, y1], [x2, y2]) = (c.a, c.b);
+    [[x2, 0.0, -x1 * x2, y2, 0.0, -x1 * y2, 1.0, 0.0, -x1], [0.0, x2, -y1 * x2, 0.0, y2, -y1 * y2, 0.0, 1.0, -y1]]
 }
 
-/// Least squares on the correspondences `idx` (pydegensac's `u2h`): the normalised DLT of
-/// `b -> a`; `None` for fewer than 4 points or a degenerate set.
+/// The null space of the 8 x 9 system of four correspondences as pydegensac's `nullspace`
+/// computes it: Gauss-Jordan elimination with partial pivoting, a column whose pivot is below
+/// `1e-12` (absolute) free. Returns the first null vector (the first free variable set to 1,
+/// the others 0) and the null space's dimension, which a minimal sample needs to be 1.
+fn null_space(four: [&Correspondence; 4]) -> ([f64; 9], usize) {
+    let mut m = [[0.0f64; 9]; 9]; // eight equations and a zero row
+    for (k, c) in four.iter().enumerate() {
+        let [r0, r1] = rows_of(c);
+        m[2 * k] = r0;
+        m[2 * k + 1] = r1;
+    }
+    let (mut pivots, mut free) = (Vec::with_capacity(9), Vec::with_capacity(9));
+    let mut i = 0;
+    for j in 0..9 {
+        let mut max = i;
+        let mut pivot = if i < 9 { m[i][j].abs() } else { 0.0 };
+        for (k, row) in m.iter().enumerate().skip(i + 1) {
+            if pivot < row[j].abs() {
+                (pivot, max) = (row[j].abs(), k);
+            }
+        }
+        if i >= 9 || pivot < 1e-12 {
+            free.push(j);
+            for row in m.iter_mut().skip(i) {
+                row[j] = 0.0;
+            }
+            continue;
+        }
+        pivots.push(j);
+        m.swap(i, max);
+        let p = m[i][j];
+        for v in &mut m[i][j..] {
+            *v /= p;
+        }
+        let prow = m[i];
+        for (k, row) in m.iter_mut().enumerate() {
+            if k != i {
+                let f = row[j];
+                for l in j..9 {
+                    row[l] -= f * prow[l];
+                }
+            }
+        }
+        i += 1;
+    }
+    let mut x = [0.0; 9];
+    if let Some(&j) = free.first() {
+        for (l, &pc) in pivots.iter().enumerate() {
+            x[pc] = -m[l][j];
+        }
+        x[j] = 1.0;
+    }
+    (x, free.len())
+}
+
+/// The minimal solution in raw pixel coordinates, `None` when the system's rank is not 8.
+fn minimal(s: &[Correspondence; 4]) -> Option<H> {
+    let (h, nullity) = null_space([&s[0], &s[1], &s[2], &s[3]]);
+    (nullity == 1).then_some(h)
+}
+
+/// What pydegensac 0.3.0's `u2h` returns for exactly four points: its four-point branch
+/// transposes the 8 x 9 system as if it were 9 x 9 (reading past the 72 values it wrote), and
+/// the null space of that matrix is, measured through ctypes on 175 random four-point subsets
+/// of real benchmark pairs, `h = (0, ..., 0, 1)` to within 3e-308 relative: the model that maps
+/// every point to the origin, with no inliers. Its local optimisation therefore never gains
+/// from a four-point fit (inner rounds on 8 or 9 inliers, refinements down to 4), and this
+/// verifier does the same.
+const DEAD_FOUR_POINT_FIT: H = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+
+/// Least squares on the correspondences `idx` (pydegensac's `u2h`): for exactly 4 the first
+/// null vector of their raw system, whatever its rank (two identical correspondences, common
+/// among SIFT's matches, make it rank-deficient); for more, the Hartley-normalised algebraic
+/// least squares (the eigenvector of the smallest eigenvalue of the normal equations). `None`
+/// for fewer than 4 points or when every point of an image coincides.
 fn least_squares(points: &[Correspondence], idx: &[u32]) -> Option<H> {
     if idx.len() < 4 {
         return None;
     }
-    let swapped: Vec<Correspondence> =
-        idx.iter().map(|&i| points[i as usize]).map(|c| Correspondence { a: c.b, b: c.a }).collect();
-    dlt(&swapped).map(|g| transpose3(&g))
+    let pick: Vec<&Correspondence> = idx.iter().map(|&i| &points[i as usize]).collect();
+    if pick.len() == 4 {
+        return Some(DEAD_FOUR_POINT_FIT);
+    }
+    let owned: Vec<Correspondence> = pick.iter().map(|c| **c).collect();
+    let na = Normalisation::of(&owned, |c| c.a)?;
+    let nb = Normalisation::of(&owned, |c| c.b)?;
+    let normalised = owned.iter().map(|c| Correspondence { a: na.apply(c.a), b: nb.apply(c.b) });
+    let (_, vectors) = symmetric_eigen(normal_matrix(normalised.flat_map(|c| rows_of(&c))));
+    // `a ~ G b` with G = hᵀ: G = T_a⁻¹ G_n T_b.
+    let gn = transpose3(&vectors[0]);
+    let g = mul3(&mul3(&na.inverse(), &gn), &nb.matrix());
+    g.iter().all(|v| v.is_finite()).then(|| transpose3(&g))
 }
 
 fn nsamples(inliers: usize, n: usize, conf: f64) -> u32 {
@@ -524,6 +608,31 @@ mod tests {
         sampson(&h.map(|v| v * -3.7), &[off], &mut e);
         assert!((e[0] - once).abs() < 1e-12 * once.max(1.0), "{} vs {once}", e[0]);
         assert!(symmetric_error(&h, &Correspondence { a, b }) < 1e-6);
+    }
+
+    #[test]
+    fn the_null_space_of_four_points_is_the_homography_and_a_duplicate_makes_it_two_dimensional() {
+        let g = [1.1, 0.05, 12.0, -0.08, 0.95, -7.0, 2e-4, -1e-4, 1.0]; // b -> a
+        let to_a = |b: [f64; 2]| {
+            let w = g[6] * b[0] + g[7] * b[1] + g[8];
+            [(g[0] * b[0] + g[1] * b[1] + g[2]) / w, (g[3] * b[0] + g[4] * b[1] + g[5]) / w]
+        };
+        let c: Vec<Correspondence> = [[10.0, 20.0], [600.0, 15.0], [580.0, 470.0], [30.0, 450.0]]
+            .map(|b| Correspondence { a: to_a(b), b })
+            .to_vec();
+        let (h, nullity) = null_space([&c[0], &c[1], &c[2], &c[3]]);
+        assert_eq!(nullity, 1);
+        for (got, want) in transpose3(&h).iter().zip(&g) {
+            assert!((got / h[8] - want).abs() < 1e-9 * want.abs().max(1.0), "{h:?}");
+        }
+        assert!(minimal(&[c[0], c[1], c[2], c[3]]).is_some());
+        // SIFT's duplicate keypoints: two identical correspondences leave 6 equations.
+        let (_, nullity) = null_space([&c[0], &c[1], &c[2], &c[2]]);
+        assert_eq!(nullity, 3);
+        assert!(minimal(&[c[0], c[1], c[2], c[2]]).is_none());
+        // pydegensac's four-point least squares gives the dead model whatever the points.
+        assert_eq!(least_squares(&c, &[0, 1, 2, 3]), Some(DEAD_FOUR_POINT_FIT));
+        assert!(close_to_singular(&DEAD_FOUR_POINT_FIT));
     }
 
     #[test]
