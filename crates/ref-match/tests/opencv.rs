@@ -55,21 +55,10 @@ fn homography_inliers_agree_with_opencv() {
     let sets = [(600, 0.2, 0.5), (600, 0.5, 1.0), (600, 0.7, 0.5), (800, 0.5, 3.0), (300, 0.4, 2.0)];
     let scenes: Vec<Scene> =
         sets.iter().enumerate().map(|(k, &(n, o, noise))| homography_scene(500 + k as u64, n, o, noise, 0.0)).collect();
-    let flat: Vec<(Vec<f64>, Vec<f64>)> = scenes
-        .iter()
-        .map(|s| {
-            (s.correspondences.iter().flat_map(|c| c.a).collect(), s.correspondences.iter().flat_map(|c| c.b).collect())
-        })
-        .collect();
-    let names: Vec<(String, String)> = (0..sets.len()).map(|k| (format!("src{k}"), format!("dst{k}"))).collect();
-    let mut arrays = Vec::new();
-    for ((src, dst), (ns, nd)) in flat.iter().zip(&names) {
-        arrays.push(Array::F64(ns, src, [src.len() / 2, 2]));
-        arrays.push(Array::F64(nd, dst, [dst.len() / 2, 2]));
-    }
     let input = dir.path().join("homography.bin");
     let params = serde_json::json!({"sets": sets.len(), "threshold": 8.0, "max_iters": 10000, "confidence": 0.99});
-    write_peer_file(&input, params, &arrays);
+    let slices: Vec<&[ref_match::Correspondence]> = scenes.iter().map(|s| s.correspondences.as_slice()).collect();
+    write_point_sets(&input, params, &slices);
     let out = run_helper(&python, "homography", &input, &dir.path().join("homography.json"));
 
     for (k, scene) in scenes.iter().enumerate() {

@@ -22,20 +22,11 @@ fn python() -> Option<PathBuf> {
 /// pydegensac's masks for `sets` (each run with its seed).
 fn pydegensac(python: &PathBuf, sets: &[(Vec<Correspondence>, u64)]) -> Vec<Option<Vec<bool>>> {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let flat: Vec<(Vec<f64>, Vec<f64>)> = sets
-        .iter()
-        .map(|(c, _)| (c.iter().flat_map(|c| c.a).collect(), c.iter().flat_map(|c| c.b).collect()))
-        .collect();
-    let names: Vec<(String, String)> = (0..sets.len()).map(|k| (format!("src{k}"), format!("dst{k}"))).collect();
-    let mut arrays = Vec::new();
-    for ((src, dst), (ns, nd)) in flat.iter().zip(&names) {
-        arrays.push(Array::F64(ns, src, [src.len() / 2, 2]));
-        arrays.push(Array::F64(nd, dst, [dst.len() / 2, 2]));
-    }
     let input = dir.path().join("in.bin");
     let seeds: Vec<u64> = sets.iter().map(|s| s.1).collect();
     let params = serde_json::json!({"sets": sets.len(), "threshold": 8.0, "confidence": 0.99, "max_iters": 10000, "seeds": seeds});
-    write_peer_file(&input, params, &arrays);
+    let slices: Vec<&[Correspondence]> = sets.iter().map(|s| s.0.as_slice()).collect();
+    write_point_sets(&input, params, &slices);
     let output = dir.path().join("out.json");
     let o = std::process::Command::new(python).arg(HELPER).arg(&input).arg(&output).output();
     let o = o.unwrap_or_else(|e| panic!("{HELPER}: {e}"));

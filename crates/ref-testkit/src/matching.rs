@@ -209,3 +209,17 @@ pub fn peer_python(modules: &str) -> Option<PathBuf> {
     eprintln!("{msg}");
     None
 }
+
+/// Writes correspondence sets as the peer file's arrays `src<k>` and `dst<k>` (n x 2, f64:
+/// the query and reference points of set `k`), after `params`.
+pub fn write_point_sets(path: &Path, params: serde_json::Value, sets: &[&[Correspondence]]) {
+    let flat: Vec<(Vec<f64>, Vec<f64>)> =
+        sets.iter().map(|c| (c.iter().flat_map(|c| c.a).collect(), c.iter().flat_map(|c| c.b).collect())).collect();
+    let names: Vec<(String, String)> = (0..sets.len()).map(|k| (format!("src{k}"), format!("dst{k}"))).collect();
+    let mut arrays = Vec::new();
+    for ((src, dst), (ns, nd)) in flat.iter().zip(&names) {
+        arrays.push(Array::F64(ns, src, [src.len() / 2, 2]));
+        arrays.push(Array::F64(nd, dst, [dst.len() / 2, 2]));
+    }
+    write_peer_file(path, params, &arrays);
+}
