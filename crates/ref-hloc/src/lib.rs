@@ -98,7 +98,9 @@ pub fn walk(path: &Path) -> Result<usize, Error> {
             }
             let full = if name == "/" { m.clone() } else { format!("{name}/{m}") };
             if let Ok(d) = g.dataset(&m) {
-                let _ = (d.shape(), d.dtype().map(|t| t.size()), d.layout());
+                // `check_storage` reads the layout, and shape and type only for the layouts it
+                // checks: read them for every dataset, as a reader would.
+                let _ = (d.shape(), d.dtype().map(|t| t.size()));
                 check_storage(path, &name, &m, &d)?;
             } else if g.group(&m).is_ok() {
                 stack.push(full);

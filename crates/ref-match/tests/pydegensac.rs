@@ -43,12 +43,16 @@ fn pydegensac(python: &PathBuf, sets: &[(Vec<Correspondence>, u64)]) -> Vec<Opti
         .collect()
 }
 
-fn ours(c: &[Correspondence], seed: u64) -> Option<Vec<bool>> {
-    let config = RansacConfig { verifier: Verifier::Pydegensac, seed, ..Default::default() };
-    let v = verify(c, &config).unwrap_or_else(|e| panic!("{e}"))?;
+/// The inlier mask `verify` gives under `config`, `None` for no model.
+fn mask(c: &[Correspondence], config: &RansacConfig) -> Option<Vec<bool>> {
+    let v = verify(c, config).unwrap_or_else(|e| panic!("{e}"))?;
     let mut mask = vec![false; c.len()];
     v.inliers.iter().for_each(|&i| mask[i as usize] = true);
     Some(mask)
+}
+
+fn ours(c: &[Correspondence], seed: u64) -> Option<Vec<bool>> {
+    mask(c, &RansacConfig { verifier: Verifier::Pydegensac, seed, ..Default::default() })
 }
 
 #[test]
@@ -97,15 +101,7 @@ fn pydegensac_verifier_gives_pydegensacs_inliers() {
     let other = sets
         .iter()
         .zip(&theirs)
-        .filter(|((c, seed), t)| {
-            let v = verify(c, &RansacConfig { seed: *seed, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
-            let mask = v.map(|v| {
-                let mut m = vec![false; c.len()];
-                v.inliers.iter().for_each(|&i| m[i as usize] = true);
-                m
-            });
-            mask != **t
-        })
+        .filter(|((c, seed), t)| mask(c, &RansacConfig { seed: *seed, ..Default::default() }) != **t)
         .count();
     eprintln!("LO-RANSAC's inlier sets differ from pydegensac's on {other} of {}", sets.len());
     assert!(other >= sets.len() / 3, "the comparison cannot tell verifiers apart: {other}");

@@ -40,7 +40,8 @@
 //! the inlier sets are identical on 238 (`docs/benchmarks.md`).
 
 use super::Correspondence;
-use super::linalg::{Normalisation, mul3, normal_matrix, symmetric_eigen, transpose3, unit_frobenius};
+use super::homography::scale_like_dlt;
+use super::linalg::{Normalisation, mul3, normal_matrix, symmetric_eigen, transpose3};
 use std::collections::HashMap;
 
 /// pydegensac's constants: LO starts at sample 50, 10 inner rounds, 4 refinement fits.
@@ -152,23 +153,29 @@ fn sampson(h: &H, points: &[Correspondence], out: &mut Vec<f64>) {
     }));
 }
 
-/// `max(|G⁻¹ a - b|, |G b - a|)` in pixels, `G = hᵀ` (maps `b` to `a`), with pydegensac's
-/// `1e-10` added to each projective denominator.
-fn symmetric_error(h: &H, c: &Correspondence) -> f64 {
+/// The two maps of the symmetric check for model `h`: `G = hᵀ` (maps `b` to `a`) and `G⁻¹`;
+/// `None` when `G` is singular (every correspondence then fails the check).
+fn transfer_maps(h: &H) -> Option<([f64; 9], [f64; 9])> {
     let g = transpose3(h);
-    let Some(gi) = inverse3(&g) else { return f64::INFINITY };
+    inverse3(&g).map(|gi| (g, gi))
+}
+
+/// `max(|G⁻¹ a - b|, |G b - a|)` in pixels for the maps of [`transfer_maps`], with
+/// pydegensac's `1e-10` added to each projective denominator.
+fn symmetric_error(maps: &Option<([f64; 9], [f64; 9])>, c: &Correspondence) -> f64 {
+    let Some((g, gi)) = maps else { return f64::INFINITY };
     let project = |m: &[f64; 9], [x, y]: [f64; 2]| {
         let w = m[6] * x + m[7] * y + m[8] + 1e-10;
         [(m[0] * x + m[1] * y + m[2]) / w, (m[3] * x + m[4] * y + m[5]) / w]
     };
-    let (fa, bb) = (project(&gi, c.a), project(&g, c.b));
+    let (fa, bb) = (project(gi, c.a), project(g, c.b));
     let d1 = (c.b[0] - fa[0]).powi(2) + (c.b[1] - fa[1]).powi(2);
     let d2 = (c.a[0] - bb[0]).powi(2) + (c.a[1] - bb[1]).powi(2);
     let v = d1.max(d2).sqrt();
     if v.is_nan() { f64::INFINITY } else { v }
 }
 
-pub(crate) fn inverse3(m: &[f64; 9]) -> Option<[f64; 9]> {
+fn inverse3(m: &[f64; 9]) -> Option<[f64; 9]> {
     let c = [
         m[4] * m[8] - m[5] * m[7],
         m[5] * m[6] - m[3] * m[8],
@@ -224,7 +231,7 @@ fn rows_of(c: &Correspondence) -> [[f64; 9]; 2] {
 /// computes it: Gauss-Jordan elimination with partial pivoting, a column whose pivot is below
 /// `1e-12` (absolute) free. Returns the first null vector (the first free variable set to 1,
 /// the others 0) and the null space's dimension, which a minimal sample needs to be 1.
-fn null_space(four: [&Correspondence; 4]) -> ([f64; 9], usize) {
+fn null_space(four: &[Correspondence; 4]) -> ([f64; 9], usize) {
     let mut m = [[0.0f64; 9]; 9]; // eight equations and a zero row
     for (k, c) in four.iter().enumerate() {
         let [r0, r1] = rows_of(c);
@@ -277,7 +284,7 @@ fn null_space(four: [&Correspondence; 4]) -> ([f64; 9], usize) {
 
 /// The minimal solution in raw pixel coordinates, `None` when the system's rank is not 8.
 fn minimal(s: &[Correspondence; 4]) -> Option<H> {
-    let (h, nullity) = null_space([&s[0], &s[1], &s[2], &s[3]]);
+    let (h, nullity) = null_space(s);
     (nullity == 1).then_some(h)
 }
 
@@ -290,20 +297,17 @@ fn minimal(s: &[Correspondence; 4]) -> Option<H> {
 /// verifier does the same.
 const DEAD_FOUR_POINT_FIT: H = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
 
-/// Least squares on the correspondences `idx` (pydegensac's `u2h`): for exactly 4 the first
-/// null vector of their raw system, whatever its rank (two identical correspondences, common
-/// among SIFT's matches, make it rank-deficient); for more, the Hartley-normalised algebraic
+/// Least squares on the correspondences `idx` (pydegensac's `u2h`): for exactly 4
+/// [`DEAD_FOUR_POINT_FIT`], as pydegensac returns; for more, the Hartley-normalised algebraic
 /// least squares (the eigenvector of the smallest eigenvalue of the normal equations). `None`
 /// for fewer than 4 points or when every point of an image coincides.
 fn least_squares(points: &[Correspondence], idx: &[u32]) -> Option<H> {
-    if idx.len() < 4 {
-        return None;
+    match idx.len() {
+        0..4 => return None,
+        4 => return Some(DEAD_FOUR_POINT_FIT),
+        _ => {}
     }
-    let pick: Vec<&Correspondence> = idx.iter().map(|&i| &points[i as usize]).collect();
-    if pick.len() == 4 {
-        return Some(DEAD_FOUR_POINT_FIT);
-    }
-    let owned: Vec<Correspondence> = pick.iter().map(|c| **c).collect();
+    let owned: Vec<Correspondence> = idx.iter().map(|&i| points[i as usize]).collect();
     let na = Normalisation::of(&owned, |c| c.a)?;
     let nb = Normalisation::of(&owned, |c| c.b)?;
     let normalised = owned.iter().map(|c| Correspondence { a: na.apply(c.a), b: nb.apply(c.b) });
@@ -370,7 +374,12 @@ impl Run<'_> {
 
     /// Inliers (at `th`, by `errors`) whose symmetric error under `h` passes the check.
     fn symmetric_inliers(&self, h: &H, errors: &[f64]) -> usize {
-        errors.iter().zip(self.points).filter(|(e, c)| **e <= self.th && symmetric_error(h, c) <= self.sym_th).count()
+        let maps = transfer_maps(h);
+        errors
+            .iter()
+            .zip(self.points)
+            .filter(|(e, c)| **e <= self.th && symmetric_error(&maps, c) <= self.sym_th)
+            .count()
     }
 
     /// Iterated least squares from `start` (pydegensac's `exp_iterHcustom`): `None` when it
@@ -428,8 +437,8 @@ impl Run<'_> {
     fn local_optimisation(&mut self, current: &H, best: &Option<Model>) -> Option<Model> {
         let th = self.th;
         let started_in = self.slot[0];
-        let start = self.buffers[self.slot[4]].clone();
-        let h = least_squares(self.points, &within(&start, TC * th * LSQ_WIDEN)).unwrap_or(*current);
+        let h =
+            least_squares(self.points, &within(&self.buffers[self.slot[4]], TC * th * LSQ_WIDEN)).unwrap_or(*current);
         let first = self.model(h);
         self.put(started_in, &first.errors);
         let mut inliers = within(&first.errors, th);
@@ -439,9 +448,7 @@ impl Run<'_> {
         if floor >= lo.score.msac || close_to_singular(&lo.h) {
             return None;
         }
-        let stale = std::mem::take(&mut self.buffers[started_in]);
-        lo.score.symmetric = self.symmetric_inliers(&lo.h, &stale);
-        self.buffers[started_in] = stale;
+        lo.score.symmetric = self.symmetric_inliers(&lo.h, &self.buffers[started_in]);
         if lo.score.symmetric < best.as_ref().map_or(0, |b| b.score.symmetric) {
             return None;
         }
@@ -526,6 +533,7 @@ pub(crate) fn verify(
         }
         last = Some(h);
         let mut m = run.model(h);
+        let score = m.score; // its count and MSAC score, for the LO bookkeeping below
         let d = run.slot[0];
         run.put(d, &m.errors);
         let mut new_best = false;
@@ -535,13 +543,13 @@ pub(crate) fn verify(
                 continue;
             }
             run.slot.swap(0, 3);
-            best = Some(m.clone());
+            best = Some(m);
             new_best = true;
         }
         let mut optimise = false;
-        if best_sample < m.score.msac {
+        if best_sample < score.msac {
             optimise = samples > LO_START;
-            (best_sample, best_sample_inliers) = (m.score.msac, m.score.inliers);
+            (best_sample, best_sample_inliers) = (score.msac, score.inliers);
             run.slot[4] = d;
         }
         if samples >= LO_START && lo_runs == 0 && best_sample_inliers > 4 {
@@ -567,12 +575,11 @@ pub(crate) fn verify(
     }
     let best = best?;
     let errors = &run.buffers[run.slot[3]];
+    let maps = transfer_maps(&best.h);
     let inliers: Vec<u32> = (0..n as u32)
-        .filter(|&i| errors[i as usize] <= run.th && symmetric_error(&best.h, &points[i as usize]) <= run.sym_th)
+        .filter(|&i| errors[i as usize] <= run.th && symmetric_error(&maps, &points[i as usize]) <= run.sym_th)
         .collect();
-    let forward = inverse3(&transpose3(&best.h))?;
-    let h = unit_frobenius(forward)?;
-    let h = if h[8].abs() > 1e-9 { h.map(|v| v / h[8]) } else { h };
+    let h = scale_like_dlt(maps?.1)?;
     Some(Outcome { h, inliers, samples })
 }
 
@@ -607,7 +614,7 @@ mod tests {
         assert!((0.2..1.5).contains(&once), "{once}");
         sampson(&h.map(|v| v * -3.7), &[off], &mut e);
         assert!((e[0] - once).abs() < 1e-12 * once.max(1.0), "{} vs {once}", e[0]);
-        assert!(symmetric_error(&h, &Correspondence { a, b }) < 1e-6);
+        assert!(symmetric_error(&transfer_maps(&h), &Correspondence { a, b }) < 1e-6);
     }
 
     #[test]
@@ -620,14 +627,14 @@ mod tests {
         let c: Vec<Correspondence> = [[10.0, 20.0], [600.0, 15.0], [580.0, 470.0], [30.0, 450.0]]
             .map(|b| Correspondence { a: to_a(b), b })
             .to_vec();
-        let (h, nullity) = null_space([&c[0], &c[1], &c[2], &c[3]]);
+        let (h, nullity) = null_space(&[c[0], c[1], c[2], c[3]]);
         assert_eq!(nullity, 1);
         for (got, want) in transpose3(&h).iter().zip(&g) {
             assert!((got / h[8] - want).abs() < 1e-9 * want.abs().max(1.0), "{h:?}");
         }
         assert!(minimal(&[c[0], c[1], c[2], c[3]]).is_some());
         // SIFT's duplicate keypoints: two identical correspondences leave 6 equations.
-        let (_, nullity) = null_space([&c[0], &c[1], &c[2], &c[2]]);
+        let (_, nullity) = null_space(&[c[0], c[1], c[2], c[2]]);
         assert_eq!(nullity, 3);
         assert!(minimal(&[c[0], c[1], c[2], c[2]]).is_none());
         // pydegensac's four-point least squares gives the dead model whatever the points.

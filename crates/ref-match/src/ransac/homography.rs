@@ -261,7 +261,7 @@ pub(crate) fn four_point(s: &[Correspondence]) -> Option<[f64; 9]> {
 
 /// `H[8] = 1` unless `H[8]` is negligible (below `1e-9` of the Frobenius norm), then unit
 /// Frobenius norm; `None` for a zero or non-finite matrix.
-fn scale_like_dlt(h: [f64; 9]) -> Option<[f64; 9]> {
+pub(crate) fn scale_like_dlt(h: [f64; 9]) -> Option<[f64; 9]> {
     let h = unit_frobenius(h)?;
     if h[8].abs() > 1e-9 { Some(h.map(|v| v / h[8])) } else { Some(h) }
 }
