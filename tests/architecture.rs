@@ -138,3 +138,32 @@ fn the_architecture_document_matches_cargo_metadata() {
     }
     assert!(problems.is_empty(), "docs/ARCHITECTURE.md disagrees with the workspace:\n{}", problems.join("\n"));
 }
+
+/// The packages the default `ref-dataset` build compiles (normal and build dependencies).
+fn default_build_packages(features: &[&str]) -> BTreeSet<String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut args = vec!["tree", "-p", "ref-dataset", "-e", "normal,build", "--prefix", "none", "--offline"];
+    args.extend_from_slice(features);
+    let out = std::process::Command::new(cargo)
+        .args(&args)
+        .current_dir(root())
+        .output()
+        .unwrap_or_else(|e| panic!("cargo tree: {e}"));
+    assert!(out.status.success(), "cargo tree: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().map(str::to_owned))
+        .collect()
+}
+
+#[test]
+fn the_default_build_compiles_no_training_stack() {
+    // The README's main job builds `ref-dataset` without features: burn (training only) must
+    // not be in it. The negative control: with `--features train` it is.
+    let default = default_build_packages(&[]);
+    let trained = default_build_packages(&["--features", "train"]);
+    assert!(default.contains("ref-nets") && default.contains("gemm"), "the tree was read: {default:?}");
+    let burn: Vec<&String> = default.iter().filter(|p| p.starts_with("burn") || *p == "ref-train").collect();
+    assert!(burn.is_empty(), "the default build compiles {burn:?}; training belongs behind `--features train`");
+    assert!(trained.contains("burn") && trained.contains("ref-train"), "with --features train: {trained:?}");
+}

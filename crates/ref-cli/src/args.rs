@@ -273,6 +273,7 @@ pub fn height_m(s: &str) -> Result<f64, String> {
 }
 
 /// A learning rate: (0, 1].
+#[cfg(feature = "train")]
 pub fn learning_rate(s: &str) -> Result<f64, String> {
     number_in(s, 0.0, 1.0, true)
 }
@@ -366,7 +367,7 @@ pub const EVAL_TOP_K: usize = 2048;
 #[derive(Debug, Args, Clone)]
 pub struct MethodArgs {
     /// Methods, comma-separated: presets (`ref`, `rord-style` or `rord`, `r2d2`, `sift`,
-    /// `ensemble` = ReF + RoRD-style), `a+b` for the ensemble of any extractors, or method files
+    /// `ensemble` = ReF + RoRD-style, `ref-rotation-prior`), `a+b` for the ensemble of any extractors, or method files
     /// (.toml, .json); `ref-dataset methods` lists the presets.
     #[arg(long, default_value = "ensemble")]
     pub method: String,

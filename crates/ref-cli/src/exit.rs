@@ -127,6 +127,7 @@ fn code_of_cause(cause: &(dyn StdError + 'static)) -> Option<Code> {
             _ => None,
         };
     }
+    #[cfg(feature = "train")]
     if let Some(t) = cause.downcast_ref::<ref_train::TrainError>() {
         return match t {
             ref_train::TrainError::Damaged { .. } => Some(Code::Damaged),
@@ -265,6 +266,7 @@ mod tests {
             (io(std::io::Error::from(std::io::ErrorKind::StorageFull)), Code::Output),
             (io(std::io::Error::from_raw_os_error(27)), Code::Output),
             (io(std::io::Error::from(std::io::ErrorKind::NotFound)), Code::Input),
+            #[cfg(feature = "train")]
             (
                 anyhow::Error::new(ref_train::TrainError::Damaged { path: "s".into(), problem: "checksum".into() }),
                 Code::Damaged,

@@ -72,7 +72,7 @@ impl Conv2d {
     ) -> Result<Self, Error> {
         let [cout, cin, kh, kw] = shape;
         if kh != kw || kh == 0 || weight.len() != cout * cin * kh * kw || dilation == 0 {
-            return Err(Error::Backend(format!(
+            return Err(Error::Layer(format!(
                 "convolution weight of {} values does not fit shape {shape:?} (square kernels only)",
                 weight.len()
             )));
@@ -80,13 +80,13 @@ impl Conv2d {
         let k = kh;
         let bias = bias.unwrap_or_else(|| vec![0.0; cout]);
         if bias.len() != cout {
-            return Err(Error::Backend(format!("bias has {} values for {cout} channels", bias.len())));
+            return Err(Error::Layer(format!("bias has {} values for {cout} channels", bias.len())));
         }
         let affine = match bn {
             None => None,
             Some(bn) => {
                 if [&bn.gamma, &bn.beta, &bn.mean, &bn.var].iter().any(|v| v.len() != cout) {
-                    return Err(Error::Backend(format!("BatchNorm statistics are not {cout} long")));
+                    return Err(Error::Layer(format!("BatchNorm statistics are not {cout} long")));
                 }
                 // ATen's batch_norm_cpu_transform_input: invstd = 1 / sqrt(var + eps) in the
                 // input's type, alpha = invstd * weight, beta = bias - mean * alpha.
@@ -131,11 +131,11 @@ impl Conv2d {
     pub fn run(&self, x: &Padded, out_pad: usize, out_slack: usize, recycle: Vec<f32>) -> Result<Padded, Error> {
         let (k, d, p, span) = (self.kernel, self.dilation, self.padding, self.span());
         if x.c != self.cin {
-            return Err(Error::Backend(format!("convolution expects {} channels, got {}", self.cin, x.c)));
+            return Err(Error::Layer(format!("convolution expects {} channels, got {}", self.cin, x.c)));
         }
         let (hp, wp) = (x.h + 2 * p, x.w + 2 * p);
         if x.h == 0 || x.w == 0 || hp <= span || wp <= span {
-            return Err(Error::Backend(format!(
+            return Err(Error::Layer(format!(
                 "a {}x{} input is smaller than a {k}x{k} kernel with dilation {d}",
                 x.h, x.w
             )));

@@ -4,13 +4,12 @@
 //! one Newton step of sub-pixel refinement and bilinearly sampled descriptors, as RoRD's
 //! `lib/model_test.py` and `lib/pyramid.py` compute them.
 
-use burn::tensor::Device;
 use ref_features::{Features, Keypoint, RgbImage};
 use ref_weights::Checkpoint;
 
 use crate::Error;
-use crate::backend::{ConvBlock, Pool, run_blocks};
 use crate::dense::Dense;
+use crate::layers::{ConvBlock, Pool, run_blocks};
 use crate::load::Loader;
 use crate::resize::bilinear;
 
@@ -74,8 +73,8 @@ pub fn caffe_input(image: &RgbImage) -> Dense {
 impl D2Net {
     /// Loads a RoRD / D2-Net checkpoint (`{'model': state_dict}`, keys
     /// `dense_feature_extraction.model.N.*`; also accepts the bare `model.N.*` keys).
-    pub fn from_checkpoint(ck: &Checkpoint, device: &Device) -> Result<Self, Error> {
-        let l = Loader::new(ck, "rord", device);
+    pub fn from_checkpoint(ck: &Checkpoint) -> Result<Self, Error> {
+        let l = Loader::new(ck, "rord");
         let prefix = if l.has("dense_feature_extraction.model.0.weight") {
             "dense_feature_extraction.model"
         } else if l.has("model.0.weight") {
@@ -87,7 +86,7 @@ impl D2Net {
         for (idx, cin, cout, d, pool) in VGG {
             let weight = l.tensor4(&format!("{prefix}.{idx}.weight"), Some([cout, cin, 3, 3]))?;
             let bias = Some(l.vector(&format!("{prefix}.{idx}.bias"), cout)?);
-            blocks.push(ConvBlock::new(&weight, bias.as_ref(), d, d, None, true, pool)?);
+            blocks.push(ConvBlock::new(weight, bias, d, d, None, true, pool)?);
         }
         Ok(D2Net { blocks })
     }

@@ -16,9 +16,9 @@ pub enum Error {
     /// The input image cannot be processed.
     #[error("image of {width}x{height} pixels: {reason}")]
     Image { width: u32, height: u32, reason: String },
-    /// The tensor backend failed.
-    #[error("tensor backend: {0}")]
-    Backend(String),
+    /// A layer's tensors do not fit together, or an input does not fit a layer.
+    #[error("network layer: {0}")]
+    Layer(String),
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
 }

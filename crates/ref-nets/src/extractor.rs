@@ -6,7 +6,6 @@ use ref_features::{Error as FeatureError, FeatureExtractor, Features, RgbImage, 
 use ref_weights::{Checkpoint, Value};
 
 use crate::Error;
-use crate::backend::device;
 use crate::d2net::{D2Net, D2NetConfig};
 use crate::detect::{PyramidConfig, R2D2_THRESHOLD, extract_multiscale};
 use crate::r2d2::R2d2Net;
@@ -89,7 +88,6 @@ impl NetExtractor {
     pub fn load(method: Method, weights: &Path, mut config: NetConfig) -> Result<Self, Error> {
         let ck = ref_weights::load(weights)?;
         refuse_non_finite(&ck, weights, method)?;
-        let dev = device();
         let mut name = method.name();
         // Thresholds the settings leave unset come from the checkpoint, else R2D2's.
         for (key, slot) in [
@@ -101,7 +99,7 @@ impl NetExtractor {
             }
         }
         let net = match method {
-            Method::R2d2 => Net::R2d2(R2d2Net::from_checkpoint(&ck, &dev)?),
+            Method::R2d2 => Net::R2d2(R2d2Net::from_checkpoint(&ck)?),
             Method::Ref => {
                 if let Some(Value::Str(s)) = ck.extra.get("ref_arch") {
                     config.ref_arch = serde_json::from_str(s).map_err(|e| Error::WrongCheckpoint {
@@ -110,24 +108,24 @@ impl NetExtractor {
                         reason: format!("metadata `ref_arch` is not a ReF architecture: {e}"),
                     })?;
                 }
-                let mut n = RefNet::from_checkpoint(&ck, config.ref_arch.clone(), &dev)?;
+                let mut n = RefNet::from_checkpoint(&ck, config.ref_arch.clone())?;
                 n.descriptors = config.ref_descriptors;
                 Net::Ref(n)
             }
             Method::Rord if ck.extra.contains_key("net") => {
                 name = RORD_STYLE;
-                Net::R2d2(R2d2Net::from_checkpoint(&ck, &dev)?)
+                Net::R2d2(R2d2Net::from_checkpoint(&ck)?)
             }
-            Method::Rord => Net::Rord(D2Net::from_checkpoint(&ck, &dev)?),
+            Method::Rord => Net::Rord(D2Net::from_checkpoint(&ck)?),
         };
         let weights_hash = hash_path(weights)?;
-        let cfg = serde_json::to_string(&config).map_err(|e| Error::Backend(e.to_string()))?;
-        let fingerprint = fingerprint_hash(&[
-            name.as_bytes(),
-            weights_hash.as_bytes(),
-            cfg.as_bytes(),
-            crate::ALGORITHM_VERSION.as_bytes(),
-        ]);
+        let cfg = serde_json::to_string(&config).map_err(|e| Error::Layer(e.to_string()))?;
+        let mut parts =
+            vec![name.as_bytes(), weights_hash.as_bytes(), cfg.as_bytes(), crate::ALGORITHM_VERSION.as_bytes()];
+        if matches!(&net, Net::R2d2(n) if n.arch.fast) {
+            parts.push(FAST_UPSAMPLING.as_bytes());
+        }
+        let fingerprint = fingerprint_hash(&parts);
         Ok(NetExtractor { name, net, config, fingerprint })
     }
 
@@ -135,6 +133,11 @@ impl NetExtractor {
         &self.config
     }
 }
+
+/// Part of the fingerprint of R2D2's `Fast_` networks only: their final 2x upsampling moved
+/// from burn's `interpolate` to [`crate::resize::bilinear`] (PyTorch's own formula), which moves
+/// values by up to 1 ulp. Other networks' features, and so their caches, are unchanged.
+const FAST_UPSAMPLING: &str = "fast-upsampling/ref-nets-bilinear";
 
 /// Refuses a checkpoint with a NaN or infinite weight: such a network detects nothing, and
 /// silently giving zero keypoints would read as a method failing the benchmark.

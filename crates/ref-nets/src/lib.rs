@@ -1,18 +1,18 @@
-//! Local-feature networks on burn's CPU backend: R2D2, ReF (C8 steerable) and RoRD / D2-Net,
+//! Local-feature networks on the CPU: R2D2, ReF (C8 steerable) and RoRD / D2-Net,
 //! each reproducing its reference implementation (golden outputs in `../shared/golden/`).
 //!
 //! Data flow: a checkpoint is read by `ref-weights` (never executing a pickle), a network is
 //! built from its tensors ([`r2d2::R2d2Net`], [`refnet::RefNet`], [`d2net::D2Net`]), an image is
 //! preprocessed into a [`dense::Dense`] input, the convolutions run in [`conv`] (our own
-//! banded matrix products over `gemm`, faster than burn's CPU convolution), the heads run in
-//! burn ([`backend`], the only module that touches burn's API besides the layer loaders), and the keypoint stages
+//! banded matrix products over `gemm`, faster than burn's CPU convolution), the layers are
+//! plain `f32` buffers ([`layers`]; inference uses no tensor library, so building the
+//! benchmark does not compile burn), the 1x1 heads run in [`heads`], and the keypoint stages
 //! ([`detect`] for R2D2 and ReF, [`d2net`]'s hard detection for RoRD) run on the CPU maps.
 //! [`extractor::NetExtractor`] wraps each as a `ref_features::FeatureExtractor`.
 //!
 //! Keypoints are in pixel-index coordinates (centre of the top-left pixel at (0, 0)), as the
 //! reference implementations output them.
 
-pub mod backend;
 pub mod conv;
 pub mod d2net;
 pub mod dense;
@@ -20,6 +20,7 @@ pub mod detect;
 mod error;
 pub mod extractor;
 pub mod heads;
+pub mod layers;
 mod load;
 pub mod r2d2;
 pub mod refnet;

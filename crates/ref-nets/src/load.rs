@@ -2,22 +2,20 @@
 
 use std::path::Path;
 
-use burn::tensor::{Device, Tensor, TensorData};
 use ref_weights::Checkpoint;
 
 use crate::Error;
-use crate::backend::{BatchNorm, T1, T4};
+use crate::layers::{BatchNorm, Weight};
 
 /// A view of a checkpoint for one network.
 pub(crate) struct Loader<'a> {
     pub ck: &'a Checkpoint,
     pub method: &'static str,
-    pub device: Device,
 }
 
 impl<'a> Loader<'a> {
-    pub fn new(ck: &'a Checkpoint, method: &'static str, device: &Device) -> Self {
-        Loader { ck, method, device: device.clone() }
+    pub fn new(ck: &'a Checkpoint, method: &'static str) -> Self {
+        Loader { ck, method }
     }
 
     pub fn path(&self) -> &Path {
@@ -53,7 +51,7 @@ impl<'a> Loader<'a> {
         Ok((t.to_f32()?, t.shape.clone()))
     }
 
-    pub fn tensor4(&self, key: &str, expected: Option<[usize; 4]>) -> Result<T4, Error> {
+    pub fn tensor4(&self, key: &str, expected: Option<[usize; 4]>) -> Result<Weight, Error> {
         let (v, s) = self.raw(key, expected.as_ref().map(|e| e.as_slice()))?;
         if s.len() != 4 {
             return Err(Error::Shape {
@@ -64,21 +62,12 @@ impl<'a> Loader<'a> {
                 found: s,
             });
         }
-        Ok(Tensor::from_data(TensorData::new(v, [s[0], s[1], s[2], s[3]]), &self.device))
+        Ok(Weight { dims: [s[0], s[1], s[2], s[3]], data: v })
     }
 
-    pub fn vector(&self, key: &str, len: usize) -> Result<T1, Error> {
-        let (v, _) = self.raw(key, Some(&[len]))?;
-        Ok(Tensor::from_data(TensorData::new(v, [len]), &self.device))
-    }
-
-    pub fn values(&self, key: &str, len: usize) -> Result<Vec<f32>, Error> {
+    /// The values of the 1-D tensor `key`, which must hold `len` of them.
+    pub fn vector(&self, key: &str, len: usize) -> Result<Vec<f32>, Error> {
         Ok(self.raw(key, Some(&[len]))?.0)
-    }
-
-    pub fn vector_of(&self, v: Vec<f32>) -> T1 {
-        let n = v.len();
-        Tensor::from_data(TensorData::new(v, [n]), &self.device)
     }
 
     /// A BatchNorm from `prefix.{running_mean,running_var}` and, if present (affine),
@@ -89,7 +78,7 @@ impl<'a> Loader<'a> {
         let (gamma, beta) = if self.has(&format!("{prefix}.weight")) {
             (self.vector(&format!("{prefix}.weight"), channels)?, self.vector(&format!("{prefix}.bias"), channels)?)
         } else {
-            (self.vector_of(vec![1.0; channels]), self.vector_of(vec![0.0; channels]))
+            (vec![1.0; channels], vec![0.0; channels])
         };
         Ok(BatchNorm { gamma, beta, mean, var, eps: 1e-5 })
     }

@@ -1,18 +1,16 @@
 //! R2D2 (Revaud et al. 2019, naver/r2d2 `nets/patchnet.py`): `Quad_L2Net_ConfCFS` and its
 //! `mchan` and `Fast_` variants, rebuilt layer by layer from the checkpoint's `net` string.
 
-use burn::tensor::Device;
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 use ref_features::RgbImage;
 use ref_weights::{Checkpoint, Value};
 
 use crate::Error;
-use crate::backend::{ConvBlock, Pool, head, run_blocks, to_dense, to_tensor};
 use crate::dense::Dense;
 use crate::detect::{ConfidenceNet, DenseOutput};
 use crate::heads::{Head, confidences, l2_normalize};
+use crate::layers::{ConvBlock, Pool, head, run_blocks};
 use crate::load::Loader;
+use crate::resize::bilinear;
 
 /// ImageNet normalisation (torchvision `Normalize`, RGB order).
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
@@ -157,15 +155,14 @@ pub struct R2d2Net {
     blocks: Vec<ConvBlock>,
     clf: Head,
     sal: Head,
-    device: Device,
 }
 
 impl R2d2Net {
     /// Builds the network from an official checkpoint (`{'net': ..., 'state_dict': ...}`, keys
     /// with or without `module.`) or from a safetensors file with a `net` metadata entry.
-    pub fn from_checkpoint(ck: &Checkpoint, device: &Device) -> Result<Self, Error> {
+    pub fn from_checkpoint(ck: &Checkpoint) -> Result<Self, Error> {
         let ck = ck.clone().strip_prefix("module.");
-        let l = Loader::new(&ck, "r2d2", device);
+        let l = Loader::new(&ck, "r2d2");
         let net = match ck.extra.get("net") {
             Some(Value::Str(s)) => s.clone(),
             _ if l.has("ops.0.weight") && l.has("clf.weight") => {
@@ -181,11 +178,11 @@ impl R2d2Net {
             let bias = Some(l.vector(&format!("{p}.bias"), s.cout)?);
             let bn = if s.bn { Some(l.batch_norm(&format!("ops.{}", s.index + 1), s.cout)?) } else { None };
             let pool = (s.max_pool > 1).then_some(Pool::Max(s.max_pool));
-            blocks.push(ConvBlock::new(&weight, bias.as_ref(), s.padding, s.dilation, bn.as_ref(), s.relu, pool)?);
+            blocks.push(ConvBlock::new(weight, bias, s.padding, s.dilation, bn, s.relu, pool)?);
         }
-        let clf = head(&l.tensor4("clf.weight", Some([2, arch.dim, 1, 1]))?, &l.vector("clf.bias", 2)?)?;
-        let sal = head(&l.tensor4("sal.weight", Some([1, arch.dim, 1, 1]))?, &l.vector("sal.bias", 1)?)?;
-        Ok(R2d2Net { arch, blocks, clf, sal, device: device.clone() })
+        let clf = head(l.tensor4("clf.weight", Some([2, arch.dim, 1, 1]))?, l.vector("clf.bias", 2)?)?;
+        let sal = head(l.tensor4("sal.weight", Some([1, arch.dim, 1, 1]))?, l.vector("sal.bias", 1)?)?;
+        Ok(R2d2Net { arch, blocks, clf, sal })
     }
 
     /// The raw (un-normalised) descriptor map of the last convolution.
@@ -194,11 +191,8 @@ impl R2d2Net {
         if !self.arch.fast {
             return Ok(x);
         }
-        let (ph, pw) = (x.h, x.w);
-        let opts = InterpolateOptions::new(InterpolateMode::Bilinear)
-            .with_align_corners(false)
-            .with_output_size([ph * 2, pw * 2]);
-        to_dense(interpolate(to_tensor(&x, &self.device), opts))
+        // `F.interpolate(scale_factor=2, mode='bilinear', align_corners=False)`.
+        Ok(bilinear(&x, x.h * 2, x.w * 2, false))
     }
 }
 

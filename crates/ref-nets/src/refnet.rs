@@ -11,15 +11,14 @@
 //! this project's safetensors (the same keys as e2cnn). Field `f` owns channels `8f .. 8f + 7`,
 //! channel `8f + r` being orientation `r` (rotation by `r * 45` degrees).
 
-use burn::tensor::Device;
 use ref_features::RgbImage;
 use ref_weights::Checkpoint;
 
 use crate::Error;
-use crate::backend::{BatchNorm, ConvBlock, T1, T4, head, run_blocks};
 use crate::dense::Dense;
 use crate::detect::{ConfidenceNet, DenseOutput};
 use crate::heads::{Head, confidences, group_max, l2_normalize};
+use crate::layers::{BatchNorm, ConvBlock, Weight, head, run_blocks};
 use crate::load::Loader;
 use crate::r2d2::imagenet_input;
 
@@ -96,8 +95,8 @@ fn repeat_fields(v: &[f32], group: usize) -> Vec<f32> {
 
 impl RefNet {
     /// Builds ReF from a checkpoint in any of the accepted forms.
-    pub fn from_checkpoint(ck: &Checkpoint, arch: RefArch, device: &Device) -> Result<Self, Error> {
-        let l = Loader::new(ck, "ref", device);
+    pub fn from_checkpoint(ck: &Checkpoint, arch: RefArch) -> Result<Self, Error> {
+        let l = Loader::new(ck, "ref");
         if arch.fields.len() != arch.dilations.len() || arch.fields.is_empty() {
             return Err(l.wrong("fields and dilations must list the same number of layers"));
         }
@@ -126,8 +125,8 @@ impl RefNet {
                 let (conv, norm) = (3 * layer, 3 * layer + 1);
                 let (w, b) = self_conv(&l, conv, n_in, n_out, cin, cout)?;
                 let p = format!("body.{norm}.batch_norm_[{GROUP}]");
-                let field = |name: &str| -> Result<T1, Error> {
-                    Ok(l.vector_of(repeat_fields(&l.values(&format!("{p}.{name}"), n_out)?, GROUP)))
+                let field = |name: &str| -> Result<Vec<f32>, Error> {
+                    Ok(repeat_fields(&l.vector(&format!("{p}.{name}"), n_out)?, GROUP))
                 };
                 let bn = BatchNorm {
                     gamma: field("weight")?,
@@ -138,12 +137,12 @@ impl RefNet {
                 };
                 (w, b, bn)
             };
-            blocks.push(ConvBlock::new(&weight, Some(&bias), d, d, Some(&bn), true, None)?);
+            blocks.push(ConvBlock::new(weight, Some(bias), d, d, Some(bn), true, None)?);
             n_in = n_out;
         }
         let dim = n_in;
         let head = |w: &str, b: &str, o: usize| -> Result<Head, Error> {
-            head(&l.tensor4(w, Some([o, dim, 1, 1]))?, &l.vector(b, o)?)
+            head(l.tensor4(w, Some([o, dim, 1, 1]))?, l.vector(b, o)?)
         };
         let (clf, sal) = if exported {
             (head("clf_weight", "clf_bias", 2)?, head("sal_weight", "sal_bias", 1)?)
@@ -173,7 +172,7 @@ fn self_conv(
     n_out: usize,
     cin: usize,
     cout: usize,
-) -> Result<(T4, T1), Error> {
+) -> Result<(Weight, Vec<f32>), Error> {
     let p = format!("body.{conv}");
     if l.has(&format!("{p}.filter")) && !l.has(&format!("{p}.weights")) {
         return Ok((
@@ -198,11 +197,10 @@ fn self_conv(
     let dims = [bshape[0], bshape[1], bshape[2], bshape[3]];
     let (coef, _) = l.raw(&format!("{p}.weights"), Some(&[n_out * fields_in * dims[0]]))?;
     let w = expand_filter(&coef, &basis, dims, n_out, fields_in);
-    let bias = l.values(&format!("{p}.bias"), n_out)?;
+    let bias = l.vector(&format!("{p}.bias"), n_out)?;
     let (be, _) = l.raw(&format!("{p}.bias_expansion"), Some(&[cout, n_out]))?;
     let expanded: Vec<f32> = (0..cout).map(|c| (0..n_out).map(|f| be[c * n_out + f] * bias[f]).sum()).collect();
-    let weight = burn::tensor::Tensor::from_data(burn::tensor::TensorData::new(w, [cout, cin, 3, 3]), &l.device);
-    Ok((weight, l.vector_of(expanded)))
+    Ok((Weight { dims: [cout, cin, 3, 3], data: w }, expanded))
 }
 
 impl ConfidenceNet for RefNet {

@@ -87,9 +87,8 @@ fn assert_same_keypoints(name: &str, ours: &Features, dir: &Path, prefix: &str) 
 #[test]
 fn r2d2_wasf_dense_maps_and_keypoints_match_naver_code() {
     let Some(s) = shared() else { return };
-    let dev = ref_nets::backend::device();
-    let net = R2d2Net::from_checkpoint(&load(&s.join("weights/r2d2/r2d2_WASF_N16.pt")), &dev)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let net =
+        R2d2Net::from_checkpoint(&load(&s.join("weights/r2d2/r2d2_WASF_N16.pt"))).unwrap_or_else(|e| panic!("{e}"));
     let g = s.join("golden/r2d2/r2d2_WASF_N16");
     let img = image(&s.join("golden/r2d2/input.png"));
     let out = net.forward(&net.preprocess(&img)).unwrap_or_else(|e| panic!("{e}"));
@@ -109,8 +108,7 @@ fn r2d2_wasf_dense_maps_and_keypoints_match_naver_code() {
 #[test]
 fn faster_r2d2_matches_naver_code() {
     let Some(s) = shared() else { return };
-    let dev = ref_nets::backend::device();
-    let net = R2d2Net::from_checkpoint(&load(&s.join("weights/r2d2/faster2d2_WASF_N16.pt")), &dev)
+    let net = R2d2Net::from_checkpoint(&load(&s.join("weights/r2d2/faster2d2_WASF_N16.pt")))
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(net.arch.fast);
     let g = s.join("golden/r2d2/faster2d2_WASF_N16");
@@ -133,9 +131,8 @@ fn r2d2_multiscale_pyramid_matches_the_reference_counts() {
     // The golden README records the reference's genuinely multi-scale run (ms03 settings):
     // 1205 detections over 7 levels, and the kept counts per scale in the top 500.
     let Some(s) = shared() else { return };
-    let dev = ref_nets::backend::device();
-    let net = R2d2Net::from_checkpoint(&load(&s.join("weights/r2d2/r2d2_WASF_N16.pt")), &dev)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let net =
+        R2d2Net::from_checkpoint(&load(&s.join("weights/r2d2/r2d2_WASF_N16.pt"))).unwrap_or_else(|e| panic!("{e}"));
     let img = image(&s.join("golden/r2d2/input.png"));
     let ms = PyramidConfig { min_size: 0.0, max_size: 9999.0, min_scale: 0.3, top_k: None, ..PyramidConfig::default() };
     let all = extract_multiscale(&net, &img, &ms).unwrap_or_else(|e| panic!("{e}"));
@@ -150,8 +147,7 @@ fn r2d2_multiscale_pyramid_matches_the_reference_counts() {
 }
 
 fn ref_net(s: &Path) -> RefNet {
-    let dev = ref_nets::backend::device();
-    RefNet::from_checkpoint(&load(&s.join("golden/ref_c8/e2cnn_state_dict.pth")), RefArch::default(), &dev)
+    RefNet::from_checkpoint(&load(&s.join("golden/ref_c8/e2cnn_state_dict.pth")), RefArch::default())
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -159,8 +155,7 @@ fn ref_net(s: &Path) -> RefNet {
 fn ref_matches_e2cnn_on_an_image_and_its_rotation() {
     let Some(s) = shared() else { return };
     let g = s.join("golden/ref_c8/outputs");
-    let dev = ref_nets::backend::device();
-    let exported = RefNet::from_checkpoint(&load(&s.join("golden/ref_c8/exported")), RefArch::default(), &dev)
+    let exported = RefNet::from_checkpoint(&load(&s.join("golden/ref_c8/exported")), RefArch::default())
         .unwrap_or_else(|e| panic!("{e}"));
     for (net, form) in [(ref_net(&s), "e2cnn train form"), (exported, "exported filters")] {
         for name in ["input", "input_rot90"] {
@@ -224,9 +219,7 @@ fn ref_is_equivariant_to_90_degree_rotations() {
 }
 
 fn d2net(s: &Path) -> D2Net {
-    let dev = ref_nets::backend::device();
-    D2Net::from_checkpoint(&load(&s.join("golden/d2net_rord/d2net_rord_random.pth")), &dev)
-        .unwrap_or_else(|e| panic!("{e}"))
+    D2Net::from_checkpoint(&load(&s.join("golden/d2net_rord/d2net_rord_random.pth"))).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
@@ -275,18 +268,17 @@ fn d2net_matches_rord_code() {
 #[test]
 fn wrong_checkpoints_are_refused_with_the_file_named() {
     let Some(s) = shared() else { return };
-    let dev = ref_nets::backend::device();
     let r2d2 = load(&s.join("weights/r2d2/r2d2_WASF_N16.pt"));
     let rord = load(&s.join("golden/d2net_rord/d2net_rord_random.pth"));
-    let e = D2Net::from_checkpoint(&r2d2, &dev).err().map(|e| e.to_string()).unwrap_or_default();
+    let e = D2Net::from_checkpoint(&r2d2).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.contains("r2d2_WASF_N16.pt") && e.contains("not a rord checkpoint"), "{e}");
-    let e = R2d2Net::from_checkpoint(&rord, &dev).err().map(|e| e.to_string()).unwrap_or_default();
+    let e = R2d2Net::from_checkpoint(&rord).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.contains("d2net_rord_random.pth") && e.contains("not a r2d2 checkpoint"), "{e}");
-    let e = RefNet::from_checkpoint(&r2d2, RefArch::default(), &dev).err().map(|e| e.to_string()).unwrap_or_default();
+    let e = RefNet::from_checkpoint(&r2d2, RefArch::default()).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.contains("not a ref checkpoint"), "{e}");
     // Wrong architecture settings for the weights: a shape error naming the tensor.
     let arch = RefArch { fields: vec![4, 8, 16, 32, 32], ..RefArch::default() };
-    let e = RefNet::from_checkpoint(&load(&s.join("golden/ref_c8/e2cnn_state_dict.pth")), arch, &dev)
+    let e = RefNet::from_checkpoint(&load(&s.join("golden/ref_c8/e2cnn_state_dict.pth")), arch)
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();

@@ -75,13 +75,12 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
         let path = dir.path().join(format!("{}.safetensors", arch.name()));
         save(&m, &path);
         let ck = ref_weights::load(&path).unwrap_or_else(|e| panic!("{e}"));
-        let dev = ref_nets::backend::device();
         let net: Box<dyn ConfidenceNet> = match &arch {
             Arch::Ref { fields, dilations } => Box::new(
-                RefNet::from_checkpoint(&ck, RefArch { fields: fields.clone(), dilations: dilations.clone() }, &dev)
+                RefNet::from_checkpoint(&ck, RefArch { fields: fields.clone(), dilations: dilations.clone() })
                     .unwrap_or_else(|e| panic!("{e}")),
             ),
-            Arch::RordStyle { .. } => Box::new(R2d2Net::from_checkpoint(&ck, &dev).unwrap_or_else(|e| panic!("{e}"))),
+            Arch::RordStyle { .. } => Box::new(R2d2Net::from_checkpoint(&ck).unwrap_or_else(|e| panic!("{e}"))),
         };
         let out = net.forward(&net.preprocess(&img)).unwrap_or_else(|e| panic!("{e}"));
         let device = Device::flex().autodiff();
@@ -141,7 +140,7 @@ fn ref_net_of(path: &Path) -> RefNet {
         Some(ref_weights::Value::Str(s)) => serde_json::from_str(s).unwrap_or_else(|e| panic!("{e}")),
         _ => panic!("{}: no ref_arch metadata", path.display()),
     };
-    RefNet::from_checkpoint(&ck, arch, &ref_nets::backend::device()).unwrap_or_else(|e| panic!("{e}"))
+    RefNet::from_checkpoint(&ck, arch).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
@@ -178,8 +177,7 @@ fn equivariance_against_the_e2cnn_reference() {
     let (w, h, data) = ref_dataset_format::image::decode_rgb8(&bytes).unwrap_or_else(|e| panic!("{e}"));
     let img = RgbImage::new(w, h, data).unwrap_or_else(|| panic!("bad image"));
     let ck = ref_weights::load(&s.join("golden/ref_c8/e2cnn_state_dict.pth")).unwrap_or_else(|e| panic!("{e}"));
-    let golden = RefNet::from_checkpoint(&ck, RefArch::default(), &ref_nets::backend::device())
-        .unwrap_or_else(|e| panic!("{e}"));
+    let golden = RefNet::from_checkpoint(&ck, RefArch::default()).unwrap_or_else(|e| panic!("{e}"));
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let fresh = dir.path().join("ref.safetensors");
     save(&warmed(Arch::named("ref").unwrap_or_else(|| panic!("arch")), &img), &fresh);

@@ -8,5 +8,9 @@ pub mod publish;
 pub mod render;
 pub mod scene;
 pub mod shell;
+#[cfg(feature = "train")]
+pub mod train;
+#[cfg(not(feature = "train"))]
+#[path = "train_missing.rs"]
 pub mod train;
 pub mod traj;
