@@ -9,7 +9,8 @@
 //! references; [`metrics`] turns rankings into recall with 95 % intervals ([`interval`]);
 //! [`report`], [`plot`] and [`viz`] write
 //! the tables, the recall-versus-angle plot and the match pictures; [`mma`] is the
-//! rotated-pair matching-accuracy study. [`shard`] scores one shard of the queries and merges
+//! rotated-pair matching-accuracy study; [`prior`] the rotation-prior matching of unpooled
+//! equivariant descriptors. [`shard`] scores one shard of the queries and merges
 //! the shards into the result of a whole run. [`source`] evaluates stored features (hloc's
 //! `features.h5`, a folder of our feature files) and stored matches (hloc's `matches.h5`)
 //! through the same scoring and results.
@@ -23,6 +24,7 @@ pub mod interval;
 pub mod metrics;
 pub mod mma;
 pub mod plot;
+pub mod prior;
 pub mod protocol;
 pub mod report;
 pub mod run;
@@ -32,6 +34,7 @@ pub mod source;
 pub mod viz;
 
 pub use config::{EvalConfig, Protocol};
+pub use prior::RotationPrior;
 /// The verifier choice of [`EvalConfig::ransac`], for the command line.
 pub use ref_match::Verifier;
 pub use run::{EvalResult, MethodSpec, evaluate};

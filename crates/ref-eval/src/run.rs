@@ -8,6 +8,7 @@ use ref_features::{FeatureExtractor, Features};
 
 use crate::cache::{CacheStats, FeatureCache};
 use crate::metrics::{RecallRow, Retrieval, mean_row, rank, recall_row, retrieval};
+use crate::prior::RotationPrior;
 use crate::protocol::{Benchmark, Image, Query};
 use crate::score::{PairResult, score_matches, score_pair};
 use crate::source::{FeatureStore, MatchStore};
@@ -28,13 +29,24 @@ pub struct MethodSpec<'a> {
     pub matches: Option<&'a dyn MatchStore>,
     /// The method's resolved configuration, recorded in `recall.json`.
     pub config: Option<serde_json::Value>,
+    /// Rotation-prior matching ([`crate::prior`]): the query's orientation channels are
+    /// shifted by each candidate set's yaw before matching (per-angle protocol only).
+    pub rotation_prior: Option<RotationPrior>,
 }
 
 impl<'a> MethodSpec<'a> {
     /// A method named `name` (folder and label alike) with no recorded configuration.
     pub fn new(name: impl Into<String>, extractors: Vec<&'a dyn FeatureExtractor>) -> MethodSpec<'a> {
         let name = name.into();
-        MethodSpec { label: name.clone(), name, extractors, store: None, matches: None, config: None }
+        MethodSpec {
+            label: name.clone(),
+            name,
+            extractors,
+            store: None,
+            matches: None,
+            config: None,
+            rotation_prior: None,
+        }
     }
 
     /// A method of stored features (and matches) named `name` (the results folder) and
@@ -58,6 +70,7 @@ impl<'a> MethodSpec<'a> {
             store: Some(store),
             matches,
             config: Some(config),
+            rotation_prior: None,
         }
     }
 
@@ -73,6 +86,26 @@ impl<'a> MethodSpec<'a> {
             return Ok(vec![s.features(&image.path)?]);
         }
         self.extractors.iter().map(|e| cache.load_or_extract(*e, &bench.root, image).map(|f| f.0)).collect()
+    }
+
+    /// The query features to match against the candidates at `yaw_deg`: shifted by the
+    /// rotation prior when the method has one, else `query` itself.
+    pub fn query_features<'f>(
+        &self,
+        query: &'f [Features],
+        yaw_deg: Option<f64>,
+    ) -> Result<std::borrow::Cow<'f, [Features]>, EvalError> {
+        let Some(p) = self.rotation_prior else {
+            return Ok(std::borrow::Cow::Borrowed(query));
+        };
+        let Some(yaw) = yaw_deg else {
+            return Err(EvalError::Config(format!(
+                "method {}: the rotation prior needs the per-angle protocol (a known yaw per candidate set)",
+                self.name
+            )));
+        };
+        let s = p.shift_for(yaw);
+        Ok(std::borrow::Cow::Owned(query.iter().map(|f| p.shifted(f, s)).collect::<Result<Vec<_>, _>>()?))
     }
 
     /// Scores one pair: the stored matches when the method has them, else MNN (or the
@@ -314,7 +347,18 @@ pub(crate) fn score_queries(
             let ranked = if queries.is_empty() {
                 Vec::new()
             } else {
-                rank_all(spec, &query_images, &qf, refs, &rf, cfg, progress)?
+                let shifted: Vec<Vec<Features>>;
+                let qf = match spec.rotation_prior {
+                    None => &qf,
+                    Some(_) => {
+                        shifted = qf
+                            .iter()
+                            .map(|per| spec.query_features(per, *yaw).map(|c| c.into_owned()))
+                            .collect::<Result<_, _>>()?;
+                        &shifted
+                    }
+                };
+                rank_all(spec, &query_images, qf, refs, &rf, cfg, progress)?
             };
             pairs += refs.len() * queries.len();
             let named = by_name(refs);

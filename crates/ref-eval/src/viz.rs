@@ -232,6 +232,7 @@ pub fn draw_queries(
                     continue;
                 };
                 let (qf, rf) = (spec.features(cache, bench, &q.image)?, spec.features(cache, bench, img)?);
+                let qf = spec.query_features(&qf, r.yaw_deg)?;
                 let parts: Vec<_> = qf.iter().zip(&rf).collect();
                 let pr = spec.score(&parts, &q.image.path, &img.path, cfg, true)?;
                 let inl = pr.verification.as_ref().map(|v| v.inliers.clone()).unwrap_or_default();

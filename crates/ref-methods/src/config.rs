@@ -115,6 +115,11 @@ pub struct MethodConfig {
     /// Fraction of the pooled matches (most similar first) an ensemble keeps.
     #[serde(default)]
     pub ensemble_keep_fraction: Option<f64>,
+    /// The paper's rotation prior: the query's unpooled orientation channels are shifted by
+    /// the reference camera's yaw, rounded to 45 degrees, before MNN (one ReF extractor with
+    /// `descriptors = "unpooled"`; per-angle protocol). Written only when set.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub rotation_prior: bool,
 }
 
 impl MethodConfig {
@@ -126,6 +131,7 @@ impl MethodConfig {
             matching: None,
             verification: None,
             ensemble_keep_fraction: None,
+            rotation_prior: false,
         }
     }
 
@@ -152,6 +158,14 @@ impl MethodConfig {
         if self.extractors.iter().any(|e| e.top_k == Some(0)) {
             return Err(MethodError::invalid(what, "top_k must be at least 1"));
         }
+        if self.rotation_prior
+            && !matches!(self.extractors.as_slice(), [e] if e.kind == Kind::Ref && e.descriptors == Descriptors::Unpooled)
+        {
+            return Err(MethodError::invalid(
+                what,
+                "rotation_prior needs exactly one extractor, `ref` with descriptors = \"unpooled\" (orientation channels to shift)",
+            ));
+        }
         Ok(())
     }
 }
@@ -164,6 +178,14 @@ pub fn presets() -> Vec<MethodConfig> {
         "ReF + RoRD-style pooled as RoRD does: MNN matches of each, the most similar half kept, then RANSAC",
     );
     ensemble.extractors.push(ExtractorConfig::of(Kind::Rord));
+    let mut prior = MethodConfig::single(
+        "ref-rotation-prior",
+        Kind::Ref,
+        "ReF's unpooled C8 features with the known rotation as prior (the paper's ablation): the query's orientation \
+         channels shifted by the reference camera's yaw rounded to 45 degrees, then MNN (per-angle protocol)",
+    );
+    prior.extractors[0].descriptors = Descriptors::Unpooled;
+    prior.rotation_prior = true;
     vec![
         MethodConfig::single("ref", Kind::Ref, "ReF, C8-steerable CNN, group-pooled descriptors (shipped weights)"),
         MethodConfig::single(
@@ -175,6 +197,7 @@ pub fn presets() -> Vec<MethodConfig> {
         MethodConfig::single("r2d2", Kind::R2d2, "R2D2 (naver/r2d2 checkpoints; --weights required)"),
         MethodConfig::single("sift", Kind::Sift, "SIFT as OpenCV 4.12 computes it (no weights)"),
         ensemble,
+        prior,
     ]
 }
 
@@ -219,6 +242,12 @@ pub fn parse_method(arg: &str) -> Result<MethodConfig, MethodError> {
         let mut extractors = Vec::new();
         for part in arg.split('+').map(str::trim) {
             let p = single_preset(part).ok_or_else(|| unknown(part))?;
+            if p.rotation_prior {
+                return Err(MethodError::invalid(
+                    format!("method {arg}"),
+                    format!("`{part}` matches with a rotation prior and cannot be part of an ensemble"),
+                ));
+            }
             extractors.extend(p.extractors);
         }
         return Ok(MethodConfig {
@@ -228,6 +257,7 @@ pub fn parse_method(arg: &str) -> Result<MethodConfig, MethodError> {
             matching: None,
             verification: None,
             ensemble_keep_fraction: None,
+            rotation_prior: false,
         });
     }
     Err(unknown(arg))

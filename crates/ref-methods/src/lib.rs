@@ -269,6 +269,8 @@ impl MethodSet {
             let joined = names.join("+");
             let (label, folder) = match m.name.as_str() {
                 "ensemble" => (format!("ensemble({joined})"), "ensemble".to_owned()),
+                // Not `ref`: the same extractor, matched differently.
+                n if m.rotation_prior => (n.to_owned(), n.to_owned()),
                 n if config::is_composed(n) => (joined.clone(), joined.clone()),
                 n => (if m.extractors.len() == 1 { joined.clone() } else { format!("{n}({joined})") }, {
                     if config::is_builtin(n) { joined.clone() } else { n.to_owned() }
@@ -304,6 +306,10 @@ impl MethodSet {
             store: None,
             matches: None,
             config: serde_json::to_value(&config).ok(),
+            rotation_prior: m
+                .config
+                .rotation_prior
+                .then_some(ref_eval::RotationPrior { group: ref_nets::refnet::GROUP }),
         };
         (spec, cfg)
     }

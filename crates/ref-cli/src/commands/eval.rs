@@ -346,6 +346,10 @@ pub struct MatchArgs {
     /// A JSON file with the EvalConfig (matching, RANSAC, ensemble).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// The reference camera's yaw relative to the query, degrees: the rotation a
+    /// rotation-prior method (`ref-rotation-prior`) shifts the query's channels by.
+    #[arg(long, value_parser = yaw_deg)]
+    pub yaw_deg: Option<f64>,
 }
 
 pub fn match_pair(a: &MatchArgs) -> anyhow::Result<()> {
@@ -361,9 +365,16 @@ pub fn match_pair(a: &MatchArgs) -> anyhow::Result<()> {
     }
     let (spec, cfg) = methods.spec(0, &cfg);
     let (ia, ib) = (read_image(&a.image_a)?, read_image(&a.image_b)?);
+    if spec.rotation_prior.is_some() && a.yaw_deg.is_none() {
+        usage!("method {} matches with a rotation prior: give the reference's relative yaw with --yaw-deg", spec.name);
+    }
+    if spec.rotation_prior.is_none() && a.yaw_deg.is_some() {
+        usage!("--yaw-deg applies to a rotation-prior method (ref-rotation-prior), not {}", spec.name);
+    }
     let fa: Vec<_> = spec.extractors.iter().map(|e| e.extract(&ia)).collect::<Result<_, _>>()?;
     let fb: Vec<_> = spec.extractors.iter().map(|e| e.extract(&ib)).collect::<Result<_, _>>()?;
-    let parts: Vec<_> = fa.iter().zip(&fb).collect();
+    let shifted = spec.query_features(&fa, a.yaw_deg)?;
+    let parts: Vec<_> = shifted.iter().zip(&fb).collect();
     let pr = ref_eval::score::score_pair(&parts, &cfg, true)?;
     let inl = pr.verification.as_ref().map(|v| v.inliers.clone()).unwrap_or_default();
     let title = format!("{}: {} inliers of {} matches", spec.name, pr.inliers, pr.matches);
@@ -435,6 +446,12 @@ pub fn mma(a: &MmaArgs) -> anyhow::Result<()> {
         let (name, parts) = (&m.folder, &m.extractors);
         if parts.len() != 1 {
             usage!("mma takes single extractors, not the ensemble `{}`", m.label);
+        }
+        if m.config.rotation_prior {
+            usage!(
+                "mma scores extractors on their own; `{}` is a matching rule (try --method ref --unpooled)",
+                m.label
+            );
         }
         let e = &methods.extractors[parts[0]].1;
         let r = ref_eval::mma::rotated_mma(e.as_ref(), &pairs, &cfg, &progress)?;
