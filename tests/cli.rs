@@ -1121,3 +1121,56 @@ fn eval_runs_the_pydegensac_verifier_and_says_so() {
     let e = run(&[&args[..], &["--verifier", "opencv"]].concat());
     assert_eq!(e.status.code(), Some(USAGE));
 }
+
+#[test]
+fn bench_benchmark_times_every_stage_of_a_fresh_run() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = tmp.path().join("b");
+    let o = out.to_string_lossy().into_owned();
+    let args = ["bench", "benchmark", "--out", &o, "--method", "sift", "--limit", "4", "--size", "64x48"];
+    let text = ok(&args);
+    for stage in ["render brown", "render yellow", "eval sift", "  extract sift", "  match sift", "total"] {
+        assert!(text.lines().any(|l| l.starts_with(stage)), "no `{stage}` row:\n{text}");
+    }
+    assert!(text.contains("mean Recall@1 sift:") && text.contains("a short run"), "{text}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("benchmark.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"));
+    let stages = report["stages"].as_array().cloned().unwrap_or_default();
+    assert_eq!(stages.len(), 5, "{stages:?}");
+    let wall: f64 = stages
+        .iter()
+        .filter(|s| !s["name"].as_str().unwrap_or("").starts_with(' '))
+        .map(|s| s["wall_s"].as_f64().unwrap_or(-1.0))
+        .sum();
+    let total = report["total_wall_s"].as_f64().unwrap_or(0.0);
+    assert!(wall > 0.0 && wall <= total, "the stages ({wall} s) fit in the total ({total} s)");
+    assert!(stages[0]["cpu_s"].as_f64().is_some_and(|c| c > 0.0), "the render's CPU time is measured");
+    // It evaluated the dataset it rendered, with a fresh cache.
+    let run_json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results/sift/run.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"));
+    let cache = &run_json["cache"][0];
+    assert!(cache["reused"] == 0 && cache["extracted"].as_u64().is_some_and(|n| n > 0), "{run_json}");
+    // A second run into the same folder is refused (its timings would not be of a fresh run)
+    // and leaves the first run alone; --force starts over.
+    let o2 = run(&args);
+    assert_eq!(o2.status.code(), Some(USAGE), "{}", stderr(&o2));
+    assert!(stderr(&o2).contains("--force"), "{}", stderr(&o2));
+    assert!(out.join("benchmark.json").is_file());
+    ok(&[&args[..], &["--force"]].concat());
+    // A folder with something else in it is never emptied.
+    let other = tmp.path().join("other");
+    std::fs::create_dir_all(&other).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(other.join("notes.txt"), "mine").unwrap_or_else(|e| panic!("{e}"));
+    let oo = other.to_string_lossy().into_owned();
+    let o3 = run(&["bench", "benchmark", "--out", &oo, "--method", "sift", "--limit", "2", "--force"]);
+    assert_eq!(o3.status.code(), Some(USAGE), "{}", stderr(&o3));
+    assert!(other.join("notes.txt").is_file(), "never removed");
+    // A failing stage fails the benchmark, naming it.
+    let bad = tmp.path().join("bad").to_string_lossy().into_owned();
+    let o4 =
+        run(&["bench", "benchmark", "--out", &bad, "--method", "no-such-method", "--limit", "2", "--size", "64x48"]);
+    assert_ne!(o4.status.code(), Some(0));
+    assert!(stderr(&o4).contains("stage `eval no-such-method` failed"), "{}", stderr(&o4));
+}

@@ -6,6 +6,7 @@
 //! `--write-views` writes the same cameras in the views format of `bench/llvmpipe_render.py`,
 //! so a peer renderer can draw exactly the same frames.
 
+mod benchmark;
 mod extract;
 
 use crate::args::{AaArg, ImportArgs, parse_size};
@@ -27,6 +28,9 @@ pub enum BenchCommand {
     Render(RenderArgs),
     /// Feature-extraction time per image for one method.
     Extract(extract::ExtractBenchArgs),
+    /// The whole default benchmark from nothing (render both flights, evaluate each method
+    /// with a fresh feature cache), timed stage by stage.
+    Benchmark(benchmark::BenchmarkArgs),
 }
 
 #[derive(Debug, Args)]
@@ -131,6 +135,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Render(args) => render(&args),
         BenchCommand::Extract(args) => extract::run(&args),
+        BenchCommand::Benchmark(args) => benchmark::run(&args),
     }
 }
 
