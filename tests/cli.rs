@@ -649,7 +649,7 @@ fn completions_man_pages_and_json_reports() {
     let methods: serde_json::Value =
         serde_json::from_str(&ok(&["methods", "--json"])).unwrap_or_else(|e| panic!("{e}"));
     let names: Vec<&str> = methods.as_array().into_iter().flatten().filter_map(|m| m["name"].as_str()).collect();
-    assert_eq!(names, ["ref", "rord-style", "r2d2", "sift", "ensemble"]);
+    assert_eq!(names, ["ref", "rord-style", "r2d2", "sift", "ensemble", "ref-rotation-prior"]);
     assert_eq!(methods[4]["extractors"].as_array().map(Vec::len), Some(2), "the ensemble pools two extractors");
     // A dataset verified as JSON.
     let ds = tmp.path().join("ds");
@@ -1127,7 +1127,7 @@ fn bench_benchmark_times_every_stage_of_a_fresh_run() {
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = tmp.path().join("b");
     let o = out.to_string_lossy().into_owned();
-    let args = ["bench", "benchmark", "--out", &o, "--method", "sift", "--limit", "4", "--size", "64x48"];
+    let args = ["bench", "benchmark", "--out", &o, "--method", "sift", "--max-queries", "1", "--size", "64x48"];
     let text = ok(&args);
     for stage in ["render brown", "render yellow", "eval sift", "  extract sift", "  match sift", "total"] {
         assert!(text.lines().any(|l| l.starts_with(stage)), "no `{stage}` row:\n{text}");
@@ -1153,24 +1153,27 @@ fn bench_benchmark_times_every_stage_of_a_fresh_run() {
     let cache = &run_json["cache"][0];
     assert!(cache["reused"] == 0 && cache["extracted"].as_u64().is_some_and(|n| n > 0), "{run_json}");
     // A second run into the same folder is refused (its timings would not be of a fresh run)
-    // and leaves the first run alone; --force starts over.
+    // and leaves the first run alone.
     let o2 = run(&args);
     assert_eq!(o2.status.code(), Some(USAGE), "{}", stderr(&o2));
     assert!(stderr(&o2).contains("--force"), "{}", stderr(&o2));
     assert!(out.join("benchmark.json").is_file());
-    ok(&[&args[..], &["--force"]].concat());
+    // A failing stage fails the benchmark, naming it; --force emptied the folder first.
+    let o3 = run(&["bench", "benchmark", "--out", &o, "--method", "sift", "--conditions", "no-such-preset", "--force"]);
+    assert_ne!(o3.status.code(), Some(0));
+    assert!(stderr(&o3).contains("stage `render brown` failed"), "{}", stderr(&o3));
+    assert!(!out.join("benchmark.json").exists() && !out.join("results").exists(), "--force started over");
     // A folder with something else in it is never emptied.
     let other = tmp.path().join("other");
     std::fs::create_dir_all(&other).unwrap_or_else(|e| panic!("{e}"));
     std::fs::write(other.join("notes.txt"), "mine").unwrap_or_else(|e| panic!("{e}"));
     let oo = other.to_string_lossy().into_owned();
-    let o3 = run(&["bench", "benchmark", "--out", &oo, "--method", "sift", "--limit", "2", "--force"]);
-    assert_eq!(o3.status.code(), Some(USAGE), "{}", stderr(&o3));
+    let o4 = run(&["bench", "benchmark", "--out", &oo, "--method", "sift", "--force"]);
+    assert_eq!(o4.status.code(), Some(USAGE), "{}", stderr(&o4));
     assert!(other.join("notes.txt").is_file(), "never removed");
-    // A failing stage fails the benchmark, naming it.
-    let bad = tmp.path().join("bad").to_string_lossy().into_owned();
-    let o4 =
-        run(&["bench", "benchmark", "--out", &bad, "--method", "no-such-method", "--limit", "2", "--size", "64x48"]);
-    assert_ne!(o4.status.code(), Some(0));
-    assert!(stderr(&o4).contains("stage `eval no-such-method` failed"), "{}", stderr(&o4));
+    // An unknown method is refused before anything is rendered.
+    let bad = tmp.path().join("bad");
+    let o5 = run(&["bench", "benchmark", "--out", &bad.to_string_lossy(), "--method", "sift,no-such-method"]);
+    assert_eq!(o5.status.code(), Some(USAGE), "{}", stderr(&o5));
+    assert!(stderr(&o5).contains("no-such-method") && !bad.join("dataset").exists(), "{}", stderr(&o5));
 }

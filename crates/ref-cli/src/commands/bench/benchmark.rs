@@ -27,9 +27,10 @@ pub struct BenchmarkArgs {
     /// Methods, one `eval` each, in this order (presets or method files, as `eval --method`).
     #[arg(long, value_delimiter = ',', default_value = "ref,rord,ensemble,sift")]
     pub method: Vec<String>,
-    /// Render only the first N poses of each trajectory (a short run; not the benchmark).
-    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<u32>::new().range(1..))]
-    pub limit: Option<u32>,
+    /// Evaluate only the first N queries (a short run, not the benchmark; every image is
+    /// still rendered and extracted).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub max_queries: Option<usize>,
     /// Image size WIDTHxHEIGHT [default: render's, 640x480].
     #[arg(long)]
     pub size: Option<String>,
@@ -63,7 +64,7 @@ struct Report {
     machine: Machine,
     command: Vec<String>,
     methods: Vec<String>,
-    limit: Option<u32>,
+    max_queries: Option<usize>,
     stages: Vec<Stage>,
     /// Mean Recall@1 per method (percent), as `eval` reports it, so a faster run can be seen
     /// to score the same.
@@ -85,15 +86,16 @@ pub fn run(a: &BenchmarkArgs) -> anyhow::Result<()> {
     if a.method.is_empty() || a.method.iter().any(|m| m.trim().is_empty()) {
         usage!("--method: name at least one method, comma-separated");
     }
+    // A method that cannot be built is refused before minutes of rendering.
+    for m in &a.method {
+        ref_methods::parse_method(m).map_err(|e| crate::exit::usage_error(format!("--method {m}: {e}")))?;
+    }
     prepare(&a.out, a.force)?;
     let exe = std::env::current_exe().context("cannot find this program to run its stages")?;
     let dataset = a.out.join("dataset");
     let results = a.out.join("results");
     let ds = dataset.to_string_lossy().into_owned();
     let mut common: Vec<String> = Vec::new();
-    if let Some(n) = a.limit {
-        common.extend(["--limit".into(), n.to_string()]);
-    }
     if let Some(s) = &a.size {
         common.extend(["--size".into(), s.clone()]);
     }
@@ -112,8 +114,11 @@ pub fn run(a: &BenchmarkArgs) -> anyhow::Result<()> {
     }
     let res = results.to_string_lossy().into_owned();
     for m in &a.method {
-        let args: Vec<String> =
+        let mut args: Vec<String> =
             ["eval", "--dataset", &ds, "--out", &res, "--method", m, "--json"].map(String::from).to_vec();
+        if let Some(n) = a.max_queries {
+            args.extend(["--max-queries".into(), n.to_string()]);
+        }
         let (stage, stdout) = timed(&exe, &format!("eval {m}"), &args)?;
         let summary: serde_json::Value = serde_json::from_str(&stdout)
             .with_context(|| format!("stage `eval {m}`: its --json summary is not JSON"))?;
@@ -145,7 +150,7 @@ pub fn run(a: &BenchmarkArgs) -> anyhow::Result<()> {
         machine: machine(),
         command: std::env::args().collect(),
         methods: a.method.clone(),
-        limit: a.limit,
+        max_queries: a.max_queries,
         stages,
         mean_recall_at_1: recall,
         total_wall_s,
@@ -279,8 +284,8 @@ fn table(r: &Report) -> String {
     for (m, v) in &r.mean_recall_at_1 {
         s.push_str(&format!("mean Recall@1 {m}: {}\n", v.map_or("-".to_owned(), |v| format!("{v:.2} %"))));
     }
-    if let Some(n) = r.limit {
-        s.push_str(&format!("(--limit {n}: a short run, not the benchmark)\n"));
+    if let Some(n) = r.max_queries {
+        s.push_str(&format!("(--max-queries {n}: a short run, not the benchmark)\n"));
     }
     s
 }
