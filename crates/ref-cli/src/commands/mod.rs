@@ -10,7 +10,9 @@ pub mod scene;
 pub mod shell;
 #[cfg(feature = "train")]
 pub mod train;
+// Compiled in every build, so its test also runs where training is built in.
+#[cfg_attr(feature = "train", allow(dead_code))]
+pub mod train_missing;
 #[cfg(not(feature = "train"))]
-#[path = "train_missing.rs"]
-pub mod train;
+pub use train_missing as train;
 pub mod traj;
