@@ -83,10 +83,8 @@ struct Machine {
 const FORMAT: &str = "ref-bench-benchmark/1";
 
 pub fn run(a: &BenchmarkArgs) -> anyhow::Result<()> {
-    if a.method.is_empty() || a.method.iter().any(|m| m.trim().is_empty()) {
-        usage!("--method: name at least one method, comma-separated");
-    }
-    // A method that cannot be built is refused before minutes of rendering.
+    // A method that cannot be built (an empty name included) is refused before minutes of
+    // rendering.
     for m in &a.method {
         ref_methods::parse_method(m).map_err(|e| crate::exit::usage_error(format!("--method {m}: {e}")))?;
     }
@@ -140,10 +138,7 @@ pub fn run(a: &BenchmarkArgs) -> anyhow::Result<()> {
         }
     }
     let total_wall_s = t0.elapsed().as_secs_f64();
-    let total_cpu_s = match (cpu0, children_cpu_s()) {
-        (Some(a), Some(b)) => Some(b - a),
-        _ => None,
-    };
+    let total_cpu_s = cpu_since(cpu0);
     let report = Report {
         format: FORMAT,
         tool: ref_dataset_format::tool(),
@@ -157,9 +152,10 @@ pub fn run(a: &BenchmarkArgs) -> anyhow::Result<()> {
         total_cpu_s,
     };
     let path = a.out.join("benchmark.json");
-    ref_dataset_format::write_atomic(&path, format!("{}\n", serde_json::to_string_pretty(&report)?).as_bytes())?;
+    let json = serde_json::to_string_pretty(&report)?;
+    ref_dataset_format::write_atomic(&path, format!("{json}\n").as_bytes())?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        println!("{json}");
     } else {
         print!("{}", table(&report));
         println!("report: {}", path.display());
@@ -223,11 +219,7 @@ fn timed(exe: &Path, name: &str, args: &[String]) -> anyhow::Result<(Stage, Stri
         let code = status.code().map_or("a signal".to_owned(), |c| format!("exit {c}"));
         bail!("stage `{name}` failed ({code}; its error is above): ref-dataset {}", args.join(" "));
     }
-    let cpu_s = match (cpu0, children_cpu_s()) {
-        (Some(a), Some(b)) => Some(b - a),
-        _ => None,
-    };
-    Ok((Stage { name: name.to_owned(), wall_s, cpu_s }, stdout))
+    Ok((Stage { name: name.to_owned(), wall_s, cpu_s: cpu_since(cpu0) }, stdout))
 }
 
 /// CPU seconds (user + system) of the waited-for child processes so far (`/proc/self/stat`'s
@@ -235,6 +227,11 @@ fn timed(exe: &Path, name: &str, args: &[String]) -> anyhow::Result<(Stage, Stri
 fn children_cpu_s() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     parse_children_ticks(&stat).map(|t| t as f64 / rustix::param::clock_ticks_per_second() as f64)
+}
+
+/// The children's CPU seconds since `start` (a [`children_cpu_s`] reading).
+fn cpu_since(start: Option<f64>) -> Option<f64> {
+    Some(children_cpu_s()? - start?)
 }
 
 /// cutime + cstime (fields 16 and 17) of a `/proc/<pid>/stat` line.
