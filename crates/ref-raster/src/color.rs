@@ -2,7 +2,9 @@
 //!
 //! Encoding is `round(255 * srgb(linear))` computed without `powf` on the hot path: the 255
 //! decision thresholds (the linear values whose sRGB encoding is `k + 0.5`) are precomputed
-//! once, and a branch-free binary search over them gives the same byte as the exact formula.
+//! once. A value's top 16 bits (exponent and 7 mantissa bits) pick a bin so narrow that it holds
+//! at most one threshold, so a table lookup and one comparison give the same byte as the exact
+//! formula, without branches.
 
 use std::sync::OnceLock;
 
@@ -16,15 +18,25 @@ pub fn linear_to_srgb(l: f64) -> f64 {
     if l <= 0.003_130_8 { l * 12.92 } else { 1.055 * l.powf(1.0 / 2.4) - 0.055 }
 }
 
-/// Bins of the encoder's first guess.
-const GUESS_BINS: usize = 4096;
+/// The encoder's bins: one per value of `bits >> 16` from [`LOW_BIN`] (the bits of 2^-13) up
+/// to 1.0: 13 octaves of 128 bins. Everything below 2^-13 falls in bin 0 and encodes to 0 (the
+/// first threshold is 1.5e-4).
+const BIN_SHIFT: u32 = 16;
+const LOW_BIN: u32 = 0x3900_0000 >> BIN_SHIFT;
+const BINS: usize = ((0x3f80_0000 >> BIN_SHIFT) - LOW_BIN) as usize;
+
+/// The encoder's bin of a value in [0, 1).
+#[inline]
+fn bin(linear: f32) -> usize {
+    ((linear.to_bits() >> BIN_SHIFT).saturating_sub(LOW_BIN) as usize).min(BINS - 1)
+}
 
 struct Tables {
     decode: [f32; 256],
     /// `thresholds[k]` is the smallest linear value that encodes to `k + 1` (padded to 256).
     thresholds: [f32; 256],
-    /// `guess[i]` is the encoding of the lowest linear value of bin `i` (width 1/4096): a
-    /// lower bound that the thresholds then correct by at most a few steps.
+    /// `guess[i]` is the encoding of the lowest linear value of bin `i` (see [`bin`]): the
+    /// answer, or one below it when the bin holds a threshold.
     guess: Vec<u8>,
 }
 
@@ -48,12 +60,15 @@ fn tables() -> &'static Tables {
             }
             *t = v;
         }
-        let guess = (0..GUESS_BINS)
-            .map(|i| {
-                let lo = i as f32 / GUESS_BINS as f32;
-                thresholds.iter().take_while(|&&t| t <= lo).count() as u8
-            })
-            .collect();
+        let lowest = |i: usize| if i == 0 { 0.0 } else { f32::from_bits((LOW_BIN + i as u32) << BIN_SHIFT) };
+        let guess: Vec<u8> =
+            (0..BINS).map(|i| thresholds.iter().take_while(|&&t| t <= lowest(i)).count() as u8).collect();
+        // The encoder's one comparison is enough only if no bin holds two thresholds.
+        for i in 0..BINS {
+            let below_next = if i + 1 < BINS { lowest(i + 1) } else { 1.0 };
+            let inside = thresholds.iter().filter(|&&t| t > lowest(i) && t < below_next).count();
+            assert!(inside <= 1, "sRGB encoder bin {i} holds {inside} thresholds");
+        }
         Tables { decode, thresholds, guess }
     })
 }
@@ -92,23 +107,18 @@ impl Default for Encoder {
 }
 
 impl Encoder {
-    /// Exactly rounded sRGB byte of `linear`: a table lookup for a lower bound, then steps
-    /// up over the exact thresholds (at most 3 in the darkest bins, usually 0).
+    /// Exactly rounded sRGB byte of `linear`: the bin's lower bound, plus one when `linear`
+    /// reaches the next threshold (a bin holds at most one).
     #[inline]
     pub fn encode(&self, linear: f32) -> u8 {
-        // NaN and negatives encode as 0.
-        if linear.is_nan() || linear <= 0.0 {
-            return 0;
-        }
-        if linear >= 1.0 {
+        // NaN and negatives encode as 0; `v` is then in [0, 1].
+        let v = if linear > 0.0 { linear.min(1.0) } else { 0.0 };
+        if v == 1.0 {
             return 255;
         }
-        let bin = ((linear * GUESS_BINS as f32) as usize).min(GUESS_BINS - 1);
-        let mut k = self.guess[bin] as usize;
-        while k < 255 && self.thresholds[k] <= linear {
-            k += 1;
-        }
-        k as u8
+        let k = self.guess[bin(v)];
+        // thresholds[255] is infinite, so k + 1 never passes 255.
+        k + u8::from(self.thresholds[k as usize] <= v)
     }
 }
 
@@ -126,6 +136,44 @@ mod tests {
         assert_eq!(encode(-1.0), 0);
         assert_eq!(encode(2.0), 255);
         assert_eq!(encode(f32::NAN), 0);
+        assert_eq!(encode(f32::INFINITY), 255);
+        assert_eq!(encode(f32::NEG_INFINITY), 0);
+        assert_eq!(encode(f32::MIN_POSITIVE / 2.0), 0);
+    }
+
+    #[test]
+    fn encode_is_exact_on_every_16th_f32_in_the_unit_interval() {
+        // (Run once over every f32 in [0, 1]: no difference; that takes 5 s.)
+        let mut wrong = Vec::new();
+        for bits in (0..=1.0f32.to_bits()).step_by(16) {
+            let l = f32::from_bits(bits);
+            let exact = (linear_to_srgb(f64::from(l)) * 255.0 + 0.5).floor() as u8;
+            if encode(l) != exact && wrong.len() < 10 {
+                wrong.push(l);
+            }
+        }
+        assert!(wrong.is_empty(), "encoded wrongly: {wrong:?}");
+    }
+
+    #[test]
+    fn encode_is_exact_around_every_threshold() {
+        // The decisions happen at the thresholds: the values just below and at each one, and a
+        // few ulps around, against the f64 formula.
+        for &t in &tables().thresholds[..255] {
+            for d in -4i32..=4 {
+                let l = f32::from_bits((t.to_bits() as i32 + d) as u32);
+                let exact = (linear_to_srgb(f64::from(l)) * 255.0 + 0.5).floor() as u8;
+                assert_eq!(encode(l), exact, "linear {l:e} (threshold {t:e} {d:+} ulp)");
+            }
+        }
+        // Every bin's edges.
+        for i in 1..BINS {
+            let lo = f32::from_bits((LOW_BIN + i as u32) << BIN_SHIFT);
+            for l in [lo, f32::from_bits(lo.to_bits() - 1)] {
+                let exact = (linear_to_srgb(f64::from(l)) * 255.0 + 0.5).floor() as u8;
+                assert_eq!(encode(l), exact, "linear {l:e} (bin {i})");
+            }
+        }
     }
 
     #[test]

@@ -33,6 +33,43 @@ fn msaa_point(t: &Tri, px: i32, py: i32, offset: [f32; 2]) -> (f32, f32) {
     if t.covers_centre(px, py) { (cx, cy) } else { (cx + offset[0], cy + offset[1]) }
 }
 
+/// One shading of a quad: triangle `ti` at `point`.
+#[derive(Clone, Copy, Debug)]
+struct Request {
+    ti: u32,
+    point: (f32, f32),
+}
+
+/// What a pixel's colour is made of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Plan {
+    /// Outside the tile.
+    Outside,
+    /// Sky in every sample.
+    Sky,
+    /// One triangle in every sample (multisampling): its one shading, as is.
+    Direct,
+    /// The weighted mean of `parts` (shadings or sky, each with its sample count).
+    Mean,
+}
+
+/// A part of a [`Plan::Mean`] pixel: request `req` (or the sky when `None`) times `weight`.
+#[derive(Clone, Copy, Debug)]
+struct Part {
+    req: Option<u32>,
+    weight: f32,
+}
+
+/// Up to four requests of one triangle in one quad, shaded together.
+#[derive(Clone, Copy, Debug)]
+struct Batch {
+    ti: u32,
+    /// The quad's top-left pixel.
+    quad: (i32, i32),
+    requests: [u32; 4],
+    len: u8,
+}
+
 pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &TileBuffers) -> TilePixels {
     let n = buf.width as usize * buf.height as usize;
     let ns = buf.samples;
@@ -50,172 +87,211 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
         shader_invocations: 0,
     };
     let mesh_of = |ti: u32| if ti == NO_TRI { 0 } else { tris[ti as usize].mesh + 1 };
-    // The quad derivatives of the last (triangle, quad) pair: the pixels of a quad are
-    // visited one after the other and usually show the same triangle.
-    let mut cached: Option<(u32, (i32, i32), Option<Derivatives>)> = None;
-    // Shading state by mesh: consecutive pixels mostly show the same mesh.
-    let mut last_shader: Option<TriShader<'_>> = None;
-    let mut shader_for = |t: &Tri| -> TriShader<'_> {
-        match last_shader {
-            Some(s) if s.mesh == t.mesh => s,
-            _ => {
-                let s = TriShader::new(ctx.scene, t, &params, ctx.light);
-                last_shader = Some(s);
-                s
-            }
-        }
-    };
-    let mut derivatives = |shader: &TriShader<'_>, ti: u32, quad: (i32, i32)| {
-        if !shader.textured() {
-            return None;
-        }
-        match cached {
-            Some((t, q, d)) if t == ti && q == quad => d,
-            _ => {
-                let d = shader.quad_derivatives(&tris[ti as usize], quad.0, quad.1);
-                cached = Some((ti, quad, d));
-                d
-            }
-        }
-    };
-    let sky_rgb = ctx.sky.map(|c| enc.encode(c));
-    // Colours of a quad whose 4 x samples all show one textured triangle, shaded together.
-    let mut quad_rgb: Option<[[f32; 3]; 4]> = None;
-    for i in 0..buf.stride * ((buf.height as usize + 1) & !1) {
-        // Quad order: pixels of one 2x2 quad one after the other.
-        let (quad, q) = (i / 4, i % 4);
-        let quads_x = buf.stride / 2;
-        let x = ((quad % quads_x) * 2 + (q & 1)) as i32;
-        let y = ((quad / quads_x) * 2 + (q >> 1)) as i32;
-        if q == 0 {
-            quad_rgb = None;
-            let at0 = (y as usize * buf.stride + x as usize) * ns;
-            let ti = buf.tri[at0];
-            if !ssaa && ti != NO_TRI && x + 1 < buf.width && y + 1 < buf.height {
-                let row = buf.stride * ns;
-                let same = |at: usize| buf.tri[at..at + 2 * ns].iter().all(|&t| t == ti);
-                if same(at0) && same(at0 + row) {
-                    let t = &tris[ti as usize];
-                    let shader = shader_for(t);
-                    let (px, py) = (buf.x0 + x, buf.y0 + y);
-                    if let Some(d) = derivatives(&shader, ti, (px, py)) {
-                        let point = |k: i32| msaa_point(t, px + (k & 1), py + (k >> 1), off[0]);
-                        quad_rgb = Some(shader.shade_quad(t, [point(0), point(1), point(2), point(3)], d));
-                    }
-                }
-            }
-        }
-        if x >= buf.width || y >= buf.height {
-            continue;
-        }
-        let pixel = y as usize * buf.width as usize + x as usize;
-        let at = (y as usize * buf.stride + x as usize) * ns;
-        let ids = &buf.tri[at..at + ns];
-        if ids[0] == NO_TRI && ids.iter().all(|&i| i == NO_TRI) {
-            out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&sky_rgb);
-            if ctx.keep_linear {
-                out.linear[pixel * 3..pixel * 3 + 3].copy_from_slice(&ctx.sky);
-            }
-            continue;
-        }
-        let depth = &buf.inv_depth[at..at + ns];
-        let (px, py) = (buf.x0 + x, buf.y0 + y);
-        let (cx, cy) = (px as f32 + 0.5, py as f32 + 0.5);
-        let quad = (px & !1, py & !1);
-        let uniform = ids.iter().all(|&i| i == ids[0]);
 
-        // Colour.
-        let rgb = if uniform && ids[0] == NO_TRI {
-            ctx.sky
-        } else if let Some(colours) = quad_rgb {
-            out.shader_invocations += 1;
-            colours[q]
-        } else if uniform && !ssaa {
-            let t = &tris[ids[0] as usize];
-            let shader = shader_for(t);
-            let derivs = derivatives(&shader, ids[0], quad);
-            let (sx, sy) = msaa_point(t, px, py, off[0]);
-            out.shader_invocations += 1;
-            shader.shade(t, sx, sy, derivs)
-        } else {
-            let mut sum = [0f32; 3];
+    // 1. Plan: each pixel's shadings (requests) and how they combine; each quad's requests
+    //    grouped by triangle into batches of up to four.
+    let mut requests: Vec<Request> = Vec::with_capacity(n + n / 4);
+    let mut parts: Vec<Part> = Vec::new();
+    let mut plans: Vec<(Plan, u32, u32)> = vec![(Plan::Outside, 0, 0); n];
+    let mut batches: Vec<Batch> = Vec::with_capacity(n / 3);
+    let quads_x = buf.stride / 2;
+    let quads_y = (buf.height as usize).div_ceil(2);
+    for quad in 0..quads_x * quads_y {
+        let qx = ((quad % quads_x) * 2) as i32;
+        let qy = ((quad / quads_x) * 2) as i32;
+        let first_request = requests.len();
+        // Plan each pixel (quad order: top-left, top-right, bottom-left, bottom-right).
+        for k in 0..4 {
+            let (x, y) = (qx + (k & 1), qy + (k >> 1));
+            if x >= buf.width || y >= buf.height {
+                continue;
+            }
+            let pixel = y as usize * buf.width as usize + x as usize;
+            let at = (y as usize * buf.stride + x as usize) * ns;
+            let ids = &buf.tri[at..at + ns];
+            let uniform = ids.iter().all(|&i| i == ids[0]);
+            if uniform && ids[0] == NO_TRI {
+                plans[pixel] = (Plan::Sky, 0, 0);
+                continue;
+            }
+            let (px, py) = (buf.x0 + x, buf.y0 + y);
+            if uniform && !ssaa {
+                let t = &tris[ids[0] as usize];
+                requests.push(Request { ti: ids[0], point: msaa_point(t, px, py, off[0]) });
+                plans[pixel] = (Plan::Direct, (requests.len() - 1) as u32, 0);
+                continue;
+            }
+            let (cx, cy) = (px as f32 + 0.5, py as f32 + 0.5);
+            let first = parts.len();
             let mut done = 0u32;
             for s in 0..ns {
                 if done & (1 << s) != 0 {
                     continue;
                 }
                 let ti = ids[s];
-                let (c, weight) = if ssaa && ti != NO_TRI {
-                    let t = &tris[ti as usize];
-                    let shader = shader_for(t);
-                    let derivs = derivatives(&shader, ti, quad);
-                    out.shader_invocations += 1;
+                if ssaa && ti != NO_TRI {
                     done |= 1 << s;
-                    (shader.shade(t, cx + off[s][0], cy + off[s][1], derivs), 1.0)
-                } else {
-                    // All samples showing the same triangle (or sky) take one colour.
-                    let mut count = 0;
-                    for k in s..ns {
-                        if ids[k] == ti {
-                            done |= 1 << k;
-                            count += 1;
-                        }
+                    requests.push(Request { ti, point: (cx + off[s][0], cy + off[s][1]) });
+                    parts.push(Part { req: Some((requests.len() - 1) as u32), weight: 1.0 });
+                    continue;
+                }
+                // All samples showing the same triangle (or sky) take one colour.
+                let mut count = 0;
+                for k in s..ns {
+                    if ids[k] == ti {
+                        done |= 1 << k;
+                        count += 1;
                     }
-                    let c = if ti == NO_TRI {
-                        ctx.sky
-                    } else {
-                        let t = &tris[ti as usize];
-                        let shader = shader_for(t);
-                        let derivs = derivatives(&shader, ti, quad);
-                        out.shader_invocations += 1;
-                        let (sx, sy) = msaa_point(t, px, py, off[s]);
-                        shader.shade(t, sx, sy, derivs)
-                    };
-                    (c, count as f32)
-                };
-                sum[0] += c[0] * weight;
-                sum[1] += c[1] * weight;
-                sum[2] += c[2] * weight;
+                }
+                let req = (ti != NO_TRI).then(|| {
+                    let t = &tris[ti as usize];
+                    requests.push(Request { ti, point: msaa_point(t, px, py, off[s]) });
+                    (requests.len() - 1) as u32
+                });
+                parts.push(Part { req, weight: count as f32 });
             }
-            [sum[0] * inv, sum[1] * inv, sum[2] * inv]
-        };
-        out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&[
-            enc.encode(rgb[0]),
-            enc.encode(rgb[1]),
-            enc.encode(rgb[2]),
-        ]);
-        if ctx.keep_linear {
-            out.linear[pixel * 3..pixel * 3 + 3].copy_from_slice(&rgb);
+            plans[pixel] = (Plan::Mean, first as u32, parts.len() as u32);
         }
+        // Group the quad's requests by triangle (they share the quad's UV derivatives).
+        let quad_requests = requests.len() - first_request;
+        debug_assert!(quad_requests <= 64);
+        let mut grouped = 0u64;
+        for i in 0..quad_requests {
+            if grouped & (1 << i) != 0 {
+                continue;
+            }
+            let ti = requests[first_request + i].ti;
+            let mut batch = Batch { ti, quad: (buf.x0 + qx, buf.y0 + qy), requests: [0; 4], len: 0 };
+            for j in i..quad_requests {
+                if grouped & (1 << j) != 0 || requests[first_request + j].ti != ti {
+                    continue;
+                }
+                grouped |= 1 << j;
+                batch.requests[batch.len as usize] = (first_request + j) as u32;
+                batch.len += 1;
+                if batch.len == 4 {
+                    batches.push(batch);
+                    batch.len = 0;
+                }
+            }
+            if batch.len > 0 {
+                batches.push(batch);
+            }
+        }
+    }
 
-        // Representative sample: the mesh covering most samples; ties to the nearer, then
-        // the lower sample index.
-        let mut best = 0usize;
-        if uniform {
-            for s in 1..ns {
-                if depth[s] > depth[best] {
-                    best = s;
+    // 2. Shade every batch (independent of each other, so their lookups overlap).
+    out.shader_invocations = requests.len() as u64;
+    let mut colours: Vec<[f32; 3]> = vec![[0.0; 3]; requests.len()];
+    let mut last_shader: Option<TriShader<'_>> = None;
+    for b in &batches {
+        let t = &tris[b.ti as usize];
+        // Shading state by mesh: consecutive batches mostly show the same mesh.
+        let shader = match last_shader {
+            Some(s) if s.mesh == t.mesh => s,
+            _ => *last_shader.insert(TriShader::new(ctx.scene, t, &params, ctx.light)),
+        };
+        let derivs = if shader.textured() { shader.quad_derivatives(t, b.quad.0, b.quad.1) } else { None };
+        shade_batch(&shader, t, derivs, &requests, &b.requests[..b.len as usize], &mut colours);
+    }
+
+    // 3. Resolve each pixel: its colour, and depth and ids from a representative sample.
+    let sky_rgb = ctx.sky.map(|c| enc.encode(c));
+    for y in 0..buf.height as usize {
+        for x in 0..buf.width as usize {
+            let pixel = y * buf.width as usize + x;
+            let (plan, a, b) = plans[pixel];
+            let rgb = match plan {
+                Plan::Outside => continue,
+                Plan::Sky => {
+                    out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&sky_rgb);
+                    if ctx.keep_linear {
+                        out.linear[pixel * 3..pixel * 3 + 3].copy_from_slice(&ctx.sky);
+                    }
+                    continue;
+                }
+                Plan::Direct => colours[a as usize],
+                Plan::Mean => {
+                    let mut sum = [0f32; 3];
+                    for part in &parts[a as usize..b as usize] {
+                        let c = part.req.map_or(ctx.sky, |r| colours[r as usize]);
+                        sum[0] += c[0] * part.weight;
+                        sum[1] += c[1] * part.weight;
+                        sum[2] += c[2] * part.weight;
+                    }
+                    [sum[0] * inv, sum[1] * inv, sum[2] * inv]
+                }
+            };
+            out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&[
+                enc.encode(rgb[0]),
+                enc.encode(rgb[1]),
+                enc.encode(rgb[2]),
+            ]);
+            if ctx.keep_linear {
+                out.linear[pixel * 3..pixel * 3 + 3].copy_from_slice(&rgb);
+            }
+
+            // Representative sample: the mesh covering most samples; ties to the nearer, then
+            // the lower sample index.
+            let at = (y * buf.stride + x) * ns;
+            let ids = &buf.tri[at..at + ns];
+            let depth = &buf.inv_depth[at..at + ns];
+            let mut best = 0usize;
+            if ids.iter().all(|&i| i == ids[0]) {
+                for s in 1..ns {
+                    if depth[s] > depth[best] {
+                        best = s;
+                    }
+                }
+            } else {
+                let mut best_count = 0usize;
+                for s in 0..ns {
+                    let m = mesh_of(ids[s]);
+                    let count = ids.iter().filter(|&&i| mesh_of(i) == m).count();
+                    if count > best_count || (count == best_count && depth[s] > depth[best]) {
+                        best = s;
+                        best_count = count;
+                    }
                 }
             }
-        } else {
-            let mut best_count = 0usize;
-            for s in 0..ns {
-                let m = mesh_of(ids[s]);
-                let count = ids.iter().filter(|&&i| mesh_of(i) == m).count();
-                if count > best_count || (count == best_count && depth[s] > depth[best]) {
-                    best = s;
-                    best_count = count;
-                }
+            let mesh = mesh_of(ids[best]);
+            out.mesh_id[pixel] = mesh;
+            if mesh != 0 {
+                out.depth_m[pixel] = 1.0 / depth[best];
+                out.material_id[pixel] = ctx.scene.mesh_material(mesh - 1).map_or(0, |m| m + 1);
             }
-        }
-        let mesh = mesh_of(ids[best]);
-        out.mesh_id[pixel] = mesh;
-        if mesh != 0 {
-            out.depth_m[pixel] = 1.0 / depth[best];
-            out.material_id[pixel] = ctx.scene.mesh_material(mesh - 1).map_or(0, |m| m + 1);
         }
     }
     out
+}
+
+/// Shades up to four requests of triangle `t`: together when the quad's UV derivatives exist
+/// ([`TriShader::shade_quad`], padded with the last point), else one by one with the
+/// derivatives at each point. Both give what [`TriShader::shade`] gives for each.
+#[inline]
+fn shade_batch(
+    shader: &TriShader<'_>,
+    t: &Tri,
+    derivs: Option<Derivatives>,
+    requests: &[Request],
+    batch: &[u32],
+    colours: &mut [[f32; 3]],
+) {
+    match derivs {
+        Some(d) => {
+            let p = |k: usize| requests[batch[k.min(batch.len() - 1)] as usize].point;
+            let c = shader.shade_quad(t, [p(0), p(1), p(2), p(3)], d);
+            for (k, &r) in batch.iter().enumerate() {
+                colours[r as usize] = c[k];
+            }
+        }
+        _ => {
+            for &r in batch {
+                let (x, y) = requests[r as usize].point;
+                colours[r as usize] = shader.shade(t, x, y, derivs);
+            }
+        }
+    }
 }
 
 /// Depth-only resolve of a one-sample tile (a shadow map): `1 / W` per pixel, row-major, 0

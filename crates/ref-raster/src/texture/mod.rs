@@ -14,6 +14,9 @@ use ref_scene::{Filter, Image, MinFilter, PixelFormat, Sampler, Wrap};
 use crate::color::{Encoder, decode_table};
 use crate::config::FilterPolicy;
 
+mod quad;
+use quad::AxisWrap;
+
 /// How mip levels are combined.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum MipMode {
@@ -25,49 +28,58 @@ enum MipMode {
     Linear,
 }
 
-/// One level of a mip chain: `width * height` RGBA texels, sRGB colour and linear alpha.
-/// While the chain is built, `texels` is row-major; once built, it is stored in 4x4 texel
-/// blocks (64 bytes, one cache line each, blocks row-major), so that a bilinear footprint
-/// usually touches one cache line instead of two rows far apart.
+/// One level of a mip chain while the chain is built: `width * height` RGBA texels, row-major,
+/// sRGB colour and linear alpha.
 #[derive(Clone, Debug)]
-struct Level {
+struct Plain {
     width: u32,
     height: u32,
     texels: Vec<[u8; 4]>,
+}
+
+/// One level of a built mip chain. Its texels lie in the texture's one texel buffer from
+/// `offset` on, in 4x4 texel blocks (64 bytes, one cache line each, blocks row-major), so that
+/// a bilinear footprint usually touches one cache line instead of two rows far apart.
+#[derive(Clone, Copy, Debug)]
+struct Level {
+    width: u32,
+    height: u32,
+    /// Index of the level's first texel in [`MipTexture::texels`].
+    offset: usize,
     /// Blocks per row of the blocked layout.
     blocks_x: usize,
 }
 
 impl Level {
-    fn new(width: u32, height: u32, texels: Vec<[u8; 4]>) -> Level {
-        Level { width, height, texels, blocks_x: (width as usize).div_ceil(4) }
+    /// Texels the level takes in the blocked layout (padded to whole blocks).
+    fn len(width: u32, height: u32) -> usize {
+        (width as usize).div_ceil(4) * (height as usize).div_ceil(4) * 16
     }
 
-    /// Index of texel `(x, y)` in the blocked layout.
+    /// Index in the texture's texel buffer of texel `(x, y)`.
     #[inline]
     fn at(&self, x: usize, y: usize) -> usize {
-        (((y >> 2) * self.blocks_x + (x >> 2)) << 4) | ((y & 3) << 2) | (x & 3)
+        self.offset + ((((y >> 2) * self.blocks_x + (x >> 2)) << 4) | ((y & 3) << 2) | (x & 3))
     }
+}
 
-    /// The same level in the blocked layout (from row-major).
-    fn blocked(&self) -> Level {
-        let bx = self.blocks_x;
-        let by = (self.height as usize).div_ceil(4);
-        let mut out = Level::new(self.width, self.height, vec![[0; 4]; bx * by * 16]);
-        let w = self.width as usize;
-        for (y, row) in self.texels.chunks_exact(w).enumerate() {
-            for (x, t) in row.iter().enumerate() {
-                let i = out.at(x, y);
-                out.texels[i] = *t;
-            }
+/// Writes `plain` into `out` (its level's part of the texel buffer) in the blocked layout.
+fn write_blocked(plain: &Plain, out: &mut [[u8; 4]]) {
+    let level =
+        Level { width: plain.width, height: plain.height, offset: 0, blocks_x: (plain.width as usize).div_ceil(4) };
+    let w = plain.width as usize;
+    for (y, row) in plain.texels.chunks_exact(w).enumerate() {
+        for (x, t) in row.iter().enumerate() {
+            out[level.at(x, y)] = *t;
         }
-        out
     }
 }
 
 /// A texture ready for sampling.
 #[derive(Clone, Debug)]
 pub struct MipTexture {
+    /// Every level's texels, level 0 first (see [`Level`]).
+    texels: Vec<[u8; 4]>,
     levels: Vec<Level>,
     wrap_s: Wrap,
     wrap_t: Wrap,
@@ -77,6 +89,9 @@ pub struct MipTexture {
     pub has_alpha: bool,
     /// sRGB byte to linear.
     decode: &'static [f32; 256],
+    /// How the quad lookups of [`quad`] wrap s and t; `None` when they cannot index the
+    /// texels (2^31 or more).
+    quad_wrap: Option<[AxisWrap; 2]>,
 }
 
 /// Per-draw sampling parameters.
@@ -128,22 +143,46 @@ impl MipTexture {
             MinFilter::LinearMipmapLinear => (true, MipMode::Linear),
         };
         let asset_filters = (sampler.mag_filter == Filter::Linear, min_linear, mip);
-        let mut levels = vec![Level::new(image.width.max(1), image.height.max(1), texels)];
-        while let Some(last) = levels.last() {
+        let mut plain = vec![Plain { width: image.width.max(1), height: image.height.max(1), texels }];
+        while let Some(last) = plain.last() {
             if last.width == 1 && last.height == 1 {
                 break;
             }
             let next = downsample(last);
-            levels.push(next);
+            plain.push(next);
         }
-        let levels = levels.par_iter().map(Level::blocked).collect();
+        let mut levels = Vec::with_capacity(plain.len());
+        let mut offset = 0;
+        for p in &plain {
+            levels.push(Level { width: p.width, height: p.height, offset, blocks_x: (p.width as usize).div_ceil(4) });
+            offset += Level::len(p.width, p.height);
+        }
+        let mut all = vec![[0u8; 4]; offset];
+        let mut parts = Vec::with_capacity(plain.len());
+        let mut rest = all.as_mut_slice();
+        for p in &plain {
+            let (part, tail) = rest.split_at_mut(Level::len(p.width, p.height));
+            parts.push(part);
+            rest = tail;
+        }
+        parts.into_par_iter().zip(plain.par_iter()).for_each(|(part, p)| write_blocked(p, part));
+        drop(plain);
+        let axis = |mode: Wrap, size: u32| match mode {
+            Wrap::Repeat if size.is_power_of_two() => AxisWrap::Mask,
+            Wrap::ClampToEdge => AxisWrap::Clamp,
+            _ => AxisWrap::Inside,
+        };
+        let (w0, h0) = (levels[0].width, levels[0].height);
+        let quad_wrap = (all.len() < i32::MAX as usize).then(|| [axis(sampler.wrap_s, w0), axis(sampler.wrap_t, h0)]);
         MipTexture {
+            texels: all,
             levels,
             wrap_s: sampler.wrap_s,
             wrap_t: sampler.wrap_t,
             asset_filters,
             has_alpha,
             decode: decode_table(),
+            quad_wrap,
         }
     }
 
@@ -177,12 +216,12 @@ impl MipTexture {
         if x >= l.width || y >= l.height {
             return None;
         }
-        l.texels.get(l.at(x as usize, y as usize)).copied()
+        self.texels.get(l.at(x as usize, y as usize)).copied()
     }
 
     /// Bytes held by all levels (blocked layout, padded to whole 4x4 blocks).
     pub fn memory_bytes(&self) -> usize {
-        self.levels.iter().map(|l| l.texels.len() * 4).sum()
+        self.texels.len() * 4
     }
 
     /// Filtered linear RGBA at `uv` (glTF convention: (0, 0) is the top-left of the image),
@@ -196,7 +235,51 @@ impl MipTexture {
     /// derivatives and so their level of detail: computed once, the same result as four calls.
     pub fn sample_quad(&self, uvs: [Vec2; 4], ddx: Vec2, ddy: Vec2, params: &SampleParams) -> [[f32; 4]; 4] {
         let fp = self.footprint(ddx, ddy, params);
+        if let Some(out) = self.quad_lookup(&uvs, &fp) {
+            return out;
+        }
         uvs.map(|uv| self.sample_footprint(uv, &fp))
+    }
+
+    /// [`MipTexture::sample_footprint`] of four points at once with [`quad::bilinear8`], when
+    /// the footprint is one probe with linear texel filtering and every point is finite; `None`
+    /// for the scalar path. The levels and blend weight are `sample_lod`'s.
+    #[inline]
+    fn quad_lookup(&self, uvs: &[Vec2; 4], fp: &Footprint) -> Option<[[f32; 4]; 4]> {
+        let wrap = self.quad_wrap?;
+        if fp.probes != 1 || fp.lod.is_nan() || !uvs.iter().all(|uv| uv.is_finite()) {
+            return None;
+        }
+        let last = self.levels.len() - 1;
+        let (l0, l1, t) = if fp.lod <= 0.0 || fp.f.mip == MipMode::None {
+            let linear = if fp.lod <= 0.0 { fp.f.mag_linear } else { fp.f.min_linear };
+            if !linear {
+                return None;
+            }
+            (0, 0, 0.0)
+        } else if !fp.f.min_linear {
+            return None;
+        } else if fp.f.mip == MipMode::Nearest {
+            let l = ((fp.lod + 0.5).floor() as usize).min(last);
+            (l, l, 0.0)
+        } else {
+            let lod = fp.lod.min(last as f32);
+            let l0 = lod.floor();
+            let t = lod - l0;
+            let l0 = (l0 as usize).min(last);
+            (l0, if t == 0.0 { l0 } else { (l0 + 1).min(last) }, t)
+        };
+        let u = uvs.map(|uv| uv.x);
+        let v = uvs.map(|uv| uv.y);
+        let lanes = quad::bilinear8(&self.texels, self.decode, [&self.levels[l0], &self.levels[l1]], wrap, u, v)?;
+        let mut out = [[0f32; 4]; 4];
+        for (k, px) in out.iter_mut().enumerate() {
+            for (c, value) in px.iter_mut().enumerate() {
+                let (a, b) = (lanes[c][k], lanes[c][k + 4]);
+                *value = if t == 0.0 { a } else { a + (b - a) * t };
+            }
+        }
+        Some(out)
     }
 
     /// Level of detail and probes of a pixel footprint.
@@ -276,17 +359,17 @@ impl MipTexture {
         if !linear {
             let xi = wrap(floor_i64(x), l.width, self.wrap_s);
             let yi = wrap(floor_i64(y), l.height, self.wrap_t);
-            return decode(l.texels[l.at(xi, yi)]);
+            return decode(self.texels[l.at(xi, yi)]);
         }
         let (x, y) = (x - 0.5, y - 0.5);
         let (xf, yf) = (floor_i64(x), floor_i64(y));
         let (fx, fy) = (x - xf as f32, y - yf as f32);
         let (xa, xb) = wrap_pair(xf, l.width, self.wrap_s);
         let (ya, yb) = wrap_pair(yf, l.height, self.wrap_t);
-        let a = decode(l.texels[l.at(xa, ya)]);
-        let b = decode(l.texels[l.at(xb, ya)]);
-        let c = decode(l.texels[l.at(xa, yb)]);
-        let d = decode(l.texels[l.at(xb, yb)]);
+        let a = decode(self.texels[l.at(xa, ya)]);
+        let b = decode(self.texels[l.at(xb, ya)]);
+        let c = decode(self.texels[l.at(xa, yb)]);
+        let d = decode(self.texels[l.at(xb, yb)]);
         let mut out = [0.0f32; 4];
         for k in 0..4 {
             let top = a[k] + (b[k] - a[k]) * fx;
@@ -373,7 +456,7 @@ fn box_weights(src: u32, dst: u32) -> Vec<Vec<(usize, f32)>> {
 }
 
 /// The next mip level: half size (rounded down, at least 1), box-filtered in linear light.
-fn downsample(src: &Level) -> Level {
+fn downsample(src: &Plain) -> Plain {
     let width = (src.width / 2).max(1);
     let height = (src.height / 2).max(1);
     let wx = box_weights(src.width, width);
@@ -398,7 +481,7 @@ fn downsample(src: &Level) -> Level {
             *out = [enc.encode(acc[0]), enc.encode(acc[1]), enc.encode(acc[2]), (acc[3] + 0.5).clamp(0.0, 255.0) as u8];
         }
     });
-    Level::new(width, height, texels)
+    Plain { width, height, texels }
 }
 
 #[cfg(test)]
@@ -495,5 +578,59 @@ mod tests {
         let d = Vec2::new(4.0 / 16.0, 0.0);
         let s = t.sample(Vec2::new(0.3, 0.3), d, Vec2::new(0.0, 4.0 / 16.0), &p);
         assert!((s[0] - 0.5).abs() < 0.01, "{s:?}");
+    }
+
+    #[test]
+    fn quad_lookups_equal_the_scalar_ones() {
+        // A small LCG: the same points on every run.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let wraps = [Wrap::Repeat, Wrap::ClampToEdge, Wrap::MirroredRepeat];
+        let mut vector = 0usize;
+        let mut total = 0usize;
+        for (w, h) in [(16, 16), (13, 7), (1, 1), (64, 32), (5, 64)] {
+            let img = image(w, h, |x, y| [(x * 37 + y * 11) as u8, ((x * 5) ^ (y * 71)) as u8, (x * y) as u8]);
+            for (ws, wt) in wraps.iter().flat_map(|&a| wraps.iter().map(move |&b| (a, b))) {
+                for min_filter in [
+                    MinFilter::LinearMipmapLinear,
+                    MinFilter::LinearMipmapNearest,
+                    MinFilter::Linear,
+                    MinFilter::NearestMipmapLinear,
+                ] {
+                    let sampler = Sampler { wrap_s: ws, wrap_t: wt, min_filter, ..Sampler::default() };
+                    let t = MipTexture::new(&img, &sampler);
+                    for policy in [FilterPolicy::Quality, FilterPolicy::Asset] {
+                        let p = SampleParams { max_anisotropy: 1, lod_bias: 0.0, mipmaps: true, policy };
+                        for _ in 0..200 {
+                            // Footprints from far below a texel to beyond the whole texture.
+                            let scale = 10f32.powf(next() * 6.0 - 4.0) / w.max(h) as f32;
+                            let ddx = Vec2::new(next() - 0.5, next() - 0.5) * scale;
+                            let ddy = Vec2::new(next() - 0.5, next() - 0.5) * scale;
+                            let centre = Vec2::new(next() * 4.0 - 1.5, next() * 4.0 - 1.5);
+                            let uvs = [centre, centre + ddx, centre + ddy, centre + ddx + ddy];
+                            let quad = t.sample_quad(uvs, ddx, ddy, &p);
+                            let fp = t.footprint(ddx, ddy, &p);
+                            vector += usize::from(t.quad_lookup(&uvs, &fp).is_some());
+                            total += 1;
+                            for k in 0..4 {
+                                let one = t.sample(uvs[k], ddx, ddy, &p);
+                                assert_eq!(
+                                    quad[k].map(f32::to_bits),
+                                    one.map(f32::to_bits),
+                                    "{w}x{h} {ws:?}/{wt:?} {min_filter:?} {policy:?} {uvs:?} {ddx} {ddy}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // The comparison must exercise the vector path, not only the scalar fallback.
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        assert!(vector * 3 > total, "vector path taken for {vector} of {total} quads");
+        let _ = (vector, total);
     }
 }
