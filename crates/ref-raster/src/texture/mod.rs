@@ -241,7 +241,7 @@ impl MipTexture {
         uvs.map(|uv| self.sample_footprint(uv, &fp))
     }
 
-    /// [`MipTexture::sample_footprint`] of four points at once with [`quad::bilinear8`], when
+    /// [`MipTexture::sample_footprint`] of four points at once with [`quad::trilinear4`], when
     /// the footprint is one probe with linear texel filtering and every point is finite; `None`
     /// for the scalar path. The levels and blend weight are `sample_lod`'s.
     #[inline]
@@ -271,15 +271,7 @@ impl MipTexture {
         };
         let u = uvs.map(|uv| uv.x);
         let v = uvs.map(|uv| uv.y);
-        let lanes = quad::bilinear8(&self.texels, self.decode, [&self.levels[l0], &self.levels[l1]], wrap, u, v)?;
-        let mut out = [[0f32; 4]; 4];
-        for (k, px) in out.iter_mut().enumerate() {
-            for (c, value) in px.iter_mut().enumerate() {
-                let (a, b) = (lanes[c][k], lanes[c][k + 4]);
-                *value = if t == 0.0 { a } else { a + (b - a) * t };
-            }
-        }
-        Some(out)
+        quad::trilinear4(&self.texels, self.decode, [&self.levels[l0], &self.levels[l1]], wrap, t, u, v)
     }
 
     /// Level of detail and probes of a pixel footprint.

@@ -1,4 +1,4 @@
-//! Bilinear lookups of eight points at once (a 2x2 quad's four pixels at the two levels of a
+//! Trilinear lookups of four points at once: bilinear at eight (a 2x2 quad's four pixels at the two levels of a
 //! trilinear lookup), in AVX2: coordinates, wrapping, texel indices and weights in 8 lanes;
 //! the 32 texels and their sRGB decoding by plain loads.
 //!
@@ -25,33 +25,36 @@ pub(super) enum AxisWrap {
     Inside,
 }
 
-/// Bilinear RGBA (linear colour, linear alpha; channel-major: `out[c][lane]`) of lane `k` at
-/// `(u[k], v[k])` on level `levels[k]`, or `None` where the scalar path must take over.
+/// Trilinear RGBA (linear colour, linear alpha) of the four points `(u[k], v[k])`: bilinear on
+/// `levels[0]` and on `levels[1]`, blended by `t` (`a + (b - a) * t`; the first alone when `t`
+/// is 0), as `sample_lod` does; `None` where the scalar path must take over.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 #[inline]
-pub(super) fn bilinear8(
+pub(super) fn trilinear4(
     texels: &[[u8; 4]],
     decode: &[f32; 256],
     levels: [&Level; 2],
     wrap: [AxisWrap; 2],
+    t: f32,
     u: [f32; 4],
     v: [f32; 4],
-) -> Option<[[f32; 8]; 4]> {
+) -> Option<[[f32; 4]; 4]> {
     // SAFETY: the build enables AVX2 (this function exists only under that `cfg`), so the CPU
     // running it has AVX2.
-    unsafe { bilinear8_avx2(texels, decode, levels, wrap, u, v) }
+    unsafe { trilinear4_avx2(texels, decode, levels, wrap, t, u, v) }
 }
 
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 #[target_feature(enable = "avx2")]
-fn bilinear8_avx2(
+fn trilinear4_avx2(
     texels: &[[u8; 4]],
     decode: &[f32; 256],
     levels: [&Level; 2],
     wrap: [AxisWrap; 2],
+    t: f32,
     u: [f32; 4],
     v: [f32; 4],
-) -> Option<[[f32; 8]; 4]> {
+) -> Option<[[f32; 4]; 4]> {
     use std::arch::x86_64::*;
 
     // Lanes 0-3 read levels[0], lanes 4-7 levels[1].
@@ -147,27 +150,38 @@ fn bilinear8_avx2(
     // SAFETY: each array is 8 f32s, the unaligned load's width.
     let load = |c: &[[f32; 8]; 4]| c.map(|lane| unsafe { _mm256_loadu_ps(lane.as_ptr()) });
     let [a, b, c, d] = [load(&channels[0]), load(&channels[1]), load(&channels[2]), load(&channels[3])];
-    let mut out = [[0f32; 8]; 4];
-    for k in 0..4 {
+    let blend = |k: usize| {
         // top = a + (b - a) * fx; bottom = c + (d - c) * fx; top + (bottom - top) * fy.
         let top = _mm256_add_ps(a[k], _mm256_mul_ps(_mm256_sub_ps(b[k], a[k]), fx));
         let bottom = _mm256_add_ps(c[k], _mm256_mul_ps(_mm256_sub_ps(d[k], c[k]), fx));
         let value = _mm256_add_ps(top, _mm256_mul_ps(_mm256_sub_ps(bottom, top), fy));
-        // SAFETY: `out[k]` is 8 f32s, the unaligned store's width.
-        unsafe { _mm256_storeu_ps(out[k].as_mut_ptr(), value) };
+        // Between the levels: lo + (hi - lo) * t, or lo alone when t is 0.
+        let (lo, hi) = (_mm256_castps256_ps128(value), _mm256_extractf128_ps::<1>(value));
+        if t == 0.0 { lo } else { _mm_add_ps(lo, _mm_mul_ps(_mm_sub_ps(hi, lo), _mm_set1_ps(t))) }
+    };
+    let (r, g, b, a) = (blend(0), blend(1), blend(2), blend(3));
+    // Channel-major to pixel-major (a 4x4 transpose).
+    let (t0, t1) = (_mm_unpacklo_ps(r, g), _mm_unpacklo_ps(b, a));
+    let (t2, t3) = (_mm_unpackhi_ps(r, g), _mm_unpackhi_ps(b, a));
+    let pixels = [_mm_movelh_ps(t0, t1), _mm_movehl_ps(t1, t0), _mm_movelh_ps(t2, t3), _mm_movehl_ps(t3, t2)];
+    let mut out = [[0f32; 4]; 4];
+    for (o, p) in out.iter_mut().zip(pixels) {
+        // SAFETY: `o` is 4 f32s, the unaligned store's width.
+        unsafe { _mm_storeu_ps(o.as_mut_ptr(), p) };
     }
     Some(out)
 }
 
 /// Without AVX2 the scalar path does every lookup.
 #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-pub(super) fn bilinear8(
+pub(super) fn trilinear4(
     _texels: &[[u8; 4]],
     _decode: &[f32; 256],
     _levels: [&Level; 2],
     _wrap: [AxisWrap; 2],
+    _t: f32,
     _u: [f32; 4],
     _v: [f32; 4],
-) -> Option<[[f32; 8]; 4]> {
+) -> Option<[[f32; 4]; 4]> {
     None
 }
