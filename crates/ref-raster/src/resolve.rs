@@ -76,6 +76,7 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
     let enc = Encoder::default();
     let inv = 1.0 / ns as f32;
     let off = ctx.sample_offsets();
+    let centre_in_hull = centre_in_hull(ctx.sample_pos);
     let params = ctx.shading_params();
     let ssaa = ctx.antialiasing == AntiAliasing::Ssaa;
     let mut out = TilePixels {
@@ -100,6 +101,28 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
         let qx = ((quad % quads_x) * 2) as i32;
         let qy = ((quad / quads_x) * 2) as i32;
         let first_request = requests.len();
+        // The common case first: one triangle in all the quad's samples (multisampling, the
+        // centre covered): four direct shadings in one batch.
+        if !ssaa && centre_in_hull && qx + 1 < buf.width && qy + 1 < buf.height {
+            let at0 = (qy as usize * buf.stride + qx as usize) * ns;
+            let ti = buf.tri[at0];
+            let row = buf.stride * ns;
+            let same = |at: usize| buf.tri[at..at + 2 * ns].iter().all(|&t| t == ti);
+            if ti != NO_TRI && same(at0) && same(at0 + row) {
+                let mut batch = Batch { ti, quad: (buf.x0 + qx, buf.y0 + qy), requests: [0; 4], len: 4 };
+                for k in 0..4 {
+                    let (x, y) = (qx + (k & 1), qy + (k >> 1));
+                    let pixel = y as usize * buf.width as usize + x as usize;
+                    let (px, py) = (buf.x0 + x, buf.y0 + y);
+                    debug_assert!(tris[ti as usize].covers_centre(px, py));
+                    batch.requests[k as usize] = requests.len() as u32;
+                    plans[pixel] = (Plan::Direct, requests.len() as u32, 0);
+                    requests.push(Request { ti, point: (px as f32 + 0.5, py as f32 + 0.5) });
+                }
+                batches.push(batch);
+                continue;
+            }
+        }
         // Plan each pixel (quad order: top-left, top-right, bottom-left, bottom-right).
         for k in 0..4 {
             let (x, y) = (qx + (k & 1), qy + (k >> 1));
@@ -117,7 +140,15 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
             let (px, py) = (buf.x0 + x, buf.y0 + y);
             if uniform && !ssaa {
                 let t = &tris[ids[0] as usize];
-                requests.push(Request { ti: ids[0], point: msaa_point(t, px, py, off[0]) });
+                // A triangle covering every sample covers their convex hull (edge functions are
+                // affine), so the centre too when the hull holds it.
+                let point = if centre_in_hull {
+                    debug_assert!(t.covers_centre(px, py));
+                    (px as f32 + 0.5, py as f32 + 0.5)
+                } else {
+                    msaa_point(t, px, py, off[0])
+                };
+                requests.push(Request { ti: ids[0], point });
                 plans[pixel] = (Plan::Direct, (requests.len() - 1) as u32, 0);
                 continue;
             }
@@ -197,6 +228,8 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
 
     // 3. Resolve each pixel: its colour, and depth and ids from a representative sample.
     let sky_rgb = ctx.sky.map(|c| enc.encode(c));
+    // The material id of the last mesh seen (neighbouring pixels mostly show one mesh).
+    let mut material_of = (0u32, 0u32);
     for y in 0..buf.height as usize {
         for x in 0..buf.width as usize {
             let pixel = y * buf.width as usize + x;
@@ -237,7 +270,7 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
             let ids = &buf.tri[at..at + ns];
             let depth = &buf.inv_depth[at..at + ns];
             let mut best = 0usize;
-            if ids.iter().all(|&i| i == ids[0]) {
+            if plan == Plan::Direct || ids.iter().all(|&i| i == ids[0]) {
                 for s in 1..ns {
                     if depth[s] > depth[best] {
                         best = s;
@@ -258,11 +291,50 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
             out.mesh_id[pixel] = mesh;
             if mesh != 0 {
                 out.depth_m[pixel] = 1.0 / depth[best];
-                out.material_id[pixel] = ctx.scene.mesh_material(mesh - 1).map_or(0, |m| m + 1);
+                if mesh != material_of.0 {
+                    material_of = (mesh, ctx.scene.mesh_material(mesh - 1).map_or(0, |m| m + 1));
+                }
+                out.material_id[pixel] = material_of.1;
             }
         }
     }
     out
+}
+
+/// Whether the pixel centre lies in the convex hull of the sample positions (fixed point, the
+/// centre at `SUBPIXEL / 2`): in some triangle of three samples, or on a segment of two, or at
+/// the one sample (Caratheodory). True for every pattern of [`crate::config`] (checked in the
+/// tests); exact integer arithmetic.
+fn centre_in_hull(samples: &[[i64; 2]]) -> bool {
+    let c = crate::setup::SUBPIXEL / 2;
+    let p: Vec<[i64; 2]> = samples.iter().map(|s| [s[0] - c, s[1] - c]).collect();
+    let cross = |a: [i64; 2], b: [i64; 2]| a[0] * b[1] - a[1] * b[0];
+    let on_segment = |a: [i64; 2], b: [i64; 2]| cross(a, b) == 0 && a[0] * b[0] + a[1] * b[1] <= 0;
+    let n = p.len();
+    if p.contains(&[0, 0]) {
+        return true;
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            if on_segment(p[i], p[j]) {
+                return true;
+            }
+            for k in j + 1..n {
+                // The origin is in triangle (a, b, c) when the three cross products agree in sign.
+                let area = cross([p[j][0] - p[i][0], p[j][1] - p[i][1]], [p[k][0] - p[i][0], p[k][1] - p[i][1]]);
+                if area == 0 {
+                    continue;
+                }
+                let (d1, d2, d3) = (cross(p[i], p[j]), cross(p[j], p[k]), cross(p[k], p[i]));
+                let negative = d1 < 0 || d2 < 0 || d3 < 0;
+                let positive = d1 > 0 || d2 > 0 || d3 > 0;
+                if !(negative && positive) {
+                    return true;
+                }
+            }
+        }
+    }
+    false
 }
 
 /// Shades up to four requests of triangle `t`: together when the quad's UV derivatives exist
@@ -305,4 +377,24 @@ pub(crate) fn resolve_depth(buf: &TileBuffers) -> Vec<f32> {
         out.extend_from_slice(&buf.inv_depth[y * buf.stride..y * buf.stride + w]);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::sample_positions;
+
+    #[test]
+    fn every_sample_pattern_holds_the_pixel_centre() {
+        for n in [1, 2, 4, 8, 16] {
+            assert!(centre_in_hull(sample_positions(n)), "{n} samples");
+        }
+        // Negative controls: all samples on one side of the centre; on a line through the centre
+        // but not around it; one sample off the centre.
+        let c = crate::setup::SUBPIXEL / 2;
+        assert!(!centre_in_hull(&[[c + 10, c - 50], [c + 40, c + 60], [c + 90, c]]));
+        assert!(!centre_in_hull(&[[c + 10, c + 10], [c + 30, c + 30], [c + 60, c + 60]]));
+        assert!(!centre_in_hull(&[[c + 1, c]]));
+        assert!(centre_in_hull(&[[c - 10, c - 10], [c + 30, c + 30]]));
+    }
 }
