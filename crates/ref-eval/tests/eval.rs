@@ -50,6 +50,74 @@ impl FeatureExtractor for Patches {
     }
 }
 
+/// What [`GridPatches`] describes its keypoints with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Described {
+    /// The 5x5 patch, as [`Patches`] does (flat patches by one fixed unit vector).
+    Patch,
+    /// Random unit vectors (seeded by the image and the keypoint): no information at all.
+    Random,
+}
+
+/// Keypoints on a fixed 2 px grid whatever the image shows (so their positions say nothing
+/// about the place), described as `Described` says. (Descriptors merely shuffled within each
+/// image keep the image's set of descriptors: shuffled so, they still found 3 of the 4 places at
+/// yaw 0 on this fixture when measured, so they are not a control without information.)
+struct GridPatches(Described);
+
+impl FeatureExtractor for GridPatches {
+    fn method(&self) -> &str {
+        match self.0 {
+            Described::Patch => "grid-patch",
+            Described::Random => "grid-random",
+        }
+    }
+    fn fingerprint(&self) -> String {
+        self.method().to_string()
+    }
+    fn descriptor_dim(&self) -> usize {
+        25
+    }
+    fn extract(&self, img: &RgbImage) -> Result<Features, Error> {
+        let g = img.to_gray_f32();
+        let w = img.width as usize;
+        let mut f = Features::empty([img.width, img.height], 25);
+        for y in (2..img.height as usize - 2).step_by(2) {
+            for x in (2..w - 2).step_by(2) {
+                let mut d: Vec<f32> = (0..25).map(|k| g[(y + k / 5 - 2) * w + x + k % 5 - 2]).collect();
+                let mean = d.iter().sum::<f32>() / 25.0;
+                d.iter_mut().for_each(|v| *v -= mean);
+                let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
+                if n < 20.0 {
+                    d = (0..25).map(|k| if k == 0 { 1.0 } else { 0.0 }).collect();
+                } else {
+                    d.iter_mut().for_each(|v| *v /= n);
+                }
+                f.keypoints.push(Keypoint { x: x as f32, y: y as f32, scale: 5.0 });
+                f.scores.push(1.0);
+                f.descriptors.extend(d);
+            }
+        }
+        let mut state =
+            img.data.iter().fold(0x9e37_79b9_7f4a_7c15u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            state >> 33
+        };
+        match self.0 {
+            Described::Patch => {}
+            Described::Random => {
+                for d in f.descriptors.chunks_exact_mut(25) {
+                    d.iter_mut().for_each(|v| *v = next() as f32 / (1u64 << 31) as f32 - 0.5);
+                    let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt();
+                    d.iter_mut().for_each(|v| *v /= norm);
+                }
+            }
+        }
+        Ok(f)
+    }
+}
+
 fn dataset(dir: &Path) {
     let f = fixture::fixture();
     render_trajectory(&fixture::job(&f, dir, false), &Quiet).unwrap_or_else(|e| panic!("{e}"));
@@ -156,6 +224,40 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
     assert!(f.svg.contains(&format!("{} (mean", r1.method)) && f.svg.contains(&format!("{} (mean", re.method)));
     assert!(f.png(1.0).unwrap_or_default().starts_with(b"\x89PNG"));
     assert!(f.pdf().unwrap_or_default().starts_with(b"%PDF-"));
+}
+
+#[test]
+fn descriptors_without_information_give_chance_level_recall() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("tiny");
+    dataset(&ds);
+    let cfg = EvalConfig {
+        ransac: ref_match::RansacConfig { threshold_px: 3.0, max_iterations: 1000, ..Default::default() },
+        ..EvalConfig::default()
+    };
+    let bench = Benchmark::open(&ds, &cfg).unwrap_or_else(|e| panic!("{e}"));
+    let cache = FeatureCache::new(tmp.path().join("cache"));
+    let run = |x: &dyn FeatureExtractor| {
+        let spec = MethodSpec::new(x.method(), vec![x]);
+        evaluate(&bench, &spec, &cache, &cfg, 2, &QuietEval).unwrap_or_else(|e| panic!("{e}")).0
+    };
+    let [own, random] = [Described::Patch, Described::Random].map(|d| run(&GridPatches(d)));
+    for r in [&own, &random] {
+        let (zero, mean) = (&r.rows[0].recall_at, &r.rows[8].recall_at);
+        eprintln!("{}: Recall@1/5 at yaw 0 {}/{} %, mean {}/{} %", r.method, zero[&1], zero[&5], mean[&1], mean[&5]);
+    }
+    assert_eq!(random.rows[8].label, "mean");
+    // Random descriptors: retrieval is a guess. 30 references per angle, at most 5 of them
+    // within +-2 indices of the query: chance is at most 5/30 = 16.7 % of the 32 retrievals
+    // (about 5); 12 or more right (37.5 %) would happen by chance with probability under 0.5 %.
+    let mean = random.rows[8].recall_at[&1];
+    assert!(mean < 37.5, "random descriptors: mean Recall@1 {mean} %");
+    // The control, the same keypoints with their own descriptors (which are not rotation
+    // invariant): at yaw 0 they find places (2 of the 4 queries here), where the random ones
+    // find none, and all four places are among their five best.
+    assert!(own.rows[0].recall_at[&1] >= 50.0, "control: {:?}", own.rows[0].recall_at);
+    assert_eq!(own.rows[0].recall_at[&5], 100.0, "control: {:?}", own.rows[0].recall_at);
+    assert!(random.rows[0].recall_at[&1] < own.rows[0].recall_at[&1]);
 }
 
 #[test]

@@ -168,8 +168,9 @@ use ref_testkit as shared;
 
 /// The 45-degree figures next to e2cnn's random-init network (`../shared/golden/ref_c8`), all
 /// on the same protocol: R2D2's test image (256x192), 128-pixel crops about its centre, a disc
-/// of radius 40. Printed for docs/training.md; asserted: 90 degrees exact for all three, and
-/// our measurement of e2cnn's network equal to e2cnn's recorded one.
+/// of radius 40. Printed for docs/training.md; asserted: 90 degrees exact for all three, 45
+/// degrees within a stated margin of e2cnn's network, and our measurement of e2cnn's network
+/// equal to e2cnn's recorded one.
 #[test]
 fn equivariance_against_the_e2cnn_reference() {
     let Some(s) = shared::shared() else { return };
@@ -187,6 +188,12 @@ fn equivariance_against_the_e2cnn_reference() {
     if shipped.is_file() {
         nets.push(("ours, trained (weights/ref.safetensors)", ref_net_of(&shipped)));
     }
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(s.join("golden/ref_c8/equivariance_results.json")).unwrap_or_else(|e| panic!("{e}")),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let r = &json["rot"]["ReF_raw_theta45.0_r40"];
+    let g = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}"));
     for (what, net) in &nets {
         let e = measure(net, &img, 128, 40.0).unwrap_or_else(|e| panic!("{e}"));
         eprintln!(
@@ -194,17 +201,29 @@ fn equivariance_against_the_e2cnn_reference() {
             e.rot90_max_abs, e.rot45_cos_mean, e.rot45_cos_p05, e.rot45_centred_rel_mse, e.shift1_centred_rel_mse
         );
         assert!(e.rot90_max_abs <= 1e-5, "{what}: 90-degree error {}", e.rot90_max_abs);
+        // 45 degrees is approximate for every C8 network on a pixel grid; ours (fewer fields,
+        // the same dilations) is bounded by e2cnn's own random network on this protocol: a
+        // centred relative error at most 1.6 times e2cnn's (0.94 there; ours 1.41 fresh, 1.14
+        // trained when measured), and for the fresh init, whose weights are as random as
+        // e2cnn's, a mean cosine within 0.03 of e2cnn's (0.924; ours 0.911).
+        let bound = 1.6 * g("desc_centred_rel_mse");
+        assert!(
+            e.rot45_centred_rel_mse <= bound,
+            "{what}: 45-degree centred relative error {:.3} above 1.6 x e2cnn's ({bound:.3})",
+            e.rot45_centred_rel_mse
+        );
+        if what.starts_with("ours, fresh") {
+            assert!(
+                e.rot45_cos_mean >= g("desc_cos_mean") - 0.03,
+                "{what}: 45-degree cosine mean {:.3} more than 0.03 below e2cnn's {:.3}",
+                e.rot45_cos_mean,
+                g("desc_cos_mean")
+            );
+        }
         if what.starts_with("e2cnn") {
             // Our measurement reproduces e2cnn's own figures for its network (their test used
             // the same 128-pixel window of the same imagery): cosines to 0.01 and 0.015,
             // errors to 0.05.
-            let json: serde_json::Value = serde_json::from_str(
-                &std::fs::read_to_string(s.join("golden/ref_c8/equivariance_results.json"))
-                    .unwrap_or_else(|e| panic!("{e}")),
-            )
-            .unwrap_or_else(|e| panic!("{e}"));
-            let r = &json["rot"]["ReF_raw_theta45.0_r40"];
-            let g = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}"));
             for (name, ours, theirs, tol) in [
                 ("cos mean", e.rot45_cos_mean, g("desc_cos_mean"), 0.01),
                 ("cos p05", e.rot45_cos_p05, g("desc_cos_p05"), 0.015),
