@@ -70,7 +70,29 @@ struct Batch {
     len: u8,
 }
 
+/// A tile's plan, kept by each worker thread between tiles (only its allocations are reused).
+#[derive(Debug, Default)]
+struct Scratch {
+    requests: Vec<Request>,
+    parts: Vec<Part>,
+    plans: Vec<(Plan, u32, u32)>,
+    batches: Vec<Batch>,
+    colours: Vec<[f32; 3]>,
+}
+
 pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &TileBuffers) -> TilePixels {
+    thread_local! {
+        static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
+    }
+    SCRATCH.with_borrow_mut(|scratch| shade_and_resolve_with(ctx, tris, buf, scratch))
+}
+
+fn shade_and_resolve_with(
+    ctx: &RasterContext<'_>,
+    tris: &[Tri],
+    buf: &TileBuffers,
+    scratch: &mut Scratch,
+) -> TilePixels {
     let n = buf.width as usize * buf.height as usize;
     let ns = buf.samples;
     let enc = Encoder::default();
@@ -91,10 +113,12 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
 
     // 1. Plan: each pixel's shadings (requests) and how they combine; each quad's requests
     //    grouped by triangle into batches of up to four.
-    let mut requests: Vec<Request> = Vec::with_capacity(n + n / 4);
-    let mut parts: Vec<Part> = Vec::new();
-    let mut plans: Vec<(Plan, u32, u32)> = vec![(Plan::Outside, 0, 0); n];
-    let mut batches: Vec<Batch> = Vec::with_capacity(n / 3);
+    let Scratch { requests, parts, plans, batches, colours } = scratch;
+    requests.clear();
+    parts.clear();
+    batches.clear();
+    // Every pixel inside the tile is planned below before it is read.
+    plans.resize(n, (Plan::Outside, 0, 0));
     let quads_x = buf.stride / 2;
     let quads_y = (buf.height as usize).div_ceil(2);
     for quad in 0..quads_x * quads_y {
@@ -213,9 +237,10 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
 
     // 2. Shade every batch (independent of each other, so their lookups overlap).
     out.shader_invocations = requests.len() as u64;
-    let mut colours: Vec<[f32; 3]> = vec![[0.0; 3]; requests.len()];
+    colours.clear();
+    colours.resize(requests.len(), [0.0; 3]);
     let mut last_shader: Option<TriShader<'_>> = None;
-    for b in &batches {
+    for b in batches.iter() {
         let t = &tris[b.ti as usize];
         // Shading state by mesh: consecutive batches mostly show the same mesh.
         let shader = match last_shader {
@@ -223,7 +248,7 @@ pub(crate) fn shade_and_resolve(ctx: &RasterContext<'_>, tris: &[Tri], buf: &Til
             _ => *last_shader.insert(TriShader::new(ctx.scene, t, &params, ctx.light)),
         };
         let derivs = if shader.textured() { shader.quad_derivatives(t, b.quad.0, b.quad.1) } else { None };
-        shade_batch(&shader, t, derivs, &requests, &b.requests[..b.len as usize], &mut colours);
+        shade_batch(&shader, t, derivs, requests, &b.requests[..b.len as usize], colours);
     }
 
     // 3. Resolve each pixel: its colour, and depth and ids from a representative sample.
