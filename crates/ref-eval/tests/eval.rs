@@ -12,7 +12,21 @@ use ref_eval::{EvalConfig, MethodSpec, Protocol, Quiet as QuietEval, evaluate};
 use ref_features::{Error, FeatureExtractor, Features, Keypoint, RgbImage};
 use ref_testkit::fixture;
 
-/// Keypoints on a 4 px grid where the 5x5 patch has contrast, described by the patch itself
+/// The 5x5 grey patch about `(x, y)` minus its mean, at unit length, and its contrast (the
+/// length before); `None` when the contrast is under 20.
+fn patch(g: &[f32], w: usize, x: usize, y: usize) -> Option<(Vec<f32>, f32)> {
+    let mut d: Vec<f32> = (0..25).map(|k| g[(y + k / 5 - 2) * w + x + k % 5 - 2]).collect();
+    let mean = d.iter().sum::<f32>() / 25.0;
+    d.iter_mut().for_each(|v| *v -= mean);
+    let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
+    if n < 20.0 {
+        return None;
+    }
+    d.iter_mut().for_each(|v| *v /= n);
+    Some((d, n))
+}
+
+/// Keypoints on a 2 px grid where the 5x5 patch has contrast, described by the patch itself
 /// (grey values minus their mean, unit length): not rotation invariant, but it matches
 /// unrotated views of the same ground.
 struct Patches(&'static str);
@@ -33,14 +47,7 @@ impl FeatureExtractor for Patches {
         let mut f = Features::empty([img.width, img.height], 25);
         for y in (2..img.height as usize - 2).step_by(2) {
             for x in (2..w - 2).step_by(2) {
-                let mut d: Vec<f32> = (0..25).map(|k| g[(y + k / 5 - 2) * w + x + k % 5 - 2]).collect();
-                let mean = d.iter().sum::<f32>() / 25.0;
-                d.iter_mut().for_each(|v| *v -= mean);
-                let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
-                if n < 20.0 {
-                    continue;
-                }
-                d.iter_mut().for_each(|v| *v /= n);
+                let Some((d, n)) = patch(&g, w, x, y) else { continue };
                 f.keypoints.push(Keypoint { x: x as f32, y: y as f32, scale: 5.0 });
                 f.scores.push(n);
                 f.descriptors.extend(d);
@@ -84,15 +91,8 @@ impl FeatureExtractor for GridPatches {
         let mut f = Features::empty([img.width, img.height], 25);
         for y in (2..img.height as usize - 2).step_by(2) {
             for x in (2..w - 2).step_by(2) {
-                let mut d: Vec<f32> = (0..25).map(|k| g[(y + k / 5 - 2) * w + x + k % 5 - 2]).collect();
-                let mean = d.iter().sum::<f32>() / 25.0;
-                d.iter_mut().for_each(|v| *v -= mean);
-                let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
-                if n < 20.0 {
-                    d = (0..25).map(|k| if k == 0 { 1.0 } else { 0.0 }).collect();
-                } else {
-                    d.iter_mut().for_each(|v| *v /= n);
-                }
+                let d = patch(&g, w, x, y)
+                    .map_or_else(|| (0..25).map(|k| if k == 0 { 1.0 } else { 0.0 }).collect(), |(d, _)| d);
                 f.keypoints.push(Keypoint { x: x as f32, y: y as f32, scale: 5.0 });
                 f.scores.push(1.0);
                 f.descriptors.extend(d);
@@ -125,17 +125,22 @@ fn dataset(dir: &Path) {
     write_ground_truth(dir, "yellow", &f.surface, &OverlapConfig::default()).unwrap_or_else(|e| panic!("{e}"));
 }
 
-#[test]
-fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
-    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let ds = tmp.path().join("tiny");
+/// The fixture's dataset rendered under `tmp`, opened with a test configuration: 1000 RANSAC
+/// iterations (not 10000) keep the wrong pairs cheap in a debug-profile test.
+fn tiny(tmp: &Path) -> (Benchmark, EvalConfig) {
+    let ds = tmp.join("tiny");
     dataset(&ds);
     let cfg = EvalConfig {
-        // 1000 iterations (not 10000) keep the wrong pairs cheap in a debug-profile test.
         ransac: ref_match::RansacConfig { threshold_px: 3.0, max_iterations: 1000, ..Default::default() },
         ..EvalConfig::default()
     };
-    let bench = Benchmark::open(&ds, &cfg).unwrap_or_else(|e| panic!("{e}"));
+    (Benchmark::open(&ds, &cfg).unwrap_or_else(|e| panic!("{e}")), cfg)
+}
+
+#[test]
+fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let (bench, cfg) = tiny(tmp.path());
     assert_eq!(bench.queries.len(), 4);
     assert_eq!(bench.angles.len(), 8);
     assert!(bench.angles.iter().all(|a| a.references.len() == 30));
@@ -229,13 +234,7 @@ fn evaluation_writes_deterministic_results_and_reuses_the_cache() {
 #[test]
 fn descriptors_without_information_give_chance_level_recall() {
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let ds = tmp.path().join("tiny");
-    dataset(&ds);
-    let cfg = EvalConfig {
-        ransac: ref_match::RansacConfig { threshold_px: 3.0, max_iterations: 1000, ..Default::default() },
-        ..EvalConfig::default()
-    };
-    let bench = Benchmark::open(&ds, &cfg).unwrap_or_else(|e| panic!("{e}"));
+    let (bench, cfg) = tiny(tmp.path());
     let cache = FeatureCache::new(tmp.path().join("cache"));
     let run = |x: &dyn FeatureExtractor| {
         let spec = MethodSpec::new(x.method(), vec![x]);

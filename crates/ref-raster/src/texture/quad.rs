@@ -28,7 +28,7 @@ pub(super) enum AxisWrap {
 /// Trilinear RGBA (linear colour, linear alpha) of the four points `(u[k], v[k])`: bilinear on
 /// `levels[0]` and on `levels[1]`, blended by `t` (`a + (b - a) * t`; the first alone when `t`
 /// is 0), as `sample_lod` does; `None` where the scalar path must take over.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+/// Without AVX2 in the build it returns `None`: the scalar path does every lookup.
 #[inline]
 pub(super) fn trilinear4(
     texels: &[[u8; 4]],
@@ -39,9 +39,15 @@ pub(super) fn trilinear4(
     u: [f32; 4],
     v: [f32; 4],
 ) -> Option<[[f32; 4]; 4]> {
-    // SAFETY: the build enables AVX2 (this function exists only under that `cfg`), so the CPU
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    // SAFETY: the build enables AVX2 (this line exists only under that `cfg`), so the CPU
     // running it has AVX2.
-    unsafe { trilinear4_avx2(texels, decode, levels, wrap, t, u, v) }
+    return unsafe { trilinear4_avx2(texels, decode, levels, wrap, t, u, v) };
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        let _ = (texels, decode, levels, wrap, t, u, v);
+        None
+    }
 }
 
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
@@ -58,36 +64,15 @@ fn trilinear4_avx2(
     use std::arch::x86_64::*;
 
     // Lanes 0-3 read levels[0], lanes 4-7 levels[1].
-    let split_i = |f: fn(&Level) -> i32| {
-        _mm256_setr_epi32(
-            f(levels[0]),
-            f(levels[0]),
-            f(levels[0]),
-            f(levels[0]),
-            f(levels[1]),
-            f(levels[1]),
-            f(levels[1]),
-            f(levels[1]),
-        )
-    };
-    let split_f = |f: fn(&Level) -> f32| {
-        _mm256_setr_ps(
-            f(levels[0]),
-            f(levels[0]),
-            f(levels[0]),
-            f(levels[0]),
-            f(levels[1]),
-            f(levels[1]),
-            f(levels[1]),
-            f(levels[1]),
-        )
-    };
+    let split_i = |f: fn(&Level) -> i32| _mm256_set_m128i(_mm_set1_epi32(f(levels[1])), _mm_set1_epi32(f(levels[0])));
+    // Sizes below 2^31 convert to f32 as `as f32` does (round to nearest).
+    let split_f = |f: fn(&Level) -> i32| _mm256_cvtepi32_ps(split_i(f));
     let us = _mm256_setr_ps(u[0], u[1], u[2], u[3], u[0], u[1], u[2], u[3]);
     let vs = _mm256_setr_ps(v[0], v[1], v[2], v[3], v[0], v[1], v[2], v[3]);
     let half = _mm256_set1_ps(0.5);
     // x = u * width - 0.5, as the scalar path rounds it.
-    let x = _mm256_sub_ps(_mm256_mul_ps(us, split_f(|l| l.width as f32)), half);
-    let y = _mm256_sub_ps(_mm256_mul_ps(vs, split_f(|l| l.height as f32)), half);
+    let x = _mm256_sub_ps(_mm256_mul_ps(us, split_f(|l| l.width as i32)), half);
+    let y = _mm256_sub_ps(_mm256_mul_ps(vs, split_f(|l| l.height as i32)), half);
     let limit = _mm256_set1_ps(1_073_741_824.0); // 2^30
     let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
     let near = |a: __m256| _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(a, abs), limit)) == 0xff;
@@ -170,18 +155,4 @@ fn trilinear4_avx2(
         unsafe { _mm_storeu_ps(o.as_mut_ptr(), p) };
     }
     Some(out)
-}
-
-/// Without AVX2 the scalar path does every lookup.
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-pub(super) fn trilinear4(
-    _texels: &[[u8; 4]],
-    _decode: &[f32; 256],
-    _levels: [&Level; 2],
-    _wrap: [AxisWrap; 2],
-    _t: f32,
-    _u: [f32; 4],
-    _v: [f32; 4],
-) -> Option<[[f32; 4]; 4]> {
-    None
 }
