@@ -43,8 +43,9 @@ struct Request {
 /// What a pixel's colour is made of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Plan {
-    /// Outside the tile.
-    Outside,
+    /// Not planned: only the value the plan buffer is grown with (every pixel of the tile is
+    /// planned before it is read).
+    Unplanned,
     /// Sky in every sample.
     Sky,
     /// One triangle in every sample (multisampling): its one shading, as is.
@@ -118,7 +119,7 @@ fn shade_and_resolve_with(
     parts.clear();
     batches.clear();
     // Every pixel inside the tile is planned below before it is read.
-    plans.resize(n, (Plan::Outside, 0, 0));
+    plans.resize(n, (Plan::Unplanned, 0, 0));
     let quads_x = buf.stride / 2;
     let quads_y = (buf.height as usize).div_ceil(2);
     for quad in 0..quads_x * quads_y {
@@ -126,7 +127,8 @@ fn shade_and_resolve_with(
         let qy = ((quad / quads_x) * 2) as i32;
         let first_request = requests.len();
         // The common case first: one triangle in all the quad's samples (multisampling, the
-        // centre covered): four direct shadings in one batch.
+        // centre covered): four direct shadings in one batch, the plan the per-pixel loop and
+        // the grouping below would make, without them (measured: 2.5 % of a close-up frame).
         if !ssaa && centre_in_hull && qx + 1 < buf.width && qy + 1 < buf.height {
             let at0 = (qy as usize * buf.stride + qx as usize) * ns;
             let ti = buf.tri[at0];
@@ -260,7 +262,7 @@ fn shade_and_resolve_with(
             let pixel = y * buf.width as usize + x;
             let (plan, a, b) = plans[pixel];
             let rgb = match plan {
-                Plan::Outside => continue,
+                Plan::Unplanned => continue,
                 Plan::Sky => {
                     out.rgb[pixel * 3..pixel * 3 + 3].copy_from_slice(&sky_rgb);
                     if ctx.keep_linear {

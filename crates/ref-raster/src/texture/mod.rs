@@ -243,32 +243,17 @@ impl MipTexture {
 
     /// [`MipTexture::sample_footprint`] of four points at once with [`quad::trilinear4`], when
     /// the footprint is one probe with linear texel filtering and every point is finite; `None`
-    /// for the scalar path. The levels and blend weight are `sample_lod`'s.
+    /// for the scalar path. The levels and blend weight are `sample_lod`'s ([`MipTexture::levels_at`]).
     #[inline]
     fn quad_lookup(&self, uvs: &[Vec2; 4], fp: &Footprint) -> Option<[[f32; 4]; 4]> {
         let wrap = self.quad_wrap?;
         if fp.probes != 1 || fp.lod.is_nan() || !uvs.iter().all(|uv| uv.is_finite()) {
             return None;
         }
-        let last = self.levels.len() - 1;
-        let (l0, l1, t) = if fp.lod <= 0.0 || fp.f.mip == MipMode::None {
-            let linear = if fp.lod <= 0.0 { fp.f.mag_linear } else { fp.f.min_linear };
-            if !linear {
-                return None;
-            }
-            (0, 0, 0.0)
-        } else if !fp.f.min_linear {
+        let (l0, l1, t, linear) = self.levels_at(fp.lod, fp.f);
+        if !linear {
             return None;
-        } else if fp.f.mip == MipMode::Nearest {
-            let l = ((fp.lod + 0.5).floor() as usize).min(last);
-            (l, l, 0.0)
-        } else {
-            let lod = fp.lod.min(last as f32);
-            let l0 = lod.floor();
-            let t = lod - l0;
-            let l0 = (l0 as usize).min(last);
-            (l0, if t == 0.0 { l0 } else { (l0 + 1).min(last) }, t)
-        };
+        }
         let u = uvs.map(|uv| uv.x);
         let v = uvs.map(|uv| uv.y);
         quad::trilinear4(&self.texels, self.decode, [&self.levels[l0], &self.levels[l1]], wrap, t, u, v)
@@ -319,25 +304,34 @@ impl MipTexture {
     }
 
     fn sample_lod(&self, uv: Vec2, lod: f32, f: Filters) -> [f32; 4] {
+        let (l0, l1, t, linear) = self.levels_at(lod, f);
+        let a = self.sample_level(l0, uv, linear);
+        if t == 0.0 {
+            return a;
+        }
+        let b = self.sample_level(l1, uv, linear);
+        [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
+    }
+
+    /// The levels a lookup at level of detail `lod` (not NaN) reads, and how:
+    /// `(first, second, t, linear)`. The result is `a + (b - a) * t` of the two levels' lookups,
+    /// or the first alone when `t` is 0 (then `second == first`); `linear` says whether texels
+    /// are filtered bilinearly. Levels are within the chain.
+    fn levels_at(&self, lod: f32, f: Filters) -> (usize, usize, f32, bool) {
         if lod <= 0.0 || f.mip == MipMode::None {
             let linear = if lod <= 0.0 { f.mag_linear } else { f.min_linear };
-            return self.sample_level(0, uv, linear);
+            return (0, 0, 0.0, linear);
         }
-        let max_level = (self.levels.len() - 1) as f32;
-        let lod = lod.min(max_level);
-        match f.mip {
-            MipMode::Nearest => self.sample_level((lod + 0.5).floor() as usize, uv, f.min_linear),
-            _ => {
-                let l0 = lod.floor();
-                let t = lod - l0;
-                let a = self.sample_level(l0 as usize, uv, f.min_linear);
-                if t == 0.0 {
-                    return a;
-                }
-                let b = self.sample_level(l0 as usize + 1, uv, f.min_linear);
-                [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
-            }
+        let last = self.levels.len() - 1;
+        let lod = lod.min(last as f32);
+        if f.mip == MipMode::Nearest {
+            let l = ((lod + 0.5).floor() as usize).min(last);
+            return (l, l, 0.0, f.min_linear);
         }
+        let l0 = lod.floor();
+        let t = lod - l0;
+        let l0 = (l0 as usize).min(last);
+        (l0, if t == 0.0 { l0 } else { (l0 + 1).min(last) }, t, f.min_linear)
     }
 
     fn sample_level(&self, level: usize, uv: Vec2, linear: bool) -> [f32; 4] {
