@@ -139,10 +139,11 @@ fn the_architecture_document_matches_cargo_metadata() {
     assert!(problems.is_empty(), "docs/ARCHITECTURE.md disagrees with the workspace:\n{}", problems.join("\n"));
 }
 
-/// The packages the default `ref-dataset` build compiles (normal and build dependencies).
+/// The packages a plain `cargo build` / `cargo run` at the workspace root compiles (its default
+/// members; normal and build dependencies).
 fn default_build_packages(features: &[&str]) -> BTreeSet<String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut args = vec!["tree", "-p", "ref-dataset", "-e", "normal,build", "--prefix", "none", "--offline"];
+    let mut args = vec!["tree", "-e", "normal,build", "--prefix", "none", "--offline"];
     args.extend_from_slice(features);
     let out = std::process::Command::new(cargo)
         .args(&args)
@@ -158,8 +159,9 @@ fn default_build_packages(features: &[&str]) -> BTreeSet<String> {
 
 #[test]
 fn the_default_build_compiles_no_training_stack() {
-    // The README's main job builds `ref-dataset` without features: burn (training only) must
-    // not be in it. The negative control: with `--features train` it is.
+    // The README's main job (`cargo run --release -- render ...` at the root) builds the default
+    // members without features: burn (training only) must not be in it. The negative control:
+    // with `--features train` it is.
     let default = default_build_packages(&[]);
     let trained = default_build_packages(&["--features", "train"]);
     assert!(default.contains("ref-nets") && default.contains("gemm"), "the tree was read: {default:?}");
