@@ -259,15 +259,27 @@ impl Padded {
 
     /// `x` inside a zero border of `pad` pixels with `slack` trailing zeros.
     pub fn from_dense(x: &Dense, pad: usize, slack: usize, recycle: Vec<f32>) -> Padded {
-        let mut y = Padded::zeroed_border(x.c, x.h, x.w, pad, slack, recycle);
-        let (wp, plane) = (x.w + 2 * pad, y.plane());
-        if x.h * x.w > 0 {
-            y.data[..x.c * plane].par_chunks_mut(plane).zip(x.data.par_chunks(x.h * x.w)).for_each(|(dst, src)| {
-                for (r, row) in src.chunks_exact(x.w).enumerate() {
-                    let start = (r + pad) * wp + pad;
-                    dst[start..start + x.w].copy_from_slice(row);
-                }
-            });
+        Padded::from_chw(&x.data, [x.c, x.h, x.w], pad, slack, recycle)
+    }
+
+    /// A `C x H x W` row-major map (the first `C * H * W` values of `data`) inside a zero
+    /// border of `pad` pixels with `slack` trailing zeros.
+    ///
+    /// # Panics
+    /// When `data` is shorter than the shape (a caller's bug).
+    pub fn from_chw(data: &[f32], [c, h, w]: [usize; 3], pad: usize, slack: usize, recycle: Vec<f32>) -> Padded {
+        assert!(data.len() >= c * h * w, "from_chw: {} values for a {c}x{h}x{w} map", data.len());
+        let mut y = Padded::zeroed_border(c, h, w, pad, slack, recycle);
+        let (wp, plane) = (w + 2 * pad, y.plane());
+        if h * w > 0 {
+            y.data[..c * plane].par_chunks_mut(plane).zip(data[..c * h * w].par_chunks(h * w)).for_each(
+                |(dst, src)| {
+                    for (r, row) in src.chunks_exact(w).enumerate() {
+                        let start = (r + pad) * wp + pad;
+                        dst[start..start + w].copy_from_slice(row);
+                    }
+                },
+            );
         }
         y
     }
@@ -314,18 +326,42 @@ fn product(
     rhs: &[f32],
     rhs_rs: usize,
 ) {
+    assert!(lhs_rs >= k && rhs_rs >= n, "product: row strides shorter than the rows");
+    product_strided(m, n, k, dst, accumulate, (lhs, lhs_rs, 1), (rhs, rhs_rs, 1));
+}
+
+/// `dst (m x n, row stride n) [+]= lhs (m x k) · rhs (k x n)`, single-threaded, each operand
+/// given as `(values, row stride, column stride)`.
+///
+/// # Panics
+/// When a slice is shorter than its shape and strides say (a bug in this module, never user
+/// input).
+fn product_strided(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    accumulate: bool,
+    (lhs, lhs_rs, lhs_cs): (&[f32], usize, usize),
+    (rhs, rhs_rs, rhs_cs): (&[f32], usize, usize),
+) {
     if m == 0 || n == 0 || k == 0 {
         return;
     }
+    let last = |rows: usize, rs: usize, cols: usize, cs: usize| {
+        (rows - 1).checked_mul(rs).and_then(|a| (cols - 1).checked_mul(cs).and_then(|b| a.checked_add(b)))
+    };
     assert!(dst.len() >= m * n, "product: dst too short");
-    assert!(lhs_rs >= k && lhs.len() >= (m - 1) * lhs_rs + k, "product: lhs too short");
-    assert!(rhs_rs >= n && rhs.len() >= (k - 1) * rhs_rs + n, "product: rhs too short");
+    assert!(last(m, lhs_rs, k, lhs_cs).is_some_and(|i| i < lhs.len()), "product: lhs too short");
+    assert!(last(k, rhs_rs, n, rhs_cs).is_some_and(|i| i < rhs.len()), "product: rhs too short");
     let stride = |v: usize| isize::try_from(v).unwrap_or_else(|_| panic!("product: stride overflows isize"));
-    let (n_i, lhs_i, rhs_i) = (stride(n), stride(lhs_rs), stride(rhs_rs));
+    let (n_i, lhs_ri, lhs_ci, rhs_ri, rhs_ci) =
+        (stride(n), stride(lhs_rs), stride(lhs_cs), stride(rhs_rs), stride(rhs_cs));
     // SAFETY: the asserts above bound every element gemm addresses: dst (r, c) at r * n + c <
-    // m * n; lhs (r, j) at r * lhs_rs + j <= (m - 1) * lhs_rs + k - 1; rhs (j, c) at j * rhs_rs +
-    // c <= (k - 1) * rhs_rs + n - 1. `dst` is a unique borrow and cannot alias the shared
-    // `lhs`/`rhs`. With `accumulate = false` gemm does not read dst; f32 is a supported type.
+    // m * n; lhs (r, j) at r * lhs_rs + j * lhs_cs <= (m - 1) * lhs_rs + (k - 1) * lhs_cs <
+    // lhs.len(); rhs (j, c) likewise below rhs.len() (the products were checked for
+    // overflow). `dst` is a unique borrow and cannot alias the shared `lhs`/`rhs`. With
+    // `accumulate = false` gemm does not read dst; f32 is a supported type.
     unsafe {
         gemm::gemm(
             m,
@@ -336,11 +372,11 @@ fn product(
             n_i,
             accumulate,
             lhs.as_ptr(),
-            1,
-            lhs_i,
+            lhs_ci,
+            lhs_ri,
             rhs.as_ptr(),
-            1,
-            rhs_i,
+            rhs_ci,
+            rhs_ri,
             1.0,
             1.0,
             false,
@@ -349,6 +385,172 @@ fn product(
             gemm::Parallelism::None,
         );
     }
+}
+
+/// The shape of a stride-1 convolution over a batch of `N x C x H x W` row-major maps
+/// (PyTorch's NCHW): what training hands [`batch_forward`] and the two gradients.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BatchConv {
+    pub n: usize,
+    pub cin: usize,
+    pub cout: usize,
+    pub h: usize,
+    pub w: usize,
+    pub kernel: usize,
+    pub padding: usize,
+    pub dilation: usize,
+}
+
+impl BatchConv {
+    fn span(&self) -> usize {
+        self.dilation * (self.kernel.max(1) - 1)
+    }
+
+    /// The output's height and width.
+    pub fn out_size(&self) -> (usize, usize) {
+        let span = self.span();
+        ((self.h + 2 * self.padding).saturating_sub(span), (self.w + 2 * self.padding).saturating_sub(span))
+    }
+
+    /// Values of the input, the weight and the output.
+    pub fn lens(&self) -> [usize; 3] {
+        let (oh, ow) = self.out_size();
+        let k = self.kernel;
+        [self.n * self.cin * self.h * self.w, self.cout * self.cin * k * k, self.n * self.cout * oh * ow]
+    }
+
+    fn check(&self, lens: &[(&str, usize, usize)]) -> Result<(), Error> {
+        let (oh, ow) = self.out_size();
+        if self.kernel == 0 || self.dilation == 0 || self.cin == 0 || self.cout == 0 || oh == 0 || ow == 0 {
+            return Err(Error::Layer(format!("unsupported convolution {self:?}")));
+        }
+        if self.padding > self.span() {
+            // The input gradient is a convolution with padding `span - padding`.
+            return Err(Error::Layer(format!("padding {} beyond the kernel's reach {}", self.padding, self.span())));
+        }
+        for &(what, got, want) in lens {
+            if got != want {
+                return Err(Error::Layer(format!("{what} has {got} values, {want} expected for {self:?}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `conv(x) + bias` over the batch, image by image, each image's bands in parallel as in
+/// [`Conv2d::forward`]: `N x cout x H' x W'`.
+///
+/// # Errors
+/// When a length disagrees with the shape or the shape is unsupported.
+pub fn batch_forward(s: &BatchConv, x: &[f32], weight: &[f32], bias: Option<&[f32]>) -> Result<Vec<f32>, Error> {
+    let [lx, lw, ly] = s.lens();
+    s.check(&[("input", x.len(), lx), ("weight", weight.len(), lw)])?;
+    let conv = Conv2d::new(
+        weight.to_vec(),
+        [s.cout, s.cin, s.kernel, s.kernel],
+        bias.map(<[f32]>::to_vec),
+        s.padding,
+        s.dilation,
+        None,
+        false,
+    )?;
+    batch_run(&conv, x, [s.n, s.cin, s.h, s.w], ly)
+}
+
+fn batch_run(conv: &Conv2d, x: &[f32], [n, c, h, w]: [usize; 4], out_len: usize) -> Result<Vec<f32>, Error> {
+    let mut out = Vec::with_capacity(out_len);
+    let (mut spare_in, mut spare_out) = (Vec::new(), Vec::new());
+    for image in x.chunks_exact(c * h * w).take(n) {
+        let input = Padded::from_chw(image, [c, h, w], conv.padding, conv.span(), spare_in);
+        let y = conv.run(&input, 0, 0, spare_out)?;
+        out.extend_from_slice(&y.data[..y.c * y.h * y.w]);
+        (spare_in, spare_out) = (input.data, y.data);
+    }
+    Ok(out)
+}
+
+/// The gradient of [`batch_forward`] with respect to its input, given the output's gradient
+/// `dy` (`N x cout x H' x W'`): the convolution of `dy` with the transposed, flipped filter
+/// and padding `dilation * (kernel - 1) - padding`.
+///
+/// # Errors
+/// When a length disagrees with the shape or the shape is unsupported.
+pub fn batch_input_gradient(s: &BatchConv, dy: &[f32], weight: &[f32]) -> Result<Vec<f32>, Error> {
+    let [lx, lw, ly] = s.lens();
+    s.check(&[("output gradient", dy.len(), ly), ("weight", weight.len(), lw)])?;
+    let kk = s.kernel * s.kernel;
+    let mut flipped = vec![0.0; weight.len()];
+    for co in 0..s.cout {
+        for ci in 0..s.cin {
+            for t in 0..kk {
+                flipped[(ci * s.cout + co) * kk + (kk - 1 - t)] = weight[(co * s.cin + ci) * kk + t];
+            }
+        }
+    }
+    let conv =
+        Conv2d::new(flipped, [s.cin, s.cout, s.kernel, s.kernel], None, s.span() - s.padding, s.dilation, None, false)?;
+    let (oh, ow) = s.out_size();
+    batch_run(&conv, dy, [s.n, s.cout, oh, ow], lx)
+}
+
+/// The gradients of [`batch_forward`] with respect to its weight (`cout x cin x k x k`) and
+/// its bias (`cout`), given its input `x` and the output's gradient `dy`.
+///
+/// Per image and tap, one product `dy (cout x Q) · window (Q x cin)` over the `Q` output
+/// positions in padded-row units (the columns past the right edge carry zero gradient), where
+/// `window` is the tap's shifted view of the zero-padded input; the `N * k * k` products run in
+/// parallel and are summed in image order, so the result does not depend on the thread count.
+///
+/// # Errors
+/// When a length disagrees with the shape or the shape is unsupported.
+pub fn batch_weight_gradient(s: &BatchConv, x: &[f32], dy: &[f32]) -> Result<(Vec<f32>, Vec<f32>), Error> {
+    let [lx, lw, ly] = s.lens();
+    s.check(&[("input", x.len(), lx), ("output gradient", dy.len(), ly)])?;
+    let (k, d, p, span) = (s.kernel, s.dilation, s.padding, s.span());
+    let kk = k * k;
+    let (oh, ow) = s.out_size();
+    let (hp, wp) = (s.h + 2 * p, s.w + 2 * p);
+    let (plane, q) = (hp * wp, oh * wp);
+    let (chw, ohw) = (s.cin * s.h * s.w, s.cout * oh * ow);
+    let padded: Vec<Vec<f32>> = x
+        .par_chunks_exact(chw)
+        .map(|image| Padded::from_chw(image, [s.cin, s.h, s.w], p, span, Vec::new()).data)
+        .collect();
+    let grads: Vec<Vec<f32>> = dy
+        .par_chunks_exact(ohw)
+        .map(|g| {
+            let mut wide = vec![0.0; s.cout * q];
+            for (dst, src) in wide.chunks_exact_mut(wp).zip(g.chunks_exact(ow)) {
+                dst[..ow].copy_from_slice(src);
+            }
+            wide
+        })
+        .collect();
+    let parts: Vec<Vec<f32>> = (0..s.n * kk)
+        .into_par_iter()
+        .map(|job| {
+            let (image, t) = (job / kk, job % kk);
+            let off = (t / k) * d * wp + (t % k) * d;
+            let mut part = vec![0.0; s.cout * s.cin];
+            let window = &padded[image][off..];
+            product_strided(s.cout, s.cin, q, &mut part, false, (&grads[image], q, 1), (window, 1, plane));
+            part
+        })
+        .collect();
+    let mut dw = vec![0.0; lw];
+    for (job, part) in parts.iter().enumerate() {
+        let t = job % kk;
+        for (i, v) in part.iter().enumerate() {
+            dw[i * kk + t] += v;
+        }
+    }
+    let mut db = vec![0.0f64; s.cout];
+    for g in dy.chunks_exact(ohw) {
+        for (co, plane) in g.chunks_exact(oh * ow).enumerate() {
+            db[co] += plane.iter().map(|&v| f64::from(v)).sum::<f64>();
+        }
+    }
+    Ok((dw, db.into_iter().map(|v| v as f32).collect()))
 }
 
 /// `MaxPool2d(k)`: stride `k`, floor division of the size.
@@ -521,6 +723,112 @@ mod tests {
             a.run(&wrong, 0, 0, Vec::new()).unwrap_or_else(|e| panic!("{e}")).into_dense().data,
             a.forward(&x).unwrap_or_else(|e| panic!("{e}")).data
         );
+    }
+
+    /// The definitions of both gradients of a batch convolution, in f64.
+    fn reference_gradients(s: &BatchConv, x: &[f32], w: &[f32], dy: &[f32]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let (k, p, d) = (s.kernel, s.padding as isize, s.dilation);
+        let (oh, ow) = s.out_size();
+        let (mut dx, mut dw, mut db) = (vec![0.0; x.len()], vec![0.0; w.len()], vec![0.0; s.cout]);
+        for i in 0..s.n {
+            for co in 0..s.cout {
+                for oy in 0..oh {
+                    for ox in 0..ow {
+                        let g = f64::from(dy[((i * s.cout + co) * oh + oy) * ow + ox]);
+                        db[co] += g;
+                        for ci in 0..s.cin {
+                            for a in 0..k {
+                                for b in 0..k {
+                                    let yy = (oy + a * d) as isize - p;
+                                    let xx = (ox + b * d) as isize - p;
+                                    if yy < 0 || xx < 0 || yy as usize >= s.h || xx as usize >= s.w {
+                                        continue;
+                                    }
+                                    let xi = ((i * s.cin + ci) * s.h + yy as usize) * s.w + xx as usize;
+                                    let wi = ((co * s.cin + ci) * k + a) * k + b;
+                                    dx[xi] += f64::from(w[wi]) * g;
+                                    dw[wi] += f64::from(x[xi]) * g;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        (dx, dw, db)
+    }
+
+    #[test]
+    fn batch_gradients_match_their_definitions() {
+        let worst = |got: &[f32], want: &[f64]| {
+            let scale = want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            got.iter().zip(want).map(|(a, b)| (f64::from(*a) - b).abs() / scale).fold(0.0, f64::max)
+        };
+        // (cin, cout, k, padding, dilation): the training layers' forms (3x3 "same" with
+        // dilation 1, 2, 4; the first layer's 3 channels; 1x1 heads) and a padding below the
+        // kernel's reach (the input gradient then pads less than the forward).
+        for (case, &(cin, cout, k, p, d)) in
+            [(3, 8, 3, 1, 1), (12, 16, 3, 2, 2), (9, 5, 3, 4, 4), (20, 2, 1, 0, 1), (6, 7, 3, 1, 2)].iter().enumerate()
+        {
+            let s = BatchConv { n: 3, cin, cout, h: 11 + case, w: 17, kernel: k, padding: p, dilation: d };
+            let [lx, lw, ly] = s.lens();
+            let x = pseudo(lx, 300 + case as u32);
+            let w = pseudo(lw, 400 + case as u32);
+            let bias = pseudo(cout, 450 + case as u32);
+            let dy = pseudo(ly, 500 + case as u32);
+            let (dx_want, dw_want, db_want) = reference_gradients(&s, &x, &w, &dy);
+            let dx = batch_input_gradient(&s, &dy, &w).unwrap_or_else(|e| panic!("{e}"));
+            let (dw, db) = batch_weight_gradient(&s, &x, &dy).unwrap_or_else(|e| panic!("{e}"));
+            for (what, err) in
+                [("input", worst(&dx, &dx_want)), ("weight", worst(&dw, &dw_want)), ("bias", worst(&db, &db_want))]
+            {
+                assert!(err < 1e-5, "case {case}: {what} gradient off by {err} (relative to its largest value)");
+            }
+            // The forward over the batch is the single-image forward, image by image.
+            let y = batch_forward(&s, &x, &w, Some(&bias)).unwrap_or_else(|e| panic!("{e}"));
+            let conv = Conv2d::new(w.clone(), [cout, cin, k, k], Some(bias.clone()), p, d, None, false)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let one = |i: usize| Dense { c: cin, h: s.h, w: s.w, data: x[i * lx / 3..(i + 1) * lx / 3].to_vec() };
+            let want: Vec<f32> =
+                (0..3).flat_map(|i| conv.forward(&one(i)).unwrap_or_else(|e| panic!("{e}")).data).collect();
+            assert_eq!(y, want, "case {case}");
+        }
+        // A negative control: a gradient of the wrong tap order is caught.
+        let s = BatchConv { n: 1, cin: 2, cout: 2, h: 6, w: 7, kernel: 3, padding: 1, dilation: 1 };
+        let [lx, lw, ly] = s.lens();
+        let (x, w, dy) = (pseudo(lx, 1), pseudo(lw, 2), pseudo(ly, 3));
+        let (_, dw_want, _) = reference_gradients(&s, &x, &w, &dy);
+        let (mut dw, _) = batch_weight_gradient(&s, &x, &dy).unwrap_or_else(|e| panic!("{e}"));
+        dw.swap(0, 8);
+        assert!(worst(&dw, &dw_want) > 1e-3);
+    }
+
+    #[test]
+    fn batch_gradients_do_not_depend_on_the_thread_count() {
+        let s = BatchConv { n: 4, cin: 16, cout: 24, h: 30, w: 41, kernel: 3, padding: 2, dilation: 2 };
+        let [lx, lw, ly] = s.lens();
+        let (x, w, dy) = (pseudo(lx, 7), pseudo(lw, 8), pseudo(ly, 9));
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap_or_else(|e| panic!("{e}"));
+            pool.install(|| {
+                (
+                    batch_input_gradient(&s, &dy, &w).unwrap_or_else(|e| panic!("{e}")),
+                    batch_weight_gradient(&s, &x, &dy).unwrap_or_else(|e| panic!("{e}")),
+                )
+            })
+        };
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn batch_shapes_are_checked() {
+        let s = BatchConv { n: 2, cin: 3, cout: 4, h: 8, w: 8, kernel: 3, padding: 1, dilation: 1 };
+        let [lx, lw, ly] = s.lens();
+        assert!(batch_forward(&s, &vec![0.0; lx - 1], &vec![0.0; lw], None).is_err());
+        assert!(batch_input_gradient(&s, &vec![0.0; ly], &vec![0.0; lw + 1]).is_err());
+        assert!(batch_weight_gradient(&s, &vec![0.0; lx], &vec![0.0; ly + 2]).is_err());
+        let wide = BatchConv { padding: 3, ..s };
+        assert!(batch_input_gradient(&wide, &vec![0.0; wide.lens()[2]], &vec![0.0; lw]).is_err());
     }
 
     #[test]

@@ -15,6 +15,10 @@ use ref_train::train::TrainConfig;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    // As `Trainer::run` does; `--default-malloc` measures without it.
+    if !args.iter().any(|a| a == "--default-malloc") {
+        ref_train::memory::keep_freed_memory();
+    }
     let arch = args.first().cloned().unwrap_or_else(|| "ref".into());
     let flag = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
     let rounds: usize = flag("--rounds").map_or(Ok(2), |r| r.parse())?;

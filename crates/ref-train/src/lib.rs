@@ -41,10 +41,12 @@
 //! no correspondence (sky, outside `b`, occluded in `b`). Everything else follows
 //! `docs/conventions.md`; `docs/training.md` describes the data and its parameters.
 
+pub mod conv;
 pub mod data;
 pub mod equivariance;
 mod error;
 pub mod loss;
+pub mod memory;
 pub mod model;
 pub mod plot;
 pub mod train;

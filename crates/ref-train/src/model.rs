@@ -21,7 +21,6 @@
 use std::collections::BTreeMap;
 
 use burn::tensor::activation::{relu, sigmoid, softplus};
-use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
@@ -32,6 +31,7 @@ use ref_nets::steerable::{Basis, FieldType, c8_block_basis, regular_bias_expansi
 use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
+use crate::conv::conv2d;
 use crate::loss::Outputs;
 
 /// Which network to train.
@@ -323,7 +323,7 @@ impl Model {
         let mut stats = Vec::new();
         for l in &self.layers {
             let opts = ConvOptions::new([1, 1], [l.padding, l.padding], [l.dilation, l.dilation], 1);
-            x = conv2d(x, self.filter(l, p, &device), Some(self.conv_bias(l, p, &device)), opts);
+            x = conv2d(x, self.filter(l, p, &device), self.conv_bias(l, p, &device), opts);
             if let Some(bn) = l.bn {
                 let [b, c, h, w] = x.dims();
                 let groups = c / bn.group;
@@ -376,7 +376,7 @@ impl Model {
             conv2d(
                 sq.clone(),
                 p[w].clone().reshape([o, self.dim, 1, 1]),
-                Some(p[b].clone()),
+                p[b].clone(),
                 ConvOptions::new([1, 1], [0, 0], [1, 1], 1),
             )
         };

@@ -492,6 +492,7 @@ impl Trainer {
     /// Trains until `steps` steps are done, checkpointing every `checkpoint_every` steps and at
     /// the end; `on_step` sees every log entry.
     pub fn run(&mut self, steps: usize, mut on_step: impl FnMut(&LogEntry)) -> Result<(), TrainError> {
+        crate::memory::keep_freed_memory();
         let started = Instant::now();
         while self.step < steps {
             let e = self.step_once(started)?;
