@@ -492,6 +492,55 @@ fn eval_without_a_dataset_exits_3_naming_it() {
 }
 
 #[test]
+fn train_builds_the_ref_architecture_the_flags_give() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("k5.safetensors");
+    let o = out.to_string_lossy().into_owned();
+    let mut tiny = common::cli::TINY_TRAIN.to_vec();
+    tiny[2] = "ref";
+    tiny.extend(["--out", &o, "--fields", "2,3", "--dilations", "1,2", "--kernel", "5"]);
+    let mut first = tiny.clone();
+    first.extend(["--steps", "1"]);
+    ok(&first);
+    let config =
+        std::fs::read_to_string(dir.path().join("k5.safetensors.train/config.json")).unwrap_or_else(|e| panic!("{e}"));
+    let config: serde_json::Value = serde_json::from_str(&config).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(config["arch"]["ref"], serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5}));
+    // The checkpoint records it, and the extractor builds that network from the file alone.
+    let bytes = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));
+    let header = u64::from_le_bytes(bytes[..8].try_into().unwrap_or_default()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + header]).unwrap_or_else(|e| panic!("{e}"));
+    let meta: serde_json::Value =
+        serde_json::from_str(header["__metadata__"]["ref_arch"].as_str().unwrap_or_default()).unwrap_or_default();
+    assert_eq!(meta, serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5}));
+    // Any picture will do as the extractor's input: the run's loss plot.
+    let img = dir.path().join("k5.safetensors.train/loss.png");
+    let f = dir.path().join("f").to_string_lossy().into_owned();
+    ok(&["extract", "--method", "ref", "--weights", &o, img.to_string_lossy().as_ref(), "--out", &f, "--top-k", "20"]);
+    // Another architecture on --resume is a clash, like any other changed setting.
+    let mut resume: Vec<&str> = tiny.iter().map(|a| if *a == "5" { "3" } else { a }).collect();
+    resume.extend(["--steps", "2", "--resume"]);
+    let o2 = run(&resume);
+    assert_eq!(o2.status.code(), Some(INPUT), "{}", stderr(&o2));
+    assert!(stderr(&o2).contains("only --steps may change"), "{}", stderr(&o2));
+    // ReF's settings are refused for RoRD-style; a layer count the dilations do not match, and
+    // an even kernel, are refused before anything is written.
+    for (args, says) in [
+        (vec!["--arch", "rord-style", "--kernel", "5"], "settings of --arch ref"),
+        (vec!["--arch", "ref", "--fields", "4,8"], "give --dilations"),
+        (vec!["--arch", "ref", "--kernel", "4"], "odd"),
+    ] {
+        let fresh = dir.path().join("x.safetensors").to_string_lossy().into_owned();
+        let mut a = vec!["train", "--out", &fresh, "--steps", "1", "--quiet"];
+        a.extend(args.iter().copied());
+        let o = run(&a);
+        assert_eq!(o.status.code(), Some(USAGE), "{a:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{a:?}: {}", stderr(&o));
+        assert!(!dir.path().join("x.safetensors.train").exists());
+    }
+}
+
+#[test]
 fn train_checkpoints_resumes_and_refuses_a_clash() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = dir.path().join("tiny.safetensors");

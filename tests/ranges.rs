@@ -54,7 +54,7 @@ fn base(command: &[String], tmp: &Path, ds: &Path, image: &Path) -> Vec<(String,
             vec![("--method", v("sift")), ("--out", t("f")), ("", Some(image.to_string_lossy().into_owned()))]
         }
         ["train"] => vec![
-            ("--arch", v("rord-style")),
+            ("--arch", v("ref")),
             ("--out", t("t/w.safetensors")),
             ("--render-size", v("64x48")),
             ("--crop", v("48")),

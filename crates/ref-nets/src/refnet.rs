@@ -31,13 +31,36 @@ pub const GROUP: usize = 8;
 pub struct RefArch {
     /// Regular fields per layer.
     pub fields: Vec<usize>,
-    /// Dilation (and padding) per layer.
+    /// Dilation per layer; each layer pads `dilation * (kernel - 1) / 2`, keeping the size.
     pub dilations: Vec<usize>,
+    /// Side of every layer's square filter, odd (the paper's and e2cnn's default: 3).
+    pub kernel: usize,
 }
 
 impl Default for RefArch {
     fn default() -> Self {
-        RefArch { fields: vec![4, 8, 16, 32, 64], dilations: vec![1, 1, 2, 2, 4] }
+        RefArch { fields: vec![4, 8, 16, 32, 64], dilations: vec![1, 1, 2, 2, 4], kernel: 3 }
+    }
+}
+
+impl RefArch {
+    /// Why these settings do not describe a ReF network, if they do not.
+    pub fn problem(&self) -> Option<String> {
+        if self.fields.is_empty() || self.fields.len() != self.dilations.len() {
+            return Some("fields and dilations must list the same number of layers".into());
+        }
+        if self.fields.contains(&0) || self.dilations.contains(&0) {
+            return Some("field counts and dilations must be positive".into());
+        }
+        if self.kernel < 3 || self.kernel.is_multiple_of(2) {
+            return Some(format!("kernel {} is not an odd size of at least 3", self.kernel));
+        }
+        None
+    }
+
+    /// The zero padding of a layer with `dilation`.
+    pub fn padding(&self, dilation: usize) -> usize {
+        dilation * (self.kernel - 1) / 2
     }
 }
 
@@ -97,9 +120,10 @@ impl RefNet {
     /// Builds ReF from a checkpoint in any of the accepted forms.
     pub fn from_checkpoint(ck: &Checkpoint, arch: RefArch) -> Result<Self, Error> {
         let l = Loader::new(ck, "ref");
-        if arch.fields.len() != arch.dilations.len() || arch.fields.is_empty() {
-            return Err(l.wrong("fields and dilations must list the same number of layers"));
+        if let Some(problem) = arch.problem() {
+            return Err(l.wrong(&problem));
         }
+        let k = arch.kernel;
         let exported = l.has("conv1_weight");
         let e2cnn = l.has("body.0.bias") || l.has("body.0.filter");
         if !exported && !e2cnn {
@@ -110,20 +134,20 @@ impl RefNet {
         for (layer, (&n_out, &d)) in arch.fields.iter().zip(&arch.dilations).enumerate() {
             let (cin, cout) = (if n_in == 0 { 3 } else { n_in * GROUP }, n_out * GROUP);
             let (weight, bias, bn) = if exported {
-                let k = layer + 1;
-                let w = l.tensor4(&format!("conv{k}_weight"), Some([cout, cin, 3, 3]))?;
-                let b = l.vector(&format!("conv{k}_bias"), cout)?;
+                let n = layer + 1;
+                let w = l.tensor4(&format!("conv{n}_weight"), Some([cout, cin, k, k]))?;
+                let b = l.vector(&format!("conv{n}_bias"), cout)?;
                 let bn = BatchNorm {
-                    gamma: l.vector(&format!("bn{k}_weight"), cout)?,
-                    beta: l.vector(&format!("bn{k}_bias"), cout)?,
-                    mean: l.vector(&format!("bn{k}_running_mean"), cout)?,
-                    var: l.vector(&format!("bn{k}_running_var"), cout)?,
+                    gamma: l.vector(&format!("bn{n}_weight"), cout)?,
+                    beta: l.vector(&format!("bn{n}_bias"), cout)?,
+                    mean: l.vector(&format!("bn{n}_running_mean"), cout)?,
+                    var: l.vector(&format!("bn{n}_running_var"), cout)?,
                     eps: 1e-5,
                 };
                 (w, b, bn)
             } else {
                 let (conv, norm) = (3 * layer, 3 * layer + 1);
-                let (w, b) = self_conv(&l, conv, n_in, n_out, cin, cout)?;
+                let (w, b) = self_conv(&l, conv, [n_in, n_out, cin, cout], k)?;
                 let p = format!("body.{norm}.batch_norm_[{GROUP}]");
                 let field = |name: &str| -> Result<Vec<f32>, Error> {
                     Ok(repeat_fields(&l.vector(&format!("{p}.{name}"), n_out)?, GROUP))
@@ -137,7 +161,7 @@ impl RefNet {
                 };
                 (w, b, bn)
             };
-            blocks.push(ConvBlock::new(weight, Some(bias), d, d, Some(bn), true, None)?);
+            blocks.push(ConvBlock::new(weight, Some(bias), arch.padding(d), d, Some(bn), true, None)?);
             n_in = n_out;
         }
         let dim = n_in;
@@ -168,15 +192,13 @@ impl RefNet {
 fn self_conv(
     l: &Loader<'_>,
     conv: usize,
-    n_in: usize,
-    n_out: usize,
-    cin: usize,
-    cout: usize,
+    [n_in, n_out, cin, cout]: [usize; 4],
+    k: usize,
 ) -> Result<(Weight, Vec<f32>), Error> {
     let p = format!("body.{conv}");
     if l.has(&format!("{p}.filter")) && !l.has(&format!("{p}.weights")) {
         return Ok((
-            l.tensor4(&format!("{p}.filter"), Some([cout, cin, 3, 3]))?,
+            l.tensor4(&format!("{p}.filter"), Some([cout, cin, k, k]))?,
             l.vector(&format!("{p}.expanded_bias"), cout)?,
         ));
     }
@@ -185,12 +207,12 @@ fn self_conv(
     let (basis, bshape) = l.raw(&basis_key, None)?;
     let i = if n_in == 0 { 1 } else { GROUP };
     let fields_in = if n_in == 0 { 3 } else { n_in };
-    if bshape.len() != 4 || bshape[1] != GROUP || bshape[2] != i || bshape[3] != 9 {
+    if bshape.len() != 4 || bshape[1] != GROUP || bshape[2] != i || bshape[3] != k * k {
         return Err(Error::Shape {
             path: l.path().into(),
             method: "ref".into(),
             key: basis_key,
-            expected: vec![0, GROUP, i, 9],
+            expected: vec![0, GROUP, i, k * k],
             found: bshape,
         });
     }
@@ -200,7 +222,7 @@ fn self_conv(
     let bias = l.vector(&format!("{p}.bias"), n_out)?;
     let (be, _) = l.raw(&format!("{p}.bias_expansion"), Some(&[cout, n_out]))?;
     let expanded: Vec<f32> = (0..cout).map(|c| (0..n_out).map(|f| be[c * n_out + f] * bias[f]).sum()).collect();
-    Ok((Weight { dims: [cout, cin, 3, 3], data: w }, expanded))
+    Ok((Weight { dims: [cout, cin, k, k], data: w }, expanded))
 }
 
 impl ConfidenceNet for RefNet {

@@ -40,17 +40,39 @@ use crate::loss::Outputs;
 pub enum Arch {
     /// The R2D2 architecture, trained with rotation augmentation.
     RordStyle { mchan: usize, dim: usize },
-    /// The C8-steerable ReF network, trained without it.
-    Ref { fields: Vec<usize>, dilations: Vec<usize> },
+    /// The C8-steerable ReF network, trained without it: regular fields and dilation per
+    /// layer, and the side of every filter (a run saved before this setting existed had 3).
+    Ref {
+        fields: Vec<usize>,
+        dilations: Vec<usize>,
+        #[serde(default = "three")]
+        kernel: usize,
+    },
+}
+
+fn three() -> usize {
+    3
 }
 
 impl Arch {
     /// The default architecture for `--arch NAME` (`ref` or `rord-style`).
     pub fn named(name: &str) -> Option<Arch> {
         match name {
-            "ref" => Some(Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1, 1, 2, 2, 4] }),
+            "ref" => Some(Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1, 1, 2, 2, 4], kernel: 3 }),
             "rord-style" | "rord" => Some(Arch::RordStyle { mchan: 2, dim: 128 }),
             _ => None,
+        }
+    }
+
+    /// Why these settings do not describe a network, if they do not.
+    pub fn problem(&self) -> Option<String> {
+        match self {
+            Arch::RordStyle { mchan, dim } => {
+                (*mchan == 0 || *dim == 0).then(|| "mchan and dim must be positive".into())
+            }
+            Arch::Ref { fields, dilations, kernel } => {
+                RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel }.problem()
+            }
         }
     }
 
@@ -132,7 +154,7 @@ struct Bn {
 
 #[derive(Debug, Clone)]
 struct Steer {
-    /// `D x (8 * i * 9)`, row-major.
+    /// `D x (8 * i * k * k)`, row-major.
     basis: Vec<f32>,
     dims: [usize; 4],
     n_out: usize,
@@ -214,16 +236,17 @@ impl Model {
                 }
                 dim = r.dim;
             }
-            Arch::Ref { fields, dilations } => {
-                if fields.is_empty() || fields.len() != dilations.len() || fields.contains(&0) || dilations.contains(&0)
-                {
-                    return Err(TrainError::Model("ReF needs as many positive field counts as dilations".into()));
+            Arch::Ref { fields, dilations, kernel } => {
+                let ref_arch = RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel };
+                if let Some(problem) = ref_arch.problem() {
+                    return Err(TrainError::Model(format!("ReF: {problem}")));
                 }
+                let k = *kernel;
                 let mut n_in = 0usize;
                 for (l, (&n_out, &d)) in fields.iter().zip(dilations).enumerate() {
                     let in_type = if n_in == 0 { FieldType::Trivial } else { FieldType::Regular };
                     let fields_in = if n_in == 0 { 3 } else { n_in };
-                    let basis: Basis = c8_block_basis(in_type, 3, d);
+                    let basis: Basis = c8_block_basis(in_type, k, d);
                     let (cin, cout) = (fields_in * in_type.size(), n_out * GROUP);
                     let count = basis.coefficients(n_out, fields_in);
                     // Generalised He init: scale the coefficients so that the expanded filter
@@ -231,7 +254,7 @@ impl Model {
                     let raw: Vec<f32> = (0..count).map(|_| gaussian(&mut rng)).collect();
                     let w = basis.expand(&raw, n_out, fields_in);
                     let ms = w.iter().map(|v| f64::from(v * v)).sum::<f64>() / w.len() as f64;
-                    let scale = ((2.0 / (cin * 9) as f64) / ms.max(1e-30)).sqrt() as f32;
+                    let scale = ((2.0 / (cin * k * k) as f64) / ms.max(1e-30)).sqrt() as f32;
                     let coef: Vec<f32> = raw.iter().map(|v| v * scale).collect();
                     let conv = 3 * l;
                     let weight = params.push(format!("body.{conv}.weights"), vec![count], coef);
@@ -246,9 +269,9 @@ impl Model {
                     layers.push(Layer {
                         cin,
                         cout,
-                        kernel: 3,
+                        kernel: k,
                         dilation: d,
-                        padding: d,
+                        padding: ref_arch.padding(d),
                         relu: true,
                         weight,
                         bias,
@@ -297,7 +320,7 @@ impl Model {
                 coef.matmul(basis)
                     .reshape([s.n_out, s.n_in, o, i * taps])
                     .swap_dims(1, 2)
-                    .reshape([l.cout, l.cin, 3, 3])
+                    .reshape([l.cout, l.cin, l.kernel, l.kernel])
             }
         }
     }
@@ -440,7 +463,7 @@ impl Model {
                     "RoRD-style (R2D2 architecture trained by ref-dataset with rotation augmentation)".into(),
                 );
             }
-            Arch::Ref { fields, dilations } => {
+            Arch::Ref { fields, dilations, kernel } => {
                 for (li, l) in self.layers.iter().enumerate() {
                     let (Some(s), Some(bn)) = (&l.steer, l.bn) else { continue };
                     let conv = 3 * li;
@@ -458,7 +481,7 @@ impl Model {
                     out.push((format!("{norm}.running_mean"), t(vec![s.n_out], &run.mean)?));
                     out.push((format!("{norm}.running_var"), t(vec![s.n_out], &run.var)?));
                 }
-                let ref_arch = RefArch { fields: fields.clone(), dilations: dilations.clone() };
+                let ref_arch = RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel };
                 meta.insert(
                     "ref_arch".into(),
                     serde_json::to_string(&ref_arch).map_err(|e| TrainError::Model(e.to_string()))?,

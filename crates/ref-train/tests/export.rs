@@ -37,8 +37,13 @@ fn texture(w: u32, h: u32) -> RgbImage {
     RgbImage { width: w, height: h, data }
 }
 
-fn small_archs() -> [Arch; 2] {
-    [Arch::Ref { fields: vec![2, 3, 4], dilations: vec![1, 2, 1] }, Arch::RordStyle { mchan: 1, dim: 16 }]
+/// ReF with 3x3 and with 5x5 filters (the `--kernel` option), and RoRD-style.
+fn small_archs() -> [Arch; 3] {
+    [
+        Arch::Ref { fields: vec![2, 3, 4], dilations: vec![1, 2, 1], kernel: 3 },
+        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 2], kernel: 5 },
+        Arch::RordStyle { mchan: 1, dim: 16 },
+    ]
 }
 
 /// A model whose running statistics are those of a few training-mode passes.
@@ -72,13 +77,20 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     for arch in small_archs() {
         let m = warmed(arch.clone(), &img);
-        let path = dir.path().join(format!("{}.safetensors", arch.name()));
+        let tag = match &arch {
+            Arch::Ref { kernel, .. } => format!("ref-k{kernel}"),
+            Arch::RordStyle { .. } => arch.name().to_string(),
+        };
+        let path = dir.path().join(format!("{tag}.safetensors"));
         save(&m, &path);
         let ck = ref_weights::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let net: Box<dyn ConfidenceNet> = match &arch {
-            Arch::Ref { fields, dilations } => Box::new(
-                RefNet::from_checkpoint(&ck, RefArch { fields: fields.clone(), dilations: dilations.clone() })
-                    .unwrap_or_else(|e| panic!("{e}")),
+            Arch::Ref { fields, dilations, kernel } => Box::new(
+                RefNet::from_checkpoint(
+                    &ck,
+                    RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel },
+                )
+                .unwrap_or_else(|e| panic!("{e}")),
             ),
             Arch::RordStyle { .. } => Box::new(R2d2Net::from_checkpoint(&ck).unwrap_or_else(|e| panic!("{e}"))),
         };
@@ -96,8 +108,8 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
             ("repeatability", flat(train.repeatability), &out.repeatability.data),
         ] {
             let d = max_diff(&ours, theirs);
-            eprintln!("{}: {name} max abs diff {d:.2e}", arch.name());
-            assert!(d <= 1e-4, "{}: {name} differs by {d} between training and inference", arch.name());
+            eprintln!("{tag}: {name} max abs diff {d:.2e}");
+            assert!(d <= 1e-4, "{tag}: {name} differs by {d} between training and inference");
         }
         // Through the benchmark's loader: the architecture comes from the file.
         let method = if matches!(arch, Arch::Ref { .. }) { Method::Ref } else { Method::Rord };
@@ -117,12 +129,12 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
         let (tensors, mut meta) = m.export().unwrap_or_else(|e| panic!("{e}"));
         meta.remove("reliability_thr");
         meta.remove("repeatability_thr");
-        let bare = dir.path().join(format!("{}-bare.safetensors", arch.name()));
+        let bare = dir.path().join(format!("{tag}-bare.safetensors"));
         write_safetensors(&bare, &tensors, meta.clone());
         let e3 = NetExtractor::load(method, &bare, NetConfig::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(thr(e3.config()), (Some(0.7), Some(0.7)));
         meta.insert("reliability_thr".into(), "high".into());
-        let bad = dir.path().join(format!("{}-bad.safetensors", arch.name()));
+        let bad = dir.path().join(format!("{tag}-bad.safetensors"));
         write_safetensors(&bad, &tensors, meta);
         let err = match NetExtractor::load(method, &bad, NetConfig::default()) {
             Ok(_) => panic!("a malformed threshold loaded"),

@@ -8,6 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::ProgressBar;
+use ref_train::model::Arch;
 use ref_train::train::{TrainConfig, Trainer, saved_config, state_dir};
 
 #[derive(Debug, Args)]
@@ -49,9 +50,43 @@ pub struct TrainArgs {
     /// benchmark's].
     #[arg(long)]
     pub render_size: Option<String>,
+    /// ReF only: regular C8 fields per layer, comma-separated [default: the recipe's
+    /// 4,4,8,8,32; the paper's network: 4,8,16,32,64].
+    #[arg(long, value_delimiter = ',')]
+    pub fields: Option<Vec<usize>>,
+    /// ReF only: the dilation of each layer, comma-separated, as many as --fields [default:
+    /// 1,1,2,2,4; undilated: 1,1,1,1,1].
+    #[arg(long, value_delimiter = ',')]
+    pub dilations: Option<Vec<usize>>,
+    /// ReF only: the side of every layer's filter, odd [default: 3].
+    #[arg(long)]
+    pub kernel: Option<usize>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// The architecture `arch` with the ReF flags applied.
+fn with_arch_flags(arch: &Arch, args: &TrainArgs) -> Result<Arch> {
+    let given = args.fields.is_some() || args.dilations.is_some() || args.kernel.is_some();
+    let Arch::Ref { fields, dilations, kernel } = arch else {
+        if given {
+            usage!("--fields, --dilations and --kernel are settings of --arch ref");
+        }
+        return Ok(arch.clone());
+    };
+    let fields = args.fields.clone().unwrap_or_else(|| fields.clone());
+    let dilations = match &args.dilations {
+        Some(d) => d.clone(),
+        None if fields.len() == dilations.len() => dilations.clone(),
+        None => usage!("--fields lists {} layers: give --dilations for each of them", fields.len()),
+    };
+    let kernel = args.kernel.unwrap_or(*kernel);
+    let arch = Arch::Ref { fields, dilations, kernel };
+    if let Some(problem) = arch.problem() {
+        usage!("--fields, --dilations, --kernel: {problem}");
+    }
+    Ok(arch)
 }
 
 pub fn run(args: &TrainArgs) -> Result<()> {
@@ -69,6 +104,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         Some(saved) => saved,
         None => recipe,
     };
+    // On --resume, architecture flags that change the saved run are refused by
+    // `Trainer::open` with the other settings.
+    config.arch = with_arch_flags(&config.arch, args)?;
     if let Some(b) = args.batch {
         config.batch = b;
     }
