@@ -48,6 +48,7 @@ mod error;
 pub mod loss;
 pub mod memory;
 pub mod model;
+pub mod norm;
 pub mod plot;
 pub mod train;
 

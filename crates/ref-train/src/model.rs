@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::TrainError;
 use crate::conv::conv2d;
 use crate::loss::Outputs;
+use crate::norm::{EPS, batch_norm_train};
 
 /// Which network to train.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -347,35 +348,35 @@ impl Model {
         for l in &self.layers {
             let opts = ConvOptions::new([1, 1], [l.padding, l.padding], [l.dilation, l.dilation], 1);
             x = conv2d(x, self.filter(l, p, &device), self.conv_bias(l, p, &device), opts);
-            if let Some(bn) = l.bn {
-                let [b, c, h, w] = x.dims();
-                let groups = c / bn.group;
-                let per = bn.group * h * w;
-                let g = x.reshape([b, groups, per]);
-                let (mean, var) = if train {
-                    let mean = g.clone().mean_dim(2).mean_dim(0); // 1 x groups x 1
-                    let var = (g.clone() - mean.clone()).powi_scalar(2).mean_dim(2).mean_dim(0);
-                    let n = b * per;
-                    stats.push(BatchStats {
-                        mean: mean.clone().detach().reshape([groups]),
-                        var: var.clone().detach().reshape([groups]),
-                        count: n,
-                    });
-                    (mean, var)
-                } else {
-                    let r = &self.running[bn.stats];
-                    (
-                        Tensor::<1>::from_data(TensorData::new(r.mean.clone(), [groups]), &device)
-                            .reshape([1, groups, 1]),
-                        Tensor::<1>::from_data(TensorData::new(r.var.clone(), [groups]), &device)
-                            .reshape([1, groups, 1]),
-                    )
-                };
-                let mut y = (g - mean) / var.add_scalar(1e-5).sqrt();
-                if let Some((gi, bi)) = bn.affine {
-                    y = y * p[gi].clone().reshape([1, groups, 1]) + p[bi].clone().reshape([1, groups, 1]);
+            match l.bn {
+                Some(bn) if train => {
+                    // Batch statistics, normalisation, affine and ReLU in one graph operation.
+                    let [b, c, h, w] = x.dims();
+                    let groups = c / bn.group;
+                    let (gamma, beta) = match bn.affine {
+                        Some((gi, bi)) => (p[gi].clone(), p[bi].clone()),
+                        None => (Tensor::<1>::ones([groups], &device), Tensor::<1>::zeros([groups], &device)),
+                    };
+                    let n = batch_norm_train(x, gamma, beta, bn.group, l.relu);
+                    stats.push(BatchStats { mean: n.mean, var: n.var, count: b * bn.group * h * w });
+                    x = n.y;
+                    continue;
                 }
-                x = y.reshape([b, c, h, w]);
+                Some(bn) => {
+                    let [b, c, h, w] = x.dims();
+                    let groups = c / bn.group;
+                    let g = x.reshape([b, groups, bn.group * h * w]);
+                    let r = &self.running[bn.stats];
+                    let column = |v: &[f32]| {
+                        Tensor::<1>::from_data(TensorData::new(v.to_vec(), [groups]), &device).reshape([1, groups, 1])
+                    };
+                    let mut y = (g - column(&r.mean)) / column(&r.var).add_scalar(EPS).sqrt();
+                    if let Some((gi, bi)) = bn.affine {
+                        y = y * p[gi].clone().reshape([1, groups, 1]) + p[bi].clone().reshape([1, groups, 1]);
+                    }
+                    x = y.reshape([b, c, h, w]);
+                }
+                None => {}
             }
             if l.relu {
                 x = relu(x);
