@@ -603,6 +603,8 @@ pub fn avg_pool(x: &Dense, kernel: usize, stride: usize) -> Dense {
 
 #[cfg(test)]
 mod tests {
+    use ref_testkit::values::pseudo;
+
     use super::*;
 
     /// The definition, summed in PyTorch's index order.
@@ -630,18 +632,6 @@ mod tests {
             }
         }
         y
-    }
-
-    fn pseudo(n: usize, seed: u32) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(2654435761).wrapping_add(1);
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 17;
-                s ^= s << 5;
-                (s % 2001) as f32 / 1000.0 - 1.0
-            })
-            .collect()
     }
 
     #[test]

@@ -11,6 +11,7 @@
 //!   [`fixture::tiny_dataset`], a complete rendered dataset of it.
 //! - [`matching`]: synthetic homography scenes, planted descriptors and the peer file format
 //!   of the matching tests.
+//! - [`values`]: deterministic pseudo-random values for numeric tests.
 //!
 //! A skipped check says so on the terminal even though the test harness captures test output:
 //! [`skip`] writes to the process's standard error directly.
@@ -22,6 +23,7 @@ pub mod fixture;
 pub mod matching;
 pub mod python;
 pub mod shared;
+pub mod values;
 
 pub use shared::{asset, shared};
 

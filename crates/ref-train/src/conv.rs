@@ -22,9 +22,11 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Backend, Dispatch, Flex, backend_extension};
+use burn::tensor::Tensor;
 use burn::tensor::ops::ConvOptions;
-use burn::tensor::{Tensor, TensorData};
 use ref_nets::conv::{BatchConv, batch_forward, batch_input_gradient, batch_weight_gradient};
+
+use crate::flex::{tensor, values};
 
 /// A stride-1, ungrouped, square-kernel convolution with bias, differentiable.
 #[backend_extension(Flex, Autodiff)]
@@ -39,21 +41,9 @@ pub trait TrainConv: Backend {
     ) -> FloatTensor<Self>;
 }
 
-/// `x`'s values, contiguous (copied only when `x` is a strided view).
-fn values(x: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    match x.as_slice::<f32>() {
-        Some(v) => std::borrow::Cow::Borrowed(v),
-        None => std::borrow::Cow::Owned(x.to_contiguous().as_slice::<f32>().map(<[f32]>::to_vec).unwrap_or_default()),
-    }
-}
-
 fn dims<const D: usize>(x: &FlexTensor) -> [usize; D] {
     let shape = x.layout().shape();
     std::array::from_fn(|i| shape[i])
-}
-
-fn tensor(v: Vec<f32>, shape: &[usize]) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(v, shape.to_vec()))
 }
 
 /// The convolution's shape from its operands.
@@ -178,30 +168,10 @@ pub fn conv2d(x: Tensor<4>, weight: Tensor<4>, bias: Tensor<1>, options: ConvOpt
 #[cfg(test)]
 mod tests {
     use burn::tensor::{Device, Tensor, TensorData};
+    use ref_testkit::values::pseudo;
 
     use super::*;
-
-    fn pseudo(n: usize, seed: u32) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(2654435761).wrapping_add(1);
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 17;
-                s ^= s << 5;
-                (s % 2001) as f32 / 1000.0 - 1.0
-            })
-            .collect()
-    }
-
-    fn values(t: Tensor<4>) -> Vec<f32> {
-        t.into_data().try_into_vec_as::<f32>().unwrap_or_else(|e| panic!("{e:?}"))
-    }
-
-    fn worst(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        let scale = b.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
-        a.iter().zip(b).map(|(x, y)| (x - y).abs() / scale).fold(0.0, f32::max)
-    }
+    use crate::flex::testing::{flat, worst};
 
     /// Forward values and all three gradients agree with burn's own convolution, on the forms
     /// training uses (3 input channels, dilations 1 to 4, 1x1 heads) and a stride-2 form that
@@ -232,11 +202,11 @@ mod tests {
                 TensorData::new(pseudo(ours.dims().iter().product(), seed + 3), ours.dims().to_vec()),
                 &device,
             );
-            let err = worst(&values(ours.clone()), &values(theirs.clone()));
+            let err = worst(&flat(ours.clone()), &flat(theirs.clone()));
             assert!(err < 1e-5, "case {case}: values off by {err}");
             let g1 = (ours * r.clone()).sum().backward();
             let g2 = (theirs * r).sum().backward();
-            let grad4 = |t: &Tensor<4>, g| values(t.grad(g).unwrap_or_else(|| panic!("case {case}: no gradient")));
+            let grad4 = |t: &Tensor<4>, g| flat(t.grad(g).unwrap_or_else(|| panic!("case {case}: no gradient")));
             let grad1 = |t: &Tensor<1>, g| {
                 t.grad(g)
                     .unwrap_or_else(|| panic!("no gradient"))
@@ -263,8 +233,8 @@ mod tests {
         let w = Tensor::<4>::from_data(TensorData::new(pseudo(4 * 3 * 9, 2), [4, 3, 3, 3]), &device);
         let b = Tensor::<1>::from_data(TensorData::new(pseudo(4, 3), [4]), &device);
         let opts = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
-        let ours = values(conv2d(x.clone(), w.clone(), b.clone(), opts.clone()));
-        let theirs = values(burn::tensor::module::conv2d(x, w, Some(b), opts));
+        let ours = flat(conv2d(x.clone(), w.clone(), b.clone(), opts.clone()));
+        let theirs = flat(burn::tensor::module::conv2d(x, w, Some(b), opts));
         assert!(worst(&ours, &theirs) < 1e-5);
     }
 }

@@ -8,6 +8,9 @@
 //!   basis, so every filter stays steerable) and R2D2-architecture networks, exported in the
 //!   checkpoint forms `ref-nets` loads;
 //! - [`train`]: Adam, BatchNorm statistics, checkpoints, the loss log, resume;
+//! - [`conv`] and [`norm`]: the convolutions and training-mode BatchNorm (with its ReLU) as burn
+//!   graph operations with their own backward passes, where burn's CPU backend was slow;
+//!   [`memory`]: the allocator setting training needs;
 //! - [`equivariance`]: the 90- and 45-degree measurements of a ReF network;
 //! - [`data`]: image pairs with dense ground-truth correspondences, each a pure function of a
 //!   [`data::DataConfig`], a seed and an index:
@@ -45,6 +48,7 @@ pub mod conv;
 pub mod data;
 pub mod equivariance;
 mod error;
+mod flex;
 pub mod loss;
 pub mod memory;
 pub mod model;

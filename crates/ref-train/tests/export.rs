@@ -194,11 +194,23 @@ fn equivariance_against_the_e2cnn_reference() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let fresh = dir.path().join("ref.safetensors");
     save(&warmed(Arch::named("ref").unwrap_or_else(|| panic!("arch")), &img), &fresh);
-    let mut nets: Vec<(&str, RefNet)> =
-        vec![("e2cnn random init (golden)", golden), ("ours, fresh init", ref_net_of(&fresh))];
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights/ref.safetensors");
-    if shipped.is_file() {
-        nets.push(("ours, trained (weights/ref.safetensors)", ref_net_of(&shipped)));
+    // The recipe's network with every layer undilated (`--dilations 1,1,1,1,1`).
+    let fresh_undilated = dir.path().join("ref-undilated.safetensors");
+    let undilated = Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1; 5], kernel: 3 };
+    save(&warmed(undilated, &img), &fresh_undilated);
+    let mut nets: Vec<(&str, RefNet)> = vec![
+        ("e2cnn random init (golden)", golden),
+        ("ours, fresh init", ref_net_of(&fresh)),
+        ("ours, fresh init, undilated", ref_net_of(&fresh_undilated)),
+    ];
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights");
+    for (what, file) in [
+        ("ours, trained (weights/ref.safetensors)", "ref.safetensors"),
+        ("ours, trained undilated (weights/ref-undilated.safetensors)", "ref-undilated.safetensors"),
+    ] {
+        if weights.join(file).is_file() {
+            nets.push((what, ref_net_of(&weights.join(file))));
+        }
     }
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(s.join("golden/ref_c8/equivariance_results.json")).unwrap_or_else(|e| panic!("{e}")),
