@@ -527,6 +527,7 @@ fn train_builds_the_ref_architecture_the_flags_give() {
     // an even kernel, are refused before anything is written.
     for (args, says) in [
         (vec!["--arch", "rord-style", "--kernel", "5"], "settings of --arch ref"),
+        (vec!["--arch", "ref", "--mchan", "1"], "settings of --arch rord-style"),
         (vec!["--arch", "ref", "--fields", "4,8"], "give --dilations"),
         (vec!["--arch", "ref", "--kernel", "4"], "odd"),
     ] {

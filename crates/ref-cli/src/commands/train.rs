@@ -61,19 +61,29 @@ pub struct TrainArgs {
     /// ReF only: the side of every layer's filter, odd [default: 3].
     #[arg(long)]
     pub kernel: Option<usize>,
+    /// RoRD-style only: R2D2's channel multiplier, `mchan` (channels 8, 8, 16, 16, 32, 32 x
+    /// mchan, then the descriptor) [default: 2; R2D2's published network: 4].
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=64))]
+    pub mchan: Option<usize>,
+    /// RoRD-style only: the descriptor dimension [default: 128].
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=4096))]
+    pub dim: Option<usize>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
 }
 
-/// The architecture `arch` with the ReF flags applied.
+/// The architecture `arch` with the architecture flags applied.
 fn with_arch_flags(arch: &Arch, args: &TrainArgs) -> Result<Arch> {
-    let given = args.fields.is_some() || args.dilations.is_some() || args.kernel.is_some();
-    let Arch::Ref { fields, dilations, kernel } = arch else {
-        if given {
-            usage!("--fields, --dilations and --kernel are settings of --arch ref");
+    let ref_flags = args.fields.is_some() || args.dilations.is_some() || args.kernel.is_some();
+    let rord_flags = args.mchan.is_some() || args.dim.is_some();
+    let (fields, dilations, kernel) = match arch {
+        Arch::Ref { .. } if rord_flags => usage!("--mchan and --dim are settings of --arch rord-style"),
+        Arch::RordStyle { .. } if ref_flags => usage!("--fields, --dilations and --kernel are settings of --arch ref"),
+        Arch::RordStyle { mchan, dim } => {
+            return Ok(Arch::RordStyle { mchan: args.mchan.unwrap_or(*mchan), dim: args.dim.unwrap_or(*dim) });
         }
-        return Ok(arch.clone());
+        Arch::Ref { fields, dilations, kernel } => (fields, dilations, kernel),
     };
     let fields = args.fields.clone().unwrap_or_else(|| fields.clone());
     let dilations = match &args.dilations {
