@@ -198,7 +198,32 @@ pub fn extract_multiscale(net: &dyn ConfidenceNet, image: &RgbImage, cfg: &Pyram
         f.scores.push(score);
         f.descriptors.extend_from_slice(&d);
     }
-    Ok(f.top_k(cfg.top_k))
+    Ok(without_zero_descriptors(f.top_k(cfg.top_k)))
+}
+
+/// Drops the keypoints whose descriptor is zero: where every channel of a network with a ReLU
+/// before its descriptor (ReF) is zero, L2 normalisation (PyTorch's, and ours) leaves a zero
+/// vector, which has no direction to match by and would only pair by ties. Applied after the
+/// top-k, so an image without such a keypoint keeps exactly the features it had (and its
+/// cache entries stay valid); an image with one keeps one keypoint fewer.
+fn without_zero_descriptors(f: Features) -> Features {
+    let keep: Vec<bool> = (0..f.len()).map(|i| f.descriptor(i).iter().map(|v| v * v).sum::<f32>() > 0.25).collect();
+    if keep.iter().all(|&k| k) {
+        return f;
+    }
+    let mut out = Features::empty(f.image_size, f.dim);
+    for (i, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+        out.keypoints.push(f.keypoints[i]);
+        out.scores.push(f.scores[i]);
+        out.descriptors.extend_from_slice(f.descriptor(i));
+        if !f.orientations_deg.is_empty() {
+            out.orientations_deg.push(f.orientations_deg[i]);
+        }
+        if !f.octaves.is_empty() {
+            out.octaves.push(f.octaves[i]);
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -230,6 +255,39 @@ mod tests {
         assert_eq!(l, vec![(256, 192), (215, 161), (181, 136), (152, 114), (128, 96), (108, 81), (91, 68)]);
         // Default settings on the same image: one level only.
         assert_eq!(pyramid_levels(192, 256, &PyramidConfig::default()).len(), 1);
+    }
+
+    #[test]
+    fn keypoints_without_a_descriptor_are_dropped_after_the_top_k() {
+        // Two peaks: the stronger one has a zero descriptor (every channel zero there).
+        struct TwoPeaks;
+        impl ConfidenceNet for TwoPeaks {
+            fn preprocess(&self, _: &RgbImage) -> Dense {
+                Dense::zeros(3, 8, 8)
+            }
+            fn forward(&self, _: &Dense) -> Result<DenseOutput, Error> {
+                let mut rep = Dense::zeros(1, 8, 8);
+                rep.data[2 * 8 + 2] = 0.9;
+                rep.data[5 * 8 + 5] = 0.8;
+                let mut d = Dense::zeros(2, 8, 8);
+                d.data[5 * 8 + 5] = 1.0; // channel 0 at (5, 5); (2, 2) stays zero
+                Ok(DenseOutput {
+                    descriptors: d,
+                    reliability: Dense { c: 1, h: 8, w: 8, data: vec![1.0; 64] },
+                    repeatability: rep,
+                })
+            }
+        }
+        let image = RgbImage::new(8, 8, vec![0; 8 * 8 * 3]).unwrap_or_else(|| panic!("image"));
+        let cfg = |k| PyramidConfig { min_size: 0.0, top_k: k, ..PyramidConfig::single_scale() };
+        let all = extract_multiscale(&TwoPeaks, &image, &cfg(None)).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(all.len(), 1, "the zero-descriptor peak is dropped");
+        assert_eq!((all.keypoints[0].x, all.keypoints[0].y), (5.0, 5.0));
+        all.validate().unwrap_or_else(|e| panic!("{e}"));
+        // After the top-k: with k = 1 the stronger, descriptor-less peak takes the place and
+        // is then dropped, leaving none (so features without such peaks never change).
+        let one = extract_multiscale(&TwoPeaks, &image, &cfg(Some(1))).unwrap_or_else(|e| panic!("{e}"));
+        assert!(one.is_empty());
     }
 
     #[test]
