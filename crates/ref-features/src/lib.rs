@@ -113,7 +113,7 @@ impl Features {
 
     /// Keeps the `k` best-scoring keypoints (ties broken by the lower index), in their original
     /// order. `None` keeps everything.
-    pub fn top_k(mut self, k: Option<usize>) -> Self {
+    pub fn top_k(self, k: Option<usize>) -> Self {
         let Some(k) = k else { return self };
         if self.len() <= k {
             return self;
@@ -122,6 +122,11 @@ impl Features {
         order.sort_by(|&a, &b| self.scores[b].total_cmp(&self.scores[a]).then(a.cmp(&b)));
         let mut keep = order[..k].to_vec();
         keep.sort_unstable();
+        self.select(&keep)
+    }
+
+    /// The keypoints at `keep` (indices, in the order given) with everything they carry.
+    pub fn select(mut self, keep: &[usize]) -> Self {
         let dim = self.dim;
         if !self.orientations_deg.is_empty() {
             self.orientations_deg = keep.iter().map(|&i| self.orientations_deg[i]).collect();

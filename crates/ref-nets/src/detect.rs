@@ -207,23 +207,9 @@ pub fn extract_multiscale(net: &dyn ConfidenceNet, image: &RgbImage, cfg: &Pyram
 /// top-k, so an image without such a keypoint keeps exactly the features it had (and its
 /// cache entries stay valid); an image with one keeps one keypoint fewer.
 fn without_zero_descriptors(f: Features) -> Features {
-    let keep: Vec<bool> = (0..f.len()).map(|i| f.descriptor(i).iter().map(|v| v * v).sum::<f32>() > 0.25).collect();
-    if keep.iter().all(|&k| k) {
-        return f;
-    }
-    let mut out = Features::empty(f.image_size, f.dim);
-    for (i, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
-        out.keypoints.push(f.keypoints[i]);
-        out.scores.push(f.scores[i]);
-        out.descriptors.extend_from_slice(f.descriptor(i));
-        if !f.orientations_deg.is_empty() {
-            out.orientations_deg.push(f.orientations_deg[i]);
-        }
-        if !f.octaves.is_empty() {
-            out.octaves.push(f.octaves[i]);
-        }
-    }
-    out
+    let keep: Vec<usize> =
+        (0..f.len()).filter(|&i| f.descriptor(i).iter().map(|v| v * v).sum::<f32>() > 0.25).collect();
+    if keep.len() == f.len() { f } else { f.select(&keep) }
 }
 
 #[cfg(test)]

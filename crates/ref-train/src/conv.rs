@@ -26,7 +26,7 @@ use burn::tensor::Tensor;
 use burn::tensor::ops::ConvOptions;
 use ref_nets::conv::{BatchConv, batch_forward, batch_input_gradient, batch_weight_gradient};
 
-use crate::flex::{tensor, values};
+use crate::flex::{on_flex_f32, tensor, values};
 
 /// A stride-1, ungrouped, square-kernel convolution with bias, differentiable.
 #[backend_extension(Flex, Autodiff)]
@@ -53,7 +53,7 @@ fn shape(x: &FlexTensor, weight: &FlexTensor, padding: usize, dilation: usize) -
     BatchConv { n, cin, cout, h, w, kernel, padding, dilation }
 }
 
-/// Whether [`TrainConv`] takes this convolution: f32, stride 1, one group, a square kernel, a
+/// Whether [`TrainConv`] takes this convolution (on an f32 Flex tensor): stride 1, one group, a square kernel, a
 /// padding within the kernel's reach and a non-empty output.
 fn supported(x: &[usize; 4], weight: &[usize; 4], options: &ConvOptions<2>) -> bool {
     let [_, cin, h, w] = *x;
@@ -150,8 +150,7 @@ impl<C: CheckpointStrategy> TrainConv for Autodiff<Flex, C> {
 /// `conv2d(x, weight, bias, options)` through [`TrainConv`] when it takes the form, else
 /// burn's `conv2d`. Same values to rounding (the summation order differs).
 pub fn conv2d(x: Tensor<4>, weight: Tensor<4>, bias: Tensor<1>, options: ConvOptions<2>) -> Tensor<4> {
-    let on_flex = x.device().inner() == burn::tensor::Device::flex();
-    if !on_flex || !supported(&x.dims(), &weight.dims(), &options) || x.dtype() != burn::tensor::DType::F32 {
+    if !on_flex_f32(&x) || !supported(&x.dims(), &weight.dims(), &options) {
         return burn::tensor::module::conv2d(x, weight, Some(bias), options);
     }
     let [(padding, _), _] = options.padding;
@@ -207,13 +206,7 @@ mod tests {
             let g1 = (ours * r.clone()).sum().backward();
             let g2 = (theirs * r).sum().backward();
             let grad4 = |t: &Tensor<4>, g| flat(t.grad(g).unwrap_or_else(|| panic!("case {case}: no gradient")));
-            let grad1 = |t: &Tensor<1>, g| {
-                t.grad(g)
-                    .unwrap_or_else(|| panic!("no gradient"))
-                    .into_data()
-                    .try_into_vec_as::<f32>()
-                    .unwrap_or_default()
-            };
+            let grad1 = |t: &Tensor<1>, g| flat(t.grad(g).unwrap_or_else(|| panic!("case {case}: no gradient")));
             for (what, a, b) in [
                 ("input", grad4(&x, &g1), grad4(&x, &g2)),
                 ("weight", grad4(&wt, &g1), grad4(&wt, &g2)),

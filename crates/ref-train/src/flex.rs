@@ -4,7 +4,13 @@
 use std::borrow::Cow;
 
 use burn::backend::flex::FlexTensor;
-use burn::tensor::TensorData;
+use burn::tensor::{DType, Device, Tensor, TensorData};
+
+/// Whether `x` is an f32 tensor on the Flex CPU backend (with or without autodiff): what the
+/// hand-written operations take; anything else goes through burn's own operations.
+pub(crate) fn on_flex_f32<const D: usize>(x: &Tensor<D>) -> bool {
+    x.device().inner() == Device::flex() && x.dtype() == DType::F32
+}
 
 /// `x`'s values, contiguous (copied only when `x` is a strided view).
 pub(crate) fn values(x: &FlexTensor) -> Cow<'_, [f32]> {

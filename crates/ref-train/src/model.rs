@@ -71,9 +71,7 @@ impl Arch {
             Arch::RordStyle { mchan, dim } => {
                 (*mchan == 0 || *dim == 0).then(|| "mchan and dim must be positive".into())
             }
-            Arch::Ref { fields, dilations, kernel } => {
-                RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel }.problem()
-            }
+            Arch::Ref { .. } => self.ref_arch().and_then(|a| a.problem()),
         }
     }
 
@@ -81,6 +79,16 @@ impl Arch {
         match self {
             Arch::RordStyle { .. } => "rord-style",
             Arch::Ref { .. } => "ref",
+        }
+    }
+
+    /// ReF's settings in the form `ref-nets` builds the network from.
+    pub fn ref_arch(&self) -> Option<RefArch> {
+        match self {
+            Arch::Ref { fields, dilations, kernel } => {
+                Some(RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel })
+            }
+            Arch::RordStyle { .. } => None,
         }
     }
 
@@ -238,7 +246,7 @@ impl Model {
                 dim = r.dim;
             }
             Arch::Ref { fields, dilations, kernel } => {
-                let ref_arch = RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel };
+                let ref_arch = arch.ref_arch().ok_or_else(|| TrainError::Model("not a ReF architecture".into()))?;
                 if let Some(problem) = ref_arch.problem() {
                     return Err(TrainError::Model(format!("ReF: {problem}")));
                 }
@@ -464,7 +472,7 @@ impl Model {
                     "RoRD-style (R2D2 architecture trained by ref-dataset with rotation augmentation)".into(),
                 );
             }
-            Arch::Ref { fields, dilations, kernel } => {
+            Arch::Ref { .. } => {
                 for (li, l) in self.layers.iter().enumerate() {
                     let (Some(s), Some(bn)) = (&l.steer, l.bn) else { continue };
                     let conv = 3 * li;
@@ -482,7 +490,7 @@ impl Model {
                     out.push((format!("{norm}.running_mean"), t(vec![s.n_out], &run.mean)?));
                     out.push((format!("{norm}.running_var"), t(vec![s.n_out], &run.var)?));
                 }
-                let ref_arch = RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel };
+                let ref_arch = self.arch.ref_arch().ok_or_else(|| TrainError::Model("not ReF".into()))?;
                 meta.insert(
                     "ref_arch".into(),
                     serde_json::to_string(&ref_arch).map_err(|e| TrainError::Model(e.to_string()))?,

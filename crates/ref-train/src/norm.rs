@@ -26,7 +26,7 @@ use burn::tensor::Tensor;
 use burn::tensor::activation::relu;
 use rayon::prelude::*;
 
-use crate::flex::{tensor, values};
+use crate::flex::{on_flex_f32, tensor, values};
 
 /// PyTorch's and e2cnn's epsilon.
 pub const EPS: f64 = 1e-5;
@@ -177,9 +177,10 @@ impl Backward<Flex, 3> for NormBackward {
         // The gradient at the affine's output: the ReLU passes it where the output is positive.
         let relu = st.relu;
         let dz = move |y: f32, d: f32| if relu && y <= 0.0 { 0.0 } else { d };
-        let rows = |p: usize| {
+        // Plane `p` of the input, the output and the output's gradient.
+        let planes = |p: usize| {
             let r = p * plane..(p + 1) * plane;
-            x[r.clone()].iter().zip(&y[r.clone()]).zip(&dy[r])
+            (&x[r.clone()], &y[r.clone()], &dy[r])
         };
         // Per statistic: the sums of dz (beta's gradient) and of dz * xhat (gamma's), the
         // latter as invstd * sum(dz * (x - mean)), in f32 runs of 64 summed in f64.
@@ -187,8 +188,7 @@ impl Backward<Flex, 3> for NormBackward {
             let g = (p % s.c) / s.group;
             let m = st.mean[g];
             let mut acc = [0.0f64; 2];
-            let (xs, ys, ds) =
-                (&x[p * plane..(p + 1) * plane], &y[p * plane..(p + 1) * plane], &dy[p * plane..(p + 1) * plane]);
+            let (xs, ys, ds) = planes(p);
             for ((xc, yc), dc) in xs.chunks(64).zip(ys.chunks(64)).zip(ds.chunks(64)) {
                 let (mut a0, mut a1) = (0.0f32, 0.0f32);
                 for ((&xv, &yv), &dv) in xc.iter().zip(yc).zip(dc) {
@@ -211,7 +211,8 @@ impl Backward<Flex, 3> for NormBackward {
                 // dx = gamma * invstd * (dz - mean(dz) - xhat * mean(dz * xhat))
                 let scale = st.gamma[g] * inv;
                 let (mean_dz, mean_dzx) = ((sums[g][0] / n) as f32, (sums[g][1] / n) as f32);
-                for (o, ((&xv, &yv), &dv)) in dst.iter_mut().zip(rows(p)) {
+                let (xs, ys, ds) = planes(p);
+                for (o, ((&xv, &yv), &dv)) in dst.iter_mut().zip(xs.iter().zip(ys).zip(ds)) {
                     *o = scale * (dz(yv, dv) - mean_dz - (xv - m) * inv * mean_dzx);
                 }
             });
@@ -267,8 +268,7 @@ pub struct Normalised {
 /// per group) and an optional ReLU, through [`TrainNorm`] on the Flex backend, as burn tensor
 /// operations elsewhere. Same values to rounding.
 pub fn batch_norm_train(x: Tensor<4>, gamma: Tensor<1>, beta: Tensor<1>, group: usize, with_relu: bool) -> Normalised {
-    let on_flex = x.device().inner() == burn::tensor::Device::flex();
-    if !on_flex || x.dtype() != burn::tensor::DType::F32 {
+    if !on_flex_f32(&x) {
         return composed(x, gamma, beta, group, with_relu);
     }
     let (y, mean, var) = <Dispatch as TrainNorm>::train_batch_norm(

@@ -85,12 +85,9 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
         save(&m, &path);
         let ck = ref_weights::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let net: Box<dyn ConfidenceNet> = match &arch {
-            Arch::Ref { fields, dilations, kernel } => Box::new(
-                RefNet::from_checkpoint(
-                    &ck,
-                    RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel },
-                )
-                .unwrap_or_else(|e| panic!("{e}")),
+            Arch::Ref { .. } => Box::new(
+                RefNet::from_checkpoint(&ck, arch.ref_arch().unwrap_or_else(|| panic!("ReF")))
+                    .unwrap_or_else(|e| panic!("{e}")),
             ),
             Arch::RordStyle { .. } => Box::new(R2d2Net::from_checkpoint(&ck).unwrap_or_else(|e| panic!("{e}"))),
         };
