@@ -498,25 +498,36 @@ fn train_builds_the_ref_architecture_the_flags_give() {
     let o = out.to_string_lossy().into_owned();
     let mut tiny = common::cli::TINY_TRAIN.to_vec();
     tiny[2] = "ref";
-    tiny.extend(["--out", &o, "--fields", "2,3", "--dilations", "1,2", "--kernel", "5"]);
+    tiny.extend(["--out", &o, "--fields", "2,3", "--dilations", "1,2", "--kernel", "5", "--group", "4"]);
     let mut first = tiny.clone();
     first.extend(["--steps", "1"]);
     ok(&first);
     let config =
         std::fs::read_to_string(dir.path().join("k5.safetensors.train/config.json")).unwrap_or_else(|e| panic!("{e}"));
     let config: serde_json::Value = serde_json::from_str(&config).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(config["arch"]["ref"], serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5}));
+    assert_eq!(
+        config["arch"]["ref"],
+        serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5, "group": 4})
+    );
     // The checkpoint records it, and the extractor builds that network from the file alone.
     let bytes = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));
     let header = u64::from_le_bytes(bytes[..8].try_into().unwrap_or_default()) as usize;
     let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + header]).unwrap_or_else(|e| panic!("{e}"));
     let meta: serde_json::Value =
         serde_json::from_str(header["__metadata__"]["ref_arch"].as_str().unwrap_or_default()).unwrap_or_default();
-    assert_eq!(meta, serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5}));
+    assert_eq!(meta, serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5, "group": 4}));
     // Any picture will do as the extractor's input: the run's loss plot.
     let img = dir.path().join("k5.safetensors.train/loss.png");
     let f = dir.path().join("f").to_string_lossy().into_owned();
     ok(&["extract", "--method", "ref", "--weights", &o, img.to_string_lossy().as_ref(), "--out", &f, "--top-k", "20"]);
+    // Unpooled, a C4 network's descriptor holds 4 orientation channels for each of its 3 fields.
+    let (img_s, fu) = (img.to_string_lossy(), dir.path().join("fu").to_string_lossy().into_owned());
+    ok(&["extract", "--method", "ref", "--weights", &o, img_s.as_ref(), "--out", &fu, "--top-k", "20", "--unpooled"]);
+    let pooled =
+        ref_features::read_features(&Path::new(&f).join("loss.png.ref.safetensors")).unwrap_or_else(|e| panic!("{e}"));
+    let unpooled =
+        ref_features::read_features(&Path::new(&fu).join("loss.png.ref.safetensors")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((pooled.features.dim, unpooled.features.dim), (3, 12));
     // Another architecture on --resume is a clash, like any other changed setting.
     let mut resume: Vec<&str> = tiny.iter().map(|a| if *a == "5" { "3" } else { a }).collect();
     resume.extend(["--steps", "2", "--resume"]);
@@ -527,6 +538,7 @@ fn train_builds_the_ref_architecture_the_flags_give() {
     // an even kernel, are refused before anything is written.
     for (args, says) in [
         (vec!["--arch", "rord-style", "--kernel", "5"], "settings of --arch ref"),
+        (vec!["--arch", "rord-style", "--group", "4"], "settings of --arch ref"),
         (vec!["--arch", "ref", "--mchan", "1"], "settings of --arch rord-style"),
         (vec!["--arch", "ref", "--fields", "4,8"], "give --dilations"),
         (vec!["--arch", "ref", "--kernel", "4"], "odd"),

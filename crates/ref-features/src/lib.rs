@@ -154,6 +154,13 @@ pub trait FeatureExtractor: Send + Sync {
     /// Descriptor length.
     fn descriptor_dim(&self) -> usize;
 
+    /// For descriptors made of orientation channels of the cyclic group C_N (`N * f + r` holds
+    /// field `f` at orientation `r`, as ReF's unpooled map), N; `None` for every other
+    /// descriptor. Rotation-prior matching shifts those channels.
+    fn orientation_group(&self) -> Option<usize> {
+        None
+    }
+
     /// Detects and describes.
     fn extract(&self, image: &RgbImage) -> Result<Features, Error>;
 }

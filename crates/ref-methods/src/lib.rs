@@ -265,6 +265,13 @@ impl MethodSet {
                 };
                 idx.push(k);
             }
+            if m.rotation_prior && idx.iter().any(|&k| extractors[k].1.orientation_group().is_none()) {
+                return Err(MethodError::Invalid {
+                    what: format!("method {}", m.name),
+                    problem: "rotation_prior needs descriptors made of orientation channels (ReF's unpooled map)"
+                        .into(),
+                });
+            }
             let names: Vec<&str> = idx.iter().map(|&k| extractors[k].1.method()).collect();
             let joined = names.join("+");
             let (label, folder) = match m.name.as_str() {
@@ -306,10 +313,14 @@ impl MethodSet {
             store: None,
             matches: None,
             config: serde_json::to_value(&config).ok(),
-            rotation_prior: m
-                .config
-                .rotation_prior
-                .then_some(ref_eval::RotationPrior { group: ref_nets::refnet::GROUP }),
+            // Checked in `build`: a rotation-prior method's extractor has orientation channels.
+            rotation_prior: m.config.rotation_prior.then(|| ref_eval::RotationPrior {
+                group: m
+                    .extractors
+                    .first()
+                    .and_then(|&e| self.extractors[e].1.orientation_group())
+                    .unwrap_or(ref_nets::refnet::C8),
+            }),
         };
         (spec, cfg)
     }

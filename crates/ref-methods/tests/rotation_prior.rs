@@ -9,7 +9,7 @@ use std::path::Path;
 use ref_eval::RotationPrior;
 use ref_features::{Features, RgbImage};
 use ref_nets::detect::ConfidenceNet;
-use ref_nets::refnet::{GROUP, RefArch, RefNet};
+use ref_nets::refnet::{RefArch, RefNet};
 
 /// A deterministic texture with structure at several scales and no symmetry.
 fn texture(w: u32, h: u32) -> RgbImage {
@@ -58,6 +58,7 @@ fn the_shift_for_a_90_degree_reference_makes_query_and_reference_descriptors_equ
         Some(ref_weights::Value::Str(s)) => serde_json::from_str(s).unwrap_or_else(|e| panic!("{e}")),
         _ => panic!("the shipped ReF records its architecture"),
     };
+    let group = arch.group;
     let net = RefNet::from_checkpoint(&ck, arch).unwrap_or_else(|e| panic!("{e}"));
     let query = texture(48, 40);
     let reference = rot90_cw(&query);
@@ -65,7 +66,7 @@ fn the_shift_for_a_90_degree_reference_makes_query_and_reference_descriptors_equ
     // The query's map turned as the reference's content is, so pixel i is one ground point.
     let q = pixels(&unpooled(&query).rot90_ccw().rot90_ccw().rot90_ccw());
     let r = pixels(&unpooled(&reference));
-    let prior = RotationPrior { group: GROUP };
+    let prior = RotationPrior { group };
     let scale = r.descriptors.iter().fold(0.0f32, |m, v| m.max(v.abs()));
     let err = |shift: usize| {
         max_diff(&prior.shifted(&q, shift).unwrap_or_else(|e| panic!("{e}")).descriptors, &r.descriptors)

@@ -206,9 +206,16 @@ impl FeatureExtractor for NetExtractor {
             Net::R2d2(n) => n.arch.dim,
             Net::Ref(n) => match n.descriptors {
                 RefDescriptors::Pooled => n.arch.fields.last().copied().unwrap_or(0),
-                RefDescriptors::Unpooled => 8 * n.arch.fields.last().copied().unwrap_or(0),
+                RefDescriptors::Unpooled => n.arch.group * n.arch.fields.last().copied().unwrap_or(0),
             },
             Net::Rord(_) => 512,
+        }
+    }
+
+    fn orientation_group(&self) -> Option<usize> {
+        match &self.net {
+            Net::Ref(n) if n.descriptors == RefDescriptors::Unpooled => Some(n.arch.group),
+            _ => None,
         }
     }
 

@@ -1,4 +1,5 @@
-//! ReF (Peri et al.): a C8-steerable CNN. Five steerable 3x3 convolutions with 4, 8, 16, 32 and
+//! ReF (Peri et al.): a C8-steerable CNN (any C_N with [`RefArch::group`], for the paper's
+//! group-order ablation). Five steerable 3x3 convolutions with 4, 8, 16, 32 and
 //! 64 regular fields of C8 (32 ... 512 channels), each followed by BatchNorm and ReLU; group max
 //! pooling over each field's 8 orientation channels to 64 rotation-invariant channels, L2
 //! normalisation, and R2D2-style reliability and repeatability heads on the squared normalised
@@ -9,7 +10,8 @@
 //! expanded here exactly as e2cnn's `BlocksBasisExpansion` does) or the "eval form" with the
 //! cached `filter` and `expanded_bias`; or from a directory of exported `.npy` files; or from
 //! this project's safetensors (the same keys as e2cnn). Field `f` owns channels `8f .. 8f + 7`,
-//! channel `8f + r` being orientation `r` (rotation by `r * 45` degrees).
+//! channel `8f + r` being orientation `r` (rotation by `r * 45` degrees); for C_N, `N f + r` and
+//! `r * 360 / N` degrees.
 
 use ref_features::RgbImage;
 use ref_weights::Checkpoint;
@@ -21,9 +23,17 @@ use crate::heads::{Head, confidences, group_max, l2_normalize};
 use crate::layers::{BatchNorm, ConvBlock, Weight, head, run_blocks};
 use crate::load::Loader;
 use crate::r2d2::imagenet_input;
+use crate::steerable::Cyclic;
 
-/// Order of the rotation group (C8).
-pub const GROUP: usize = 8;
+/// ReF's rotation group order (C8), the default of [`RefArch::group`].
+pub const C8: usize = 8;
+
+/// The largest group order [`RefArch`] takes (C64: rotations by 5.6 degrees).
+pub const MAX_GROUP: usize = 64;
+
+fn is_c8(order: &usize) -> bool {
+    *order == C8
+}
 
 /// Architecture settings that a checkpoint does not record.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -35,11 +45,16 @@ pub struct RefArch {
     pub dilations: Vec<usize>,
     /// Side of every layer's square filter, odd (the paper's and e2cnn's default: 3).
     pub kernel: usize,
+    /// Order N of the rotation group C_N: every field has N orientation channels (ReF: 8; the
+    /// paper's ablation also trains 4 and 16). Left out of the serialised form when 8, so a
+    /// C8 network's settings, and so its features' fingerprints, read as before it existed.
+    #[serde(skip_serializing_if = "is_c8")]
+    pub group: usize,
 }
 
 impl Default for RefArch {
     fn default() -> Self {
-        RefArch { fields: vec![4, 8, 16, 32, 64], dilations: vec![1, 1, 2, 2, 4], kernel: 3 }
+        RefArch { fields: vec![4, 8, 16, 32, 64], dilations: vec![1, 1, 2, 2, 4], kernel: 3, group: C8 }
     }
 }
 
@@ -55,7 +70,15 @@ impl RefArch {
         if self.kernel < 3 || self.kernel.is_multiple_of(2) {
             return Some(format!("kernel {} is not an odd size of at least 3", self.kernel));
         }
+        if !(2..=MAX_GROUP).contains(&self.group) {
+            return Some(format!("group order {} is not between 2 and {MAX_GROUP}", self.group));
+        }
         None
+    }
+
+    /// The rotation group (valid when [`RefArch::problem`] is `None`).
+    pub fn cyclic(&self) -> Cyclic {
+        Cyclic { order: self.group }
     }
 
     /// The zero padding of a layer with `dilation`.
@@ -68,11 +91,11 @@ impl RefArch {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RefDescriptors {
-    /// Group-pooled, rotation invariant (64-D).
+    /// Group-pooled, rotation invariant (one channel per field: 64-D for the paper's ReF).
     #[default]
     Pooled,
-    /// The unpooled map (512-D, 8 orientation channels per field), L2-normalised, for the
-    /// paper's rotation-prior mode.
+    /// The unpooled map (N orientation channels per field: 512-D for the paper's ReF),
+    /// L2-normalised, for the paper's rotation-prior mode.
     Unpooled,
 }
 
@@ -123,7 +146,7 @@ impl RefNet {
         if let Some(problem) = arch.problem() {
             return Err(l.wrong(&problem));
         }
-        let k = arch.kernel;
+        let (k, group) = (arch.kernel, arch.group);
         let exported = l.has("conv1_weight");
         let e2cnn = l.has("body.0.bias") || l.has("body.0.filter");
         if !exported && !e2cnn {
@@ -132,7 +155,7 @@ impl RefNet {
         let mut blocks = Vec::new();
         let mut n_in = 0usize; // fields of the previous layer; 0 = the RGB input
         for (layer, (&n_out, &d)) in arch.fields.iter().zip(&arch.dilations).enumerate() {
-            let (cin, cout) = (if n_in == 0 { 3 } else { n_in * GROUP }, n_out * GROUP);
+            let (cin, cout) = (if n_in == 0 { 3 } else { n_in * group }, n_out * group);
             let (weight, bias, bn) = if exported {
                 let n = layer + 1;
                 let w = l.tensor4(&format!("conv{n}_weight"), Some([cout, cin, k, k]))?;
@@ -147,10 +170,10 @@ impl RefNet {
                 (w, b, bn)
             } else {
                 let (conv, norm) = (3 * layer, 3 * layer + 1);
-                let (w, b) = self_conv(&l, conv, [n_in, n_out, cin, cout], k)?;
-                let p = format!("body.{norm}.batch_norm_[{GROUP}]");
+                let (w, b) = self_conv(&l, conv, [n_in, n_out, cin, cout], k, group)?;
+                let p = format!("body.{norm}.batch_norm_[{group}]");
                 let field = |name: &str| -> Result<Vec<f32>, Error> {
-                    Ok(repeat_fields(&l.vector(&format!("{p}.{name}"), n_out)?, GROUP))
+                    Ok(repeat_fields(&l.vector(&format!("{p}.{name}"), n_out)?, group))
                 };
                 let bn = BatchNorm {
                     gamma: field("weight")?,
@@ -176,14 +199,14 @@ impl RefNet {
         Ok(RefNet { arch, descriptors: RefDescriptors::Pooled, blocks, clf, sal })
     }
 
-    /// The unpooled map after the last block (`8 * fields` channels, post-ReLU).
+    /// The unpooled map after the last block (`group * fields` channels, post-ReLU).
     pub fn unpooled(&self, input: &Dense) -> Result<Dense, Error> {
         run_blocks(&self.blocks, input)
     }
 
     /// The group-pooled map before normalisation.
     pub fn pooled(&self, input: &Dense) -> Result<Dense, Error> {
-        Ok(group_max(&run_blocks(&self.blocks, input)?, GROUP))
+        Ok(group_max(&run_blocks(&self.blocks, input)?, self.arch.group))
     }
 }
 
@@ -194,6 +217,7 @@ fn self_conv(
     conv: usize,
     [n_in, n_out, cin, cout]: [usize; 4],
     k: usize,
+    group: usize,
 ) -> Result<(Weight, Vec<f32>), Error> {
     let p = format!("body.{conv}");
     if l.has(&format!("{p}.filter")) && !l.has(&format!("{p}.weights")) {
@@ -205,14 +229,14 @@ fn self_conv(
     let in_repr = if n_in == 0 { "irrep_0" } else { "regular" };
     let basis_key = format!("{p}._basisexpansion.block_expansion_('{in_repr}', 'regular').sampled_basis");
     let (basis, bshape) = l.raw(&basis_key, None)?;
-    let i = if n_in == 0 { 1 } else { GROUP };
+    let i = if n_in == 0 { 1 } else { group };
     let fields_in = if n_in == 0 { 3 } else { n_in };
-    if bshape.len() != 4 || bshape[1] != GROUP || bshape[2] != i || bshape[3] != k * k {
+    if bshape.len() != 4 || bshape[1] != group || bshape[2] != i || bshape[3] != k * k {
         return Err(Error::Shape {
             path: l.path().into(),
             method: "ref".into(),
             key: basis_key,
-            expected: vec![0, GROUP, i, k * k],
+            expected: vec![0, group, i, k * k],
             found: bshape,
         });
     }
@@ -232,7 +256,7 @@ impl ConfidenceNet for RefNet {
 
     fn forward(&self, input: &Dense) -> Result<DenseOutput, Error> {
         let x = run_blocks(&self.blocks, input)?;
-        let desc = l2_normalize(&group_max(&x, GROUP));
+        let desc = l2_normalize(&group_max(&x, self.arch.group));
         let [reliability, repeatability] = confidences(&desc, [&self.clf, &self.sal]);
         let descriptors = match self.descriptors {
             RefDescriptors::Pooled => desc,

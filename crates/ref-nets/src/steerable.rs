@@ -1,41 +1,41 @@
-//! The C8-steerable kernel basis that e2cnn builds for ReF's `R2Conv` layers, constructed from
+//! The C_N-steerable kernel basis that e2cnn builds for ReF's `R2Conv` layers, constructed from
 //! first principles so that ReF can be trained in the steerable subspace (filter = basis
-//! coefficients x basis) without an e2cnn checkpoint.
+//! coefficients x basis) without an e2cnn checkpoint. ReF uses C8; C4 and C16 are the paper's
+//! group-order ablation.
 //!
 //! It reproduces `R2Conv(in_type, out_type, kernel_size, padding=d, dilation=d)` on
-//! `gspaces.Rot2dOnR2(N=8)` with e2cnn's defaults (`basisexpansion='blocks'`, `sigma`,
+//! `gspaces.Rot2dOnR2(N)` with e2cnn's defaults (`basisexpansion='blocks'`, `sigma`,
 //! `frequencies_cutoff`, `rings` and `maximum_offset` all `None`): the buffer
 //! `_basisexpansion.block_expansion_('irrep_0' | 'regular', 'regular').sampled_basis`, in the
 //! same element order, signs and normalisation, and the layer's `bias_expansion`.
 //!
 //! The stages, in the order they run:
-//! 1. group: the irreps of C8 ([`irrep`]) and the regular representation with its change of
-//!    basis `Q` ([`regular_change_of_basis`]): `rho_reg(g) = Q (+)_k psi_k(g) Q^T`.
+//! 1. group: the irreps of C_N ([`Cyclic::irrep`]) and the regular representation with its
+//!    change of basis `Q` ([`Cyclic::regular_change_of_basis`]):
+//!    `rho_reg(g) = Q (+)_k psi_k(g) Q^T`.
 //! 2. parameters ([`BasisParams::e2cnn_default`]): rings at `0, d, 2d, ...`, Gaussian ring
-//!    widths, and the per-ring frequency cut-off (these depend on the dilation).
+//!    widths, and the per-ring frequency cut-off (these depend on the dilation, not on N).
 //! 3. harmonics: for each (input irrep, output irrep) pair, the angular solutions of the kernel
-//!    constraint, `cos / sin(mu * phi + gamma)` blocks with `mu = k + 8 t` (aliased frequencies).
+//!    constraint, `cos / sin(mu * phi + gamma)` blocks with `mu = k + N t` (aliased frequencies).
 //! 4. steerable basis: radial ring (outer) x irrep pair (input irrep outer, output irrep inner) x
 //!    harmonic (inner), band-limited per ring, each element mapped to the field basis with
 //!    `Q_out . block . Q_in^T`.
 //! 5. sampling: on the dilated grid, then each element normalised to a squared Frobenius norm
 //!    equal to its output irrep's size, and elements that vanish on the grid dropped.
 //!
-//! Conventions: a layer's basis is `[n, o, i, taps]` (row-major), `o` the output field size (8),
-//! `i` the input field size (1 trivial, 8 regular), tap `p = ky * kernel + kx` (row `ky` from
+//! Conventions: a layer's basis is `[n, o, i, taps]` (row-major), `o` the output field size (N),
+//! `i` the input field size (1 trivial, N regular), tap `p = ky * kernel + kx` (row `ky` from
 //! the top). Grid point `(ky, kx)` sits at `x = (kx - c) * d` (right), `y = (c - ky) * d` (up),
 //! `c = (kernel - 1) / 2`, and angles are counter-clockwise from `+x`. Channel `r` of a regular
-//! field is orientation `r` (rotation by `r * 45` degrees), so the kernel constraint
-//! `K(g x) = rho_out(g) K(x) rho_in(g)^-1` reads `K(R_g x)[a][b] = K(x)[a - g][b - g]` (mod 8).
+//! field is orientation `r` (rotation by `r * 360 / N` degrees), so the kernel constraint
+//! `K(g x) = rho_out(g) K(x) rho_in(g)^-1` reads `K(R_g x)[a][b] = K(x)[a - g][b - g]` (mod N).
 //! Coefficients are laid out as e2cnn's `weights`: `coef[(fo * n_in + fi) * n + d]`, and
 //! [`Basis::expand`] turns them into an OIHW filter with [`crate::refnet::expand_filter`].
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use crate::refnet::{GROUP, expand_filter};
+use crate::refnet::expand_filter;
 
-/// Frequencies of the irreps in the regular representation of C8, in e2cnn's order.
-const REGULAR_IRREPS: [usize; 5] = [0, 1, 2, 3, 4];
 /// Points closer to the origin than this have no angle (e2cnn's `radii < 1e-9`).
 const ORIGIN_RADIUS: f64 = 1e-9;
 /// Elements whose normalised squared norm on the grid is at most this are dropped (e2cnn).
@@ -44,65 +44,95 @@ const DROP_NORM_SQ: f64 = 1e-2;
 // ---------------------------------------------------------------------------------------------
 // 1. group
 
-/// Size of the irrep of C8 with frequency `k` (0 ..= 4): 1 for `k = 0` and `k = 4`, else 2.
-pub fn irrep_size(k: usize) -> usize {
-    if k == 0 || k == GROUP / 2 { 1 } else { 2 }
+/// The cyclic group C_N of the plane's rotations by multiples of `360 / N` degrees (e2cnn's
+/// `cyclic_group(N)`), `N = order`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Cyclic {
+    /// `N`, at least 2.
+    pub order: usize,
 }
 
-/// The irrep of C8 with frequency `k` evaluated at element `g` (rotation by `g * 45` degrees),
-/// as a 2x2 array of which the top-left `irrep_size(k)` square is used: the rotation matrix
-/// `psi(k * theta) = [[cos, -sin], [sin, cos]]` for `k = 1, 2, 3`, `[[1]]` for `k = 0` and
-/// `[[cos(4 theta)]] = [[(-1)^g]]` for `k = 4`.
-pub fn irrep(k: usize, g: usize) -> [[f64; 2]; 2] {
-    let theta = (k as f64) * (g as f64) * 2.0 * PI / GROUP as f64;
-    match irrep_size(k) {
-        1 if k == 0 => [[1.0, 0.0], [0.0, 0.0]],
-        1 => [[theta.cos(), 0.0], [0.0, 0.0]],
-        _ => [[theta.cos(), -theta.sin()], [theta.sin(), theta.cos()]],
+impl Cyclic {
+    /// ReF's group.
+    pub const C8: Cyclic = Cyclic { order: 8 };
+
+    /// C_N.
+    ///
+    /// # Panics
+    /// If `order` is below 2.
+    pub fn new(order: usize) -> Cyclic {
+        assert!(order >= 2, "the cyclic group's order {order} must be at least 2");
+        Cyclic { order }
     }
-}
 
-/// The regular representation of C8 at element `g`: the permutation matrix with
-/// `rho[j][i] = 1` where `j = g + i (mod 8)` (orientation channel `i` moves to `i + g`).
-pub fn regular(g: usize) -> [[f64; GROUP]; GROUP] {
-    std::array::from_fn(|j| std::array::from_fn(|i| if j == (g + i) % GROUP { 1.0 } else { 0.0 }))
-}
+    /// Frequencies of the real irreps, in e2cnn's order (`0 ..= N / 2`); the regular
+    /// representation holds each once.
+    pub fn irreps(self) -> Vec<usize> {
+        (0..=self.order / 2).collect()
+    }
 
-/// The orthogonal change of basis `Q` of the regular representation (e2cnn's
-/// `regular_repr.change_of_basis`): `regular(g) = Q . diag(psi_0, psi_1, psi_2, psi_3, psi_4)(g)
-/// . Q^T`. Row `g` is `(D(g) v)^T / sqrt(8)` where `D` is the direct sum of the irreps and `v`
-/// holds `sqrt(size)` at the first entry of each irrep's block.
-pub fn regular_change_of_basis() -> [[f64; GROUP]; GROUP] {
-    let mut q = [[0.0; GROUP]; GROUP];
-    for (g, row) in q.iter_mut().enumerate() {
-        let mut col = 0;
-        for &k in &REGULAR_IRREPS {
-            let (s, m) = (irrep_size(k), irrep(k, g));
-            let v0 = (s as f64).sqrt();
-            for (u, entry) in row[col..col + s].iter_mut().enumerate() {
-                *entry = m[u][0] * v0 / (GROUP as f64).sqrt();
-            }
-            col += s;
+    /// Size of the irrep with frequency `k`: 1 for `k = 0` and (N even) `k = N / 2`, else 2.
+    pub fn irrep_size(self, k: usize) -> usize {
+        if k == 0 || 2 * k == self.order { 1 } else { 2 }
+    }
+
+    /// The irrep with frequency `k` evaluated at element `g` (rotation by `g * 360 / N`
+    /// degrees), as a 2x2 array of which the top-left `irrep_size(k)` square is used: the
+    /// rotation matrix `psi(k * theta) = [[cos, -sin], [sin, cos]]` for 2-D irreps, `[[1]]` for
+    /// `k = 0` and `[[cos(k theta)]] = [[(-1)^g]]` for `k = N / 2`.
+    pub fn irrep(self, k: usize, g: usize) -> [[f64; 2]; 2] {
+        let theta = (k as f64) * (g as f64) * 2.0 * PI / self.order as f64;
+        match self.irrep_size(k) {
+            1 if k == 0 => [[1.0, 0.0], [0.0, 0.0]],
+            1 => [[theta.cos(), 0.0], [0.0, 0.0]],
+            _ => [[theta.cos(), -theta.sin()], [theta.sin(), theta.cos()]],
         }
     }
-    q
+
+    /// The regular representation at element `g`: the `N x N` permutation matrix with
+    /// `rho[j][i] = 1` where `j = g + i (mod N)` (orientation channel `i` moves to `i + g`).
+    pub fn regular(self, g: usize) -> Vec<Vec<f64>> {
+        let n = self.order;
+        (0..n).map(|j| (0..n).map(|i| if j == (g + i) % n { 1.0 } else { 0.0 }).collect()).collect()
+    }
+
+    /// The orthogonal change of basis `Q` of the regular representation (e2cnn's
+    /// `regular_repr.change_of_basis`): `regular(g) = Q . diag(psi_0, ..., psi_{N/2})(g) . Q^T`.
+    /// Row `g` is `(D(g) v)^T / sqrt(N)` where `D` is the direct sum of the irreps and `v`
+    /// holds `sqrt(size)` at the first entry of each irrep's block.
+    pub fn regular_change_of_basis(self) -> Vec<Vec<f64>> {
+        let n = self.order;
+        let mut q = vec![vec![0.0; n]; n];
+        for (g, row) in q.iter_mut().enumerate() {
+            let mut col = 0;
+            for k in self.irreps() {
+                let (s, m) = (self.irrep_size(k), self.irrep(k, g));
+                let v0 = (s as f64).sqrt();
+                for (u, entry) in row[col..col + s].iter_mut().enumerate() {
+                    *entry = m[u][0] * v0 / (n as f64).sqrt();
+                }
+                col += s;
+            }
+        }
+        q
+    }
 }
 
-/// The type of a feature field of C8.
+/// The type of a feature field of C_N.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FieldType {
     /// A scalar (e2cnn's `trivial_repr`, `irrep_0`): one channel, unchanged by rotations.
     Trivial,
-    /// e2cnn's `regular_repr`: 8 orientation channels, cyclically shifted by rotations.
+    /// e2cnn's `regular_repr`: N orientation channels, cyclically shifted by rotations.
     Regular,
 }
 
 impl FieldType {
     /// Channels per field.
-    pub fn size(self) -> usize {
+    pub fn size(self, group: Cyclic) -> usize {
         match self {
             FieldType::Trivial => 1,
-            FieldType::Regular => GROUP,
+            FieldType::Regular => group.order,
         }
     }
 
@@ -115,30 +145,29 @@ impl FieldType {
     }
 
     /// The representation at element `g`.
-    pub fn rho(self, g: usize) -> Vec<Vec<f64>> {
+    pub fn rho(self, group: Cyclic, g: usize) -> Vec<Vec<f64>> {
         match self {
             FieldType::Trivial => vec![vec![1.0]],
-            FieldType::Regular => regular(g).iter().map(|r| r.to_vec()).collect(),
+            FieldType::Regular => group.regular(g),
         }
     }
 
     /// Frequencies of the irreps the representation decomposes into, in order.
-    fn irreps(self) -> &'static [usize] {
+    fn irreps(self, group: Cyclic) -> Vec<usize> {
         match self {
-            FieldType::Trivial => &REGULAR_IRREPS[..1],
-            FieldType::Regular => &REGULAR_IRREPS,
+            FieldType::Trivial => vec![0],
+            FieldType::Regular => group.irreps(),
         }
     }
 
     /// The change of basis `Q` (size x size, row-major), from the irreps to the field channels.
-    fn change_of_basis(self) -> Vec<Vec<f64>> {
+    fn change_of_basis(self, group: Cyclic) -> Vec<Vec<f64>> {
         match self {
             FieldType::Trivial => vec![vec![1.0]],
-            FieldType::Regular => regular_change_of_basis().iter().map(|r| r.to_vec()).collect(),
+            FieldType::Regular => group.regular_change_of_basis(),
         }
     }
 }
-
 // ---------------------------------------------------------------------------------------------
 // 2. parameters
 
@@ -224,7 +253,11 @@ pub struct Harmonic {
     pub in_irrep: usize,
     /// Frequency of the output irrep.
     pub out_irrep: usize,
-    /// Angular frequency `mu = k + 8 t` (may be negative).
+    /// Size of the input irrep (1 or 2).
+    pub in_size: usize,
+    /// Size of the output irrep (1 or 2).
+    pub out_size: usize,
+    /// Angular frequency `mu = k + N t` (may be negative).
     pub frequency: i32,
     /// Phase, 0 or pi / 2.
     pub gamma: f64,
@@ -234,10 +267,10 @@ pub struct Harmonic {
     pub offset: i32,
 }
 
-/// The offsets `t` with `|k + 8 t| <= max_frequency` (and `k + 8 t >= 0` if `non_negative`),
+/// The offsets `t` with `|k + N t| <= max_frequency` (and `k + N t >= 0` if `non_negative`),
 /// ascending (e2cnn's `offset_iterator` with `maximum_offset = None`).
-fn offsets(k: i32, max_frequency: i32, non_negative: bool) -> std::ops::RangeInclusive<i32> {
-    let n = GROUP as f64;
+fn offsets(group: Cyclic, k: i32, max_frequency: i32, non_negative: bool) -> std::ops::RangeInclusive<i32> {
+    let n = group.order as f64;
     let min_frequency = if non_negative { 0 } else { -max_frequency };
     let lo = ((min_frequency - k) as f64 / n).ceil() as i32;
     let hi = ((max_frequency - k) as f64 / n).floor() as i32;
@@ -246,26 +279,27 @@ fn offsets(k: i32, max_frequency: i32, non_negative: bool) -> std::ops::RangeInc
 
 /// All harmonics between input irrep `n` and output irrep `m` up to `max_frequency`, in e2cnn's
 /// order: `gamma` in (0, pi/2) outermost, then `s` in (0, 1) for 2x2 blocks, then the offset.
-fn harmonics(n: usize, m: usize, max_frequency: i32) -> Vec<Harmonic> {
+fn harmonics(group: Cyclic, n: usize, m: usize, max_frequency: i32) -> Vec<Harmonic> {
     let (ni, mi) = (n as i32, m as i32);
+    let (in_size, out_size) = (group.irrep_size(n), group.irrep_size(m));
     let mut out = Vec::new();
     let mut push = |frequency: i32, gamma: f64, s: Option<u8>, offset: i32| {
-        out.push(Harmonic { in_irrep: n, out_irrep: m, frequency, gamma, s, offset });
+        out.push(Harmonic { in_irrep: n, out_irrep: m, in_size, out_size, frequency, gamma, s, offset });
     };
-    let step = GROUP as i32;
+    let step = group.order as i32;
     for gamma in [0.0, FRAC_PI_2] {
-        match (irrep_size(n), irrep_size(m)) {
+        match (in_size, out_size) {
             (2, 2) => {
                 for s in [0u8, 1] {
                     let k = if s == 0 { mi - ni } else { mi + ni };
-                    for t in offsets(k, max_frequency, false) {
+                    for t in offsets(group, k, max_frequency, false) {
                         push(k + t * step, gamma, Some(s), t);
                     }
                 }
             }
             (1, 1) => {
                 let k = mi - ni;
-                for t in offsets(k, max_frequency, true) {
+                for t in offsets(group, k, max_frequency, true) {
                     let mu = k + t * step;
                     // sin(0 * phi) vanishes everywhere: not a basis element.
                     if mu > 0 || gamma == 0.0 {
@@ -275,7 +309,7 @@ fn harmonics(n: usize, m: usize, max_frequency: i32) -> Vec<Harmonic> {
             }
             _ => {
                 let k = ni + mi;
-                for t in offsets(k, max_frequency, false) {
+                for t in offsets(group, k, max_frequency, false) {
                     push(k + t * step, gamma, None, t);
                 }
             }
@@ -286,14 +320,14 @@ fn harmonics(n: usize, m: usize, max_frequency: i32) -> Vec<Harmonic> {
 
 impl Harmonic {
     /// The block at angle `phi` (`None` at the origin, where only frequency 0 survives), as
-    /// `[row][col]` with `irrep_size(out_irrep)` rows and `irrep_size(in_irrep)` columns.
+    /// `[row][col]` with `out_size` rows and `in_size` columns.
     fn sample(&self, phi: Option<f64>) -> [[f64; 2]; 2] {
         if phi.is_none() && self.frequency != 0 {
             return [[0.0; 2]; 2];
         }
         let x = self.frequency as f64 * phi.unwrap_or(0.0) + self.gamma;
         let (c, s) = (x.cos(), x.sin());
-        match (irrep_size(self.out_irrep), irrep_size(self.in_irrep)) {
+        match (self.out_size, self.in_size) {
             (2, 2) => {
                 let f = if self.s == Some(1) { -1.0 } else { 1.0 };
                 [[c, -f * s], [s, f * c]]
@@ -315,7 +349,7 @@ pub struct BasisElement {
     pub radius_px: f64,
     /// Ring width, in pixels.
     pub sigma_px: f64,
-    /// Position of the input irrep in the input field's decomposition (0 ..= 4).
+    /// Position of the input irrep in the input field's decomposition (0 ..= N / 2).
     pub in_irrep_idx: usize,
     /// Position of the output irrep in the output field's decomposition.
     pub out_irrep_idx: usize,
@@ -336,20 +370,21 @@ pub struct Basis {
     pub data: Vec<f32>,
     /// What each element is, in order.
     pub elements: Vec<BasisElement>,
-    /// The field types and parameters it was built for.
+    /// The group, field types and parameters it was built for.
+    pub group: Cyclic,
     pub input: FieldType,
     pub output: FieldType,
     pub params: BasisParams,
 }
 
-/// Sizes and offsets of the irreps blocks of a field type.
-fn blocks(t: FieldType) -> Vec<(usize, usize, usize)> {
+/// Frequency, offset and size of each irrep block of a field type.
+fn blocks(group: Cyclic, t: FieldType) -> Vec<(usize, usize, usize)> {
     let mut off = 0;
-    t.irreps()
-        .iter()
-        .map(|&k| {
-            let b = (k, off, irrep_size(k));
-            off += irrep_size(k);
+    t.irreps(group)
+        .into_iter()
+        .map(|k| {
+            let b = (k, off, group.irrep_size(k));
+            off += group.irrep_size(k);
             b
         })
         .collect()
@@ -358,13 +393,7 @@ fn blocks(t: FieldType) -> Vec<(usize, usize, usize)> {
 /// The analytic element (ring `radius`, `sigma`, harmonic between irrep blocks) at point `p`,
 /// before normalisation: `exp(-(r - radius)^2 / (2 sigma^2)) . Q_out[:, out] H(phi) Q_in[:, in]^T`,
 /// `[o][i]` flattened row-major.
-fn analytic(
-    input: FieldType,
-    output: FieldType,
-    q: (&[Vec<f64>], &[Vec<f64>]),
-    e: (&BasisElement, usize, usize),
-    p: [f64; 2],
-) -> Vec<f64> {
+fn analytic(q: (&[Vec<f64>], &[Vec<f64>]), e: (&BasisElement, usize, usize), p: [f64; 2]) -> Vec<f64> {
     let (q_in, q_out) = q;
     let (el, in_off, out_off) = e;
     let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
@@ -372,8 +401,8 @@ fn analytic(
     let d = el.radius_px - r;
     let radial = (-0.5 * d * d / (el.sigma_px * el.sigma_px)).exp();
     let h = el.harmonic.sample(phi);
-    let (so, si) = (irrep_size(el.harmonic.out_irrep), irrep_size(el.harmonic.in_irrep));
-    let (o, i) = (output.size(), input.size());
+    let (so, si) = (el.harmonic.out_size, el.harmonic.in_size);
+    let (o, i) = (q_out.len(), q_in.len());
     let mut v = vec![0.0; o * i];
     for (a, qa) in q_out.iter().enumerate() {
         for (b, qb) in q_in.iter().enumerate() {
@@ -389,18 +418,18 @@ fn analytic(
     v
 }
 
-/// The basis of `R2Conv` kernels from `input` to `output` fields on C8 with e2cnn's default
-/// parameters for this `kernel` size and `dilation`: e2cnn's
+/// The basis of `R2Conv` kernels from `input` to `output` fields on `group` with e2cnn's
+/// default parameters for this `kernel` size and `dilation`: e2cnn's
 /// `block_expansion_((input, output)).sampled_basis`.
 ///
 /// # Panics
 /// If `kernel` or `dilation` is 0.
-pub fn c8_kernel_basis(input: FieldType, output: FieldType, kernel: usize, dilation: usize) -> Basis {
+pub fn kernel_basis(group: Cyclic, input: FieldType, output: FieldType, kernel: usize, dilation: usize) -> Basis {
     let params = BasisParams::e2cnn_default(kernel, dilation);
-    let (q_in, q_out) = (input.change_of_basis(), output.change_of_basis());
-    let (in_blocks, out_blocks) = (blocks(input), blocks(output));
+    let (q_in, q_out) = (input.change_of_basis(group), output.change_of_basis(group));
+    let (in_blocks, out_blocks) = (blocks(group, input), blocks(group, output));
     let points = params.grid_points();
-    let (o, i, taps) = (output.size(), input.size(), points.len());
+    let (o, i, taps) = (output.size(group), input.size(group), points.len());
 
     let mut elements = Vec::new();
     let mut data = Vec::new();
@@ -408,7 +437,7 @@ pub fn c8_kernel_basis(input: FieldType, output: FieldType, kernel: usize, dilat
         let cutoff = params.max_frequency_per_ring[ring];
         for (in_irrep_idx, &(n, in_off, _)) in in_blocks.iter().enumerate() {
             for (out_irrep_idx, &(m, out_off, out_size)) in out_blocks.iter().enumerate() {
-                for harmonic in harmonics(n, m, params.max_frequency) {
+                for harmonic in harmonics(group, n, m, params.max_frequency) {
                     if harmonic.frequency.abs() > cutoff {
                         continue;
                     }
@@ -416,7 +445,7 @@ pub fn c8_kernel_basis(input: FieldType, output: FieldType, kernel: usize, dilat
                     // sampled[p][a * i + b] -> [a][b][p]
                     let mut sampled = vec![0.0; o * i * taps];
                     for (p, &pt) in points.iter().enumerate() {
-                        let v = analytic(input, output, (&q_in, &q_out), (&el, in_off, out_off), pt);
+                        let v = analytic((&q_in, &q_out), (&el, in_off, out_off), pt);
                         for (ab, x) in v.into_iter().enumerate() {
                             sampled[ab * taps + p] = x;
                         }
@@ -443,7 +472,7 @@ pub fn c8_kernel_basis(input: FieldType, output: FieldType, kernel: usize, dilat
         }
     }
     let n = elements.len();
-    Basis { n, dims: [n, o, i, taps], data, elements, input, output, params }
+    Basis { n, dims: [n, o, i, taps], data, elements, group, input, output, params }
 }
 
 /// The basis of ReF's layers: `input` fields (trivial RGB for the first layer, regular after
@@ -451,8 +480,8 @@ pub fn c8_kernel_basis(input: FieldType, output: FieldType, kernel: usize, dilat
 ///
 /// # Panics
 /// If `kernel` or `dilation` is 0.
-pub fn c8_block_basis(input: FieldType, kernel: usize, dilation: usize) -> Basis {
-    c8_kernel_basis(input, FieldType::Regular, kernel, dilation)
+pub fn block_basis(group: Cyclic, input: FieldType, kernel: usize, dilation: usize) -> Basis {
+    kernel_basis(group, input, FieldType::Regular, kernel, dilation)
 }
 
 impl Basis {
@@ -485,37 +514,38 @@ impl Basis {
     /// as [`BasisParams::grid_points`]), `[n][o][i]` flattened, in float64. At the grid points
     /// this is [`Basis::data`] before rounding to float32.
     pub fn evaluate(&self, p: [f64; 2]) -> Vec<f64> {
-        let (q_in, q_out) = (self.input.change_of_basis(), self.output.change_of_basis());
-        let (in_blocks, out_blocks) = (blocks(self.input), blocks(self.output));
+        let (q_in, q_out) = (self.input.change_of_basis(self.group), self.output.change_of_basis(self.group));
+        let (in_blocks, out_blocks) = (blocks(self.group, self.input), blocks(self.group, self.output));
         let mut out = Vec::with_capacity(self.n * self.dims[1] * self.dims[2]);
         for el in &self.elements {
             let (in_off, out_off) = (in_blocks[el.in_irrep_idx].1, out_blocks[el.out_irrep_idx].1);
-            let v = analytic(self.input, self.output, (&q_in, &q_out), (el, in_off, out_off), p);
+            let v = analytic((&q_in, &q_out), (el, in_off, out_off), p);
             out.extend(v.into_iter().map(|x| x / el.norm));
         }
         out
     }
 }
 
-/// e2cnn's `bias_expansion` for `n_fields` regular output fields: `[8 * n_fields, n_fields]`
-/// row-major, column `f` holding the trivial column of `Q` (`1 / sqrt(8)`) on field `f`'s 8
-/// channels, so that `expanded_bias = bias_expansion . bias`.
-pub fn regular_bias_expansion(n_fields: usize) -> Vec<f32> {
-    let q = regular_change_of_basis();
-    let mut m = vec![0.0f32; GROUP * n_fields * n_fields];
+/// e2cnn's `bias_expansion` for `n_fields` regular output fields of `group`:
+/// `[N * n_fields, n_fields]` row-major, column `f` holding the trivial column of `Q`
+/// (`1 / sqrt(N)`) on field `f`'s N channels, so that `expanded_bias = bias_expansion . bias`.
+pub fn regular_bias_expansion(group: Cyclic, n_fields: usize) -> Vec<f32> {
+    let q = group.regular_change_of_basis();
+    let n = group.order;
+    let mut m = vec![0.0f32; n * n_fields * n_fields];
     for f in 0..n_fields {
         for (r, row) in q.iter().enumerate() {
-            m[(f * GROUP + r) * n_fields + f] = row[0] as f32;
+            m[(f * n + r) * n_fields + f] = row[0] as f32;
         }
     }
     m
 }
 
-/// The per-channel bias of regular output fields: field `f`'s bias times `1 / sqrt(8)` on
-/// each of its 8 channels (`regular_bias_expansion(n) . bias`).
-pub fn expand_regular_bias(bias: &[f32]) -> Vec<f32> {
-    let q0 = regular_change_of_basis()[0][0] as f32;
-    bias.iter().flat_map(|&b| std::iter::repeat_n(b * q0, GROUP)).collect()
+/// The per-channel bias of regular output fields of `group`: field `f`'s bias times
+/// `1 / sqrt(N)` on each of its N channels (`regular_bias_expansion(group, n) . bias`).
+pub fn expand_regular_bias(group: Cyclic, bias: &[f32]) -> Vec<f32> {
+    let q0 = group.regular_change_of_basis()[0][0] as f32;
+    bias.iter().flat_map(|&b| std::iter::repeat_n(b * q0, group.order)).collect()
 }
 
 #[cfg(test)]
@@ -523,6 +553,9 @@ mod tests {
     use super::*;
 
     type Mat = Vec<Vec<f64>>;
+
+    /// The orders the tests cover: the paper's ablation (C4, C8, C16), an odd order and C2.
+    const ORDERS: [usize; 5] = [2, 3, 4, 8, 16];
 
     fn mul(a: &Mat, b: &Mat) -> Mat {
         let (n, k, m) = (a.len(), b.len(), b[0].len());
@@ -537,66 +570,90 @@ mod tests {
         a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
     }
 
-    fn irrep_mat(k: usize, g: usize) -> Mat {
-        let s = irrep_size(k);
-        let m = irrep(k, g);
+    fn irrep_mat(group: Cyclic, k: usize, g: usize) -> Mat {
+        let s = group.irrep_size(k);
+        let m = group.irrep(k, g);
         (0..s).map(|r| m[r][..s].to_vec()).collect()
     }
 
     #[test]
     fn irreps_are_homomorphisms() {
-        for k in 0..=4 {
-            assert_eq!(
-                irrep_mat(k, 0),
-                if irrep_size(k) == 1 { vec![vec![1.0]] } else { vec![vec![1.0, 0.0], vec![0.0, 1.0]] }
-            );
-            for g in 0..GROUP {
-                for h in 0..GROUP {
-                    let d = max_diff(&mul(&irrep_mat(k, g), &irrep_mat(k, h)), &irrep_mat(k, (g + h) % GROUP));
-                    assert!(d < 1e-12, "irrep {k}: psi({g}) psi({h}) != psi({}) by {d}", (g + h) % GROUP);
+        for order in ORDERS {
+            let group = Cyclic::new(order);
+            let sizes: usize = group.irreps().into_iter().map(|k| group.irrep_size(k)).sum();
+            assert_eq!(sizes, order, "C{order}: the irreps' sizes add up to the regular representation");
+            for k in group.irreps() {
+                let s = group.irrep_size(k);
+                assert_eq!(
+                    irrep_mat(group, k, 0),
+                    if s == 1 { vec![vec![1.0]] } else { vec![vec![1.0, 0.0], vec![0.0, 1.0]] }
+                );
+                for g in 0..order {
+                    for h in 0..order {
+                        let d = max_diff(
+                            &mul(&irrep_mat(group, k, g), &irrep_mat(group, k, h)),
+                            &irrep_mat(group, k, (g + h) % order),
+                        );
+                        assert!(d < 1e-12, "C{order} irrep {k}: psi({g}) psi({h}) != psi({}) by {d}", (g + h) % order);
+                    }
                 }
             }
         }
-        // The sign irrep and the rotation by 45 degrees.
-        assert_eq!(irrep(4, 3)[0][0], -1.0);
-        let r = irrep(1, 1);
+        // C8: the sign irrep and the rotation by 45 degrees.
+        let c8 = Cyclic::C8;
+        assert_eq!(c8.irreps(), vec![0, 1, 2, 3, 4]);
+        assert_eq!(c8.irrep(4, 3)[0][0], -1.0);
+        let r = c8.irrep(1, 1);
         assert!((r[1][0] - 0.5f64.sqrt()).abs() < 1e-15 && (r[0][1] + 0.5f64.sqrt()).abs() < 1e-15);
+        // C3 has no sign irrep: frequency 1 is a rotation by 120 degrees.
+        assert_eq!((Cyclic::new(3).irreps(), Cyclic::new(3).irrep_size(1)), (vec![0, 1], 2));
+    }
+
+    #[test]
+    #[should_panic(expected = "at least 2")]
+    fn the_trivial_group_is_refused() {
+        let _ = Cyclic::new(1);
     }
 
     #[test]
     fn regular_representation_is_the_cyclic_shift() {
-        let r2 = regular(2);
+        let r2 = Cyclic::C8.regular(2);
         assert_eq!(r2[2][0], 1.0);
         assert_eq!(r2[1][7], 1.0);
-        for g in 0..GROUP {
-            for h in 0..GROUP {
-                let to_mat = |m: [[f64; 8]; 8]| m.iter().map(|r| r.to_vec()).collect::<Mat>();
-                assert_eq!(mul(&to_mat(regular(g)), &to_mat(regular(h))), to_mat(regular((g + h) % GROUP)));
+        for order in ORDERS {
+            let group = Cyclic::new(order);
+            for g in 0..order {
+                for h in 0..order {
+                    assert_eq!(mul(&group.regular(g), &group.regular(h)), group.regular((g + h) % order));
+                }
             }
         }
     }
 
     #[test]
     fn change_of_basis_is_orthogonal_and_block_diagonalises() {
-        let q = FieldType::Regular.change_of_basis();
-        let id: Mat = (0..GROUP).map(|r| (0..GROUP).map(|c| if r == c { 1.0 } else { 0.0 }).collect()).collect();
-        assert!(max_diff(&mul(&q, &transpose(&q)), &id) < 1e-14);
-        for g in 0..GROUP {
-            let mut d = vec![vec![0.0; GROUP]; GROUP];
-            for (k, off, s) in blocks(FieldType::Regular) {
-                let m = irrep(k, g);
-                for u in 0..s {
-                    for w in 0..s {
-                        d[off + u][off + w] = m[u][w];
+        for order in ORDERS {
+            let group = Cyclic::new(order);
+            let q = FieldType::Regular.change_of_basis(group);
+            let id: Mat = (0..order).map(|r| (0..order).map(|c| if r == c { 1.0 } else { 0.0 }).collect()).collect();
+            assert!(max_diff(&mul(&q, &transpose(&q)), &id) < 1e-14, "C{order}: Q is not orthogonal");
+            for g in 0..order {
+                let mut d = vec![vec![0.0; order]; order];
+                for (k, off, s) in blocks(group, FieldType::Regular) {
+                    let m = group.irrep(k, g);
+                    for u in 0..s {
+                        for w in 0..s {
+                            d[off + u][off + w] = m[u][w];
+                        }
                     }
                 }
+                let rho = mul(&mul(&q, &d), &transpose(&q));
+                let diff = max_diff(&rho, &FieldType::Regular.rho(group, g));
+                assert!(diff < 1e-14, "C{order}, g = {g}: Q D Q^T differs from the shift by {diff}");
             }
-            let rho = mul(&mul(&q, &d), &transpose(&q));
-            let diff = max_diff(&rho, &FieldType::Regular.rho(g));
-            assert!(diff < 1e-14, "g = {g}: Q D Q^T differs from the shift by {diff}");
+            // The trivial column: every orientation channel weighs 1 / sqrt(N).
+            assert!(q.iter().all(|r| (r[0] - (order as f64).sqrt().recip()).abs() < 1e-16));
         }
-        // The trivial column: every orientation channel weighs 1 / sqrt(8).
-        assert!(q.iter().all(|r| (r[0] - 8f64.sqrt().recip()).abs() < 1e-16));
     }
 
     #[test]
@@ -612,35 +669,115 @@ mod tests {
 
     #[test]
     fn harmonics_enumerate_aliased_frequencies() {
-        assert_eq!(offsets(3, 2, false).count(), 0);
-        assert_eq!(offsets(6, 2, false).collect::<Vec<_>>(), vec![-1]);
-        assert_eq!(offsets(0, 7, true).collect::<Vec<_>>(), vec![0]);
+        let c8 = Cyclic::C8;
+        assert_eq!(offsets(c8, 3, 2, false).count(), 0);
+        assert_eq!(offsets(c8, 6, 2, false).collect::<Vec<_>>(), vec![-1]);
+        assert_eq!(offsets(c8, 0, 7, true).collect::<Vec<_>>(), vec![0]);
+        // C4 aliases with step 4: 3 - 4 = -1 is within frequency 2.
+        assert_eq!(offsets(Cyclic::new(4), 3, 2, false).collect::<Vec<_>>(), vec![-1]);
         // trivial -> frequency 1: cos and sin of the angle.
-        let h = harmonics(0, 1, 2);
+        let h = harmonics(c8, 0, 1, 2);
         assert_eq!(h.iter().map(|h| (h.frequency, h.gamma)).collect::<Vec<_>>(), vec![(1, 0.0), (1, FRAC_PI_2)]);
         // 3 -> 3 at max frequency 2: the difference (0) and the alias of the sum (6 - 8).
-        let f: Vec<_> = harmonics(3, 3, 2).iter().map(|h| (h.frequency, h.s)).collect();
+        let f: Vec<_> = harmonics(c8, 3, 3, 2).iter().map(|h| (h.frequency, h.s)).collect();
         assert_eq!(f, vec![(0, Some(0)), (-2, Some(1)), (0, Some(0)), (-2, Some(1))]);
         // sin(0) is not an element.
-        assert_eq!(harmonics(0, 0, 2).len(), 1);
+        assert_eq!(harmonics(c8, 0, 0, 2).len(), 1);
     }
 
-    /// Every harmonic satisfies the angular constraint `H(phi + g 45deg) = psi_m(g) H(phi) psi_n(g)^T`.
+    /// Every harmonic satisfies the angular constraint
+    /// `H(phi + g 360/N deg) = psi_m(g) H(phi) psi_n(g)^T`, for every order tested.
     #[test]
     fn harmonics_are_intertwiners() {
-        for n in 0..=4 {
-            for m in 0..=4 {
-                for h in harmonics(n, m, 7) {
-                    for g in 0..GROUP {
-                        for phi in [0.1, 1.3, -2.9] {
-                            let cut = |b: [[f64; 2]; 2]| -> Mat {
-                                (0..irrep_size(m)).map(|r| b[r][..irrep_size(n)].to_vec()).collect()
-                            };
-                            let lhs = cut(h.sample(Some(phi + g as f64 * PI / 4.0)));
-                            let rhs =
-                                mul(&mul(&irrep_mat(m, g), &cut(h.sample(Some(phi)))), &transpose(&irrep_mat(n, g)));
-                            let d = max_diff(&lhs, &rhs);
-                            assert!(d < 1e-12, "{h:?} at g = {g}, phi = {phi}: {d}");
+        for order in ORDERS {
+            let group = Cyclic::new(order);
+            for n in group.irreps() {
+                for m in group.irreps() {
+                    for h in harmonics(group, n, m, 7) {
+                        for g in 0..order {
+                            for phi in [0.1, 1.3, -2.9] {
+                                let cut = |b: [[f64; 2]; 2]| -> Mat {
+                                    (0..group.irrep_size(m)).map(|r| b[r][..group.irrep_size(n)].to_vec()).collect()
+                                };
+                                let step = 2.0 * PI / order as f64;
+                                let lhs = cut(h.sample(Some(phi + g as f64 * step)));
+                                let rhs = mul(
+                                    &mul(&irrep_mat(group, m, g), &cut(h.sample(Some(phi)))),
+                                    &transpose(&irrep_mat(group, n, g)),
+                                );
+                                let d = max_diff(&lhs, &rhs);
+                                assert!(d < 1e-12, "C{order} {h:?} at g = {g}, phi = {phi}: {d}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// A negative control for the test above: a harmonic with the wrong frequency breaks it.
+    #[test]
+    fn a_wrong_frequency_is_not_an_intertwiner() {
+        let group = Cyclic::C8;
+        let mut h = harmonics(group, 0, 1, 2)[0];
+        h.frequency += 1;
+        let cut = |b: [[f64; 2]; 2]| -> Mat { (0..2).map(|r| b[r][..1].to_vec()).collect() };
+        let lhs = cut(h.sample(Some(0.1 + PI / 4.0)));
+        let rhs = mul(&irrep_mat(group, 1, 1), &cut(h.sample(Some(0.1))));
+        assert!(max_diff(&lhs, &rhs) > 0.1);
+    }
+
+    #[test]
+    fn basis_sizes_match_refs_layers() {
+        let c8 = Cyclic::C8;
+        let sizes: Vec<usize> =
+            [(FieldType::Trivial, 1), (FieldType::Regular, 1), (FieldType::Regular, 2), (FieldType::Regular, 4)]
+                .iter()
+                .map(|&(t, d)| block_basis(c8, t, 3, d).n)
+                .collect();
+        assert_eq!(sizes, vec![6, 48, 64, 126]);
+        let b = block_basis(c8, FieldType::Regular, 3, 1);
+        assert_eq!(b.dims, [48, 8, 8, 9]);
+        // Normalised: squared norm equals the output irrep's size.
+        for order in ORDERS {
+            let b = block_basis(Cyclic::new(order), FieldType::Regular, 3, 1);
+            let block = order * order * 9;
+            assert_eq!(b.dims[1..], [order, order, 9]);
+            for (d, el) in b.elements.iter().enumerate() {
+                let sq: f64 = b.data[d * block..(d + 1) * block].iter().map(|&x| (x as f64) * (x as f64)).sum();
+                assert!((sq - el.harmonic.out_size as f64).abs() < 1e-5, "C{order} element {d}: {sq}");
+            }
+        }
+    }
+
+    /// The sampled kernel obeys `K(R_g x)[a][b] = K(x)[a - g][b - g]` for the rotations that map
+    /// the grid onto itself (90 degrees, `g = N / 4`), for every order divisible by 4.
+    #[test]
+    fn sampled_kernels_commute_with_quarter_turns() {
+        for order in [4usize, 8, 16] {
+            let group = Cyclic::new(order);
+            let g = order / 4;
+            for (input, d) in [(FieldType::Trivial, 1), (FieldType::Regular, 1), (FieldType::Regular, 2)] {
+                let b = block_basis(group, input, 3, d);
+                let [n, o, i, _] = b.dims;
+                for e in 0..n {
+                    for ky in 0..3 {
+                        for kx in 0..3 {
+                            // A quarter turn counter-clockwise: (x, y) -> (-y, x), i.e. tap
+                            // (ky, kx) -> (2 - kx, ky).
+                            let (ry, rx) = (2 - kx, ky);
+                            for a in 0..o {
+                                for c in 0..i {
+                                    let src_a = (a + order - g) % order;
+                                    let src_c = if i == 1 { 0 } else { (c + order - g) % order };
+                                    let lhs = b.get(e, a, c, ry * 3 + rx);
+                                    let rhs = b.get(e, src_a, src_c, ky * 3 + kx);
+                                    assert!(
+                                        (lhs - rhs).abs() < 1e-6,
+                                        "C{order} {input:?} d{d} element {e}: {lhs} vs {rhs}"
+                                    );
+                                }
+                            }
                         }
                     }
                 }
@@ -649,25 +786,8 @@ mod tests {
     }
 
     #[test]
-    fn basis_sizes_match_refs_layers() {
-        let sizes: Vec<usize> =
-            [(FieldType::Trivial, 1), (FieldType::Regular, 1), (FieldType::Regular, 2), (FieldType::Regular, 4)]
-                .iter()
-                .map(|&(t, d)| c8_block_basis(t, 3, d).n)
-                .collect();
-        assert_eq!(sizes, vec![6, 48, 64, 126]);
-        let b = c8_block_basis(FieldType::Regular, 3, 1);
-        assert_eq!(b.dims, [48, 8, 8, 9]);
-        // Normalised: squared norm equals the output irrep's size.
-        for (d, el) in b.elements.iter().enumerate() {
-            let sq: f64 = b.data[d * 576..(d + 1) * 576].iter().map(|&x| (x as f64) * (x as f64)).sum();
-            assert!((sq - irrep_size(el.harmonic.out_irrep) as f64).abs() < 1e-5, "element {d}: {sq}");
-        }
-    }
-
-    #[test]
     fn evaluate_reproduces_the_grid_samples() {
-        let b = c8_block_basis(FieldType::Regular, 3, 2);
+        let b = block_basis(Cyclic::C8, FieldType::Regular, 3, 2);
         for (p, pt) in b.params.grid_points().into_iter().enumerate() {
             let v = b.evaluate(pt);
             for d in 0..b.n {
@@ -680,10 +800,12 @@ mod tests {
 
     #[test]
     fn bias_expansion_broadcasts_each_field() {
-        let m = regular_bias_expansion(2);
+        let c8 = Cyclic::C8;
+        let m = regular_bias_expansion(c8, 2);
         assert_eq!(m.len(), 32);
         let s = (1.0 / 8f64.sqrt()) as f32;
         assert_eq!((m[0], m[1], m[2 * 8 + 1], m[2 * 8]), (s, 0.0, s, 0.0));
-        assert_eq!(expand_regular_bias(&[2.0, -1.0]), [vec![2.0 * s; 8], vec![-s; 8]].concat());
+        assert_eq!(expand_regular_bias(c8, &[2.0, -1.0]), [vec![2.0 * s; 8], vec![-s; 8]].concat());
+        assert_eq!(expand_regular_bias(Cyclic::new(4), &[1.0]), vec![0.5; 4]);
     }
 }

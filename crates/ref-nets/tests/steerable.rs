@@ -1,5 +1,6 @@
-//! The from-first-principles C8 steerable basis ([`ref_nets::steerable`]) against e2cnn's own
-//! buffers (`../shared/golden/ref_c8/README.md`), and its equivariance on its own.
+//! The from-first-principles steerable basis ([`ref_nets::steerable`]) against e2cnn's own
+//! buffers (`../shared/golden/ref_c8/README.md` for C8; `tests/data/e2cnn_cn_basis.json` for C4
+//! and C16), and its equivariance on its own.
 //!
 //! Tolerances and why:
 //! - `sampled_basis` 1e-6 abs: e2cnn samples in float64, rounds to float32 and normalises in
@@ -17,7 +18,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use ref_nets::steerable::{Basis, FieldType, c8_block_basis, expand_regular_bias, regular_bias_expansion};
+use ref_nets::steerable::{Basis, Cyclic, FieldType, block_basis, expand_regular_bias, regular_bias_expansion};
 
 use ref_testkit as common;
 
@@ -70,7 +71,7 @@ fn sampled_basis_equals_e2cnn_for_every_layer() {
     let Some(dir) = golden_dir() else { return };
     let index = flat_index(&dir);
     for &(conv, input, _, dilation) in &LAYERS {
-        let ours = c8_block_basis(input, 3, dilation);
+        let ours = block_basis(Cyclic::C8, input, 3, dilation);
         let key =
             format!("body.{conv}._basisexpansion.block_expansion_('{}', 'regular').sampled_basis", input.e2cnn_name());
         let (shape, golden) = tensor(&index, &key);
@@ -92,7 +93,7 @@ fn bias_expansion_equals_e2cnn() {
     for &(conv, _, n_out, _) in &LAYERS {
         let (shape, golden) = tensor(&index, &format!("body.{conv}.bias_expansion"));
         assert_eq!(shape, vec![8 * n_out, n_out]);
-        let d = max_abs_diff(&regular_bias_expansion(n_out), &golden);
+        let d = max_abs_diff(&regular_bias_expansion(Cyclic::C8, n_out), &golden);
         eprintln!("body.{conv}.bias_expansion: max abs diff {d:.1e}");
         assert_eq!(d, 0.0, "body.{conv}: bias_expansion differs by {d}");
     }
@@ -106,17 +107,17 @@ fn expanded_golden_weights_equal_exported_filters() {
     let mut prev = 0;
     for (l, &(conv, input, n_out, dilation)) in LAYERS.iter().enumerate() {
         let n_in = fields_in(input, prev);
-        let basis = c8_block_basis(input, 3, dilation);
+        let basis = block_basis(Cyclic::C8, input, 3, dilation);
         let (_, coef) = tensor(&index, &format!("body.{conv}.weights"));
         assert_eq!(coef.len(), basis.coefficients(n_out, n_in), "body.{conv}.weights");
         let w = basis.expand(&coef, n_out, n_in);
         let (shape, exported) = npy(&dir.join(format!("exported/conv{}_weight.npy", l + 1)));
-        assert_eq!(shape, vec![8 * n_out, n_in * input.size(), 3, 3]);
+        assert_eq!(shape, vec![8 * n_out, n_in * input.size(Cyclic::C8), 3, 3]);
         let dw = max_abs_diff(&w, &exported);
 
         let (_, bias) = tensor(&index, &format!("body.{conv}.bias"));
         let (_, exported_b) = npy(&dir.join(format!("exported/conv{}_bias.npy", l + 1)));
-        let db = max_abs_diff(&expand_regular_bias(&bias), &exported_b);
+        let db = max_abs_diff(&expand_regular_bias(Cyclic::C8, &bias), &exported_b);
         eprintln!("conv{}: filter max abs diff {dw:.2e}, bias {db:.1e}", l + 1);
         assert!(dw <= 1e-6, "conv{}: filter differs by {dw}", l + 1);
         assert!(db <= 1e-7, "conv{}: bias differs by {db}", l + 1);
@@ -173,7 +174,7 @@ fn rotate_90(w: &[f32], basis: &Basis, n_out: usize, n_in: usize) -> Vec<f32> {
 #[test]
 fn random_filters_are_exactly_equivariant_to_90_degrees() {
     for (seed, &(_, input, _, dilation)) in LAYERS.iter().enumerate() {
-        let basis = c8_block_basis(input, 3, dilation);
+        let basis = block_basis(Cyclic::C8, input, 3, dilation);
         let (n_out, n_in) = (2, 3);
         let w = random_filter(&basis, n_out, n_in, 0x9e37_79b9_7f4a_7c15 ^ seed as u64);
         let peak = w.iter().fold(0f32, |m, x| m.max(x.abs()));
@@ -215,7 +216,7 @@ fn filters_are_equivariant_to_45_degrees_where_measurable() {
     // Neighbours of the centre, counter-clockwise from east: (ky, kx).
     const RING: [(usize, usize); 8] = [(1, 2), (0, 2), (0, 1), (0, 0), (1, 0), (2, 0), (2, 1), (2, 2)];
     for (seed, &(_, input, _, dilation)) in LAYERS.iter().enumerate() {
-        let basis = c8_block_basis(input, 3, dilation);
+        let basis = block_basis(Cyclic::C8, input, 3, dilation);
         let [n, o, i, taps] = basis.dims;
         let coef = Rng(0x51_7cc1_b727_220a ^ seed as u64).vec(n);
         let w = basis.expand(&coef, 1, 1); // [o][i][taps]
@@ -254,5 +255,101 @@ fn filters_are_equivariant_to_45_degrees_where_measurable() {
         assert!(centre <= 1e-6, "centre tap not C8-invariant: {centre}");
         assert!(continuous <= 1e-9, "continuous kernel not 45-degree equivariant: {continuous}");
         assert!(grid.is_finite());
+    }
+}
+
+/// One form of `tests/data/e2cnn_cn_basis.json` (see `bench/e2cnn_basis.py --write-golden`).
+#[derive(serde::Deserialize)]
+struct CompactForm {
+    group: usize,
+    input: String,
+    kernel: usize,
+    dilation: usize,
+    shape: Vec<usize>,
+    sq_norm: Vec<f64>,
+    projections: Vec<Vec<f64>>,
+}
+
+/// The compact figures of our basis, as the script computes e2cnn's.
+fn compact(basis: &Basis) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let len = basis.dims[1..].iter().product::<usize>();
+    let elements: Vec<&[f32]> = basis.data.chunks_exact(len).collect();
+    let sq = elements.iter().map(|e| e.iter().map(|&x| f64::from(x) * f64::from(x)).sum()).collect();
+    let proj = (0..3)
+        .map(|m| {
+            elements
+                .iter()
+                .map(|e| {
+                    e.iter()
+                        .enumerate()
+                        .map(|(j, &x)| f64::from(x) * (0.37 * j as f64 + 0.9 * m as f64 + 0.1).sin())
+                        .sum()
+                })
+                .collect()
+        })
+        .collect();
+    (sq, proj)
+}
+
+fn compact_golden() -> Vec<CompactForm> {
+    #[derive(serde::Deserialize)]
+    struct Doc {
+        forms: Vec<CompactForm>,
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/e2cnn_cn_basis.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str::<Doc>(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display())).forms
+}
+
+/// The largest difference of the compact figures (squared norms and projections).
+fn compact_diff(basis: &Basis, form: &CompactForm) -> f64 {
+    let (sq, proj) = compact(basis);
+    let mut d = 0f64;
+    for (a, b) in sq.iter().zip(&form.sq_norm).chain(proj.iter().flatten().zip(form.projections.iter().flatten())) {
+        d = d.max((a - b).abs());
+    }
+    d
+}
+
+/// C4 and C16 (the paper's group-order ablation, `train --group`) against e2cnn 0.2.3's bases,
+/// held in the repository in compact form: the shape, and per element its squared norm and three
+/// fixed projections. Tolerance 1e-4: the values differ by at most 3e-8 (measured by
+/// `bench/e2cnn_basis.py` on the full bases, 2026-12-24), summed over up to 2,304 values with
+/// weights of at most 1; a wrong or misordered element moves these figures by about 1.
+#[test]
+fn c4_and_c16_bases_equal_e2cnn() {
+    let forms = compact_golden();
+    assert_eq!(forms.len(), 12, "C4 and C16, trivial and regular input, dilations 1, 2, 4");
+    for form in &forms {
+        let input = if form.input == "trivial" { FieldType::Trivial } else { FieldType::Regular };
+        let ours = block_basis(Cyclic::new(form.group), input, form.kernel, form.dilation);
+        let what = format!("C{} {} 3x3 dilation {}", form.group, form.input, form.dilation);
+        assert_eq!(ours.dims.to_vec(), form.shape, "{what}: shape");
+        let d = compact_diff(&ours, form);
+        eprintln!("{what}: {:?}, largest difference of the compact figures {d:.1e}", ours.dims);
+        assert!(d <= 1e-4, "{what}: differs from e2cnn by {d}");
+    }
+}
+
+/// The negative control of the test above: a basis with two elements swapped, or with one
+/// element's sign flipped, fails the same comparison.
+#[test]
+fn the_compact_comparison_detects_a_changed_basis() {
+    let forms = compact_golden();
+    let form = forms
+        .iter()
+        .find(|f| f.group == 16 && f.input == "regular" && f.dilation == 1)
+        .unwrap_or_else(|| panic!("C16 form"));
+    let good = block_basis(Cyclic::new(16), FieldType::Regular, 3, 1);
+    let len = good.dims[1..].iter().product::<usize>();
+    let mut swapped = good.clone();
+    let (a, b) = swapped.data.split_at_mut(len);
+    a.swap_with_slice(&mut b[..len]);
+    let mut flipped = good.clone();
+    flipped.data[5 * len..6 * len].iter_mut().for_each(|x| *x = -*x);
+    assert!(compact_diff(&good, form) <= 1e-4);
+    for (what, basis) in [("swapped", &swapped), ("flipped", &flipped)] {
+        let d = compact_diff(basis, form);
+        assert!(d > 0.1, "{what}: the comparison cannot fail ({d})");
     }
 }

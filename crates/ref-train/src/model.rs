@@ -26,8 +26,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 use ref_nets::r2d2::{IMAGENET_MEAN, IMAGENET_STD, LayerSpec, R2d2Arch};
-use ref_nets::refnet::{GROUP, RefArch, expand_filter};
-use ref_nets::steerable::{Basis, FieldType, c8_block_basis, regular_bias_expansion};
+use ref_nets::refnet::{C8, RefArch, expand_filter};
+use ref_nets::steerable::{Basis, Cyclic, FieldType, block_basis, regular_bias_expansion};
 use serde::{Deserialize, Serialize};
 
 use crate::TrainError;
@@ -41,13 +41,16 @@ use crate::norm::{EPS, batch_norm_train};
 pub enum Arch {
     /// The R2D2 architecture, trained with rotation augmentation.
     RordStyle { mchan: usize, dim: usize },
-    /// The C8-steerable ReF network, trained without it: regular fields and dilation per
-    /// layer, and the side of every filter (a run saved before this setting existed had 3).
+    /// The C_N-steerable ReF network, trained without it: regular fields and dilation per
+    /// layer, the side of every filter and the group order N (runs saved before these settings
+    /// existed had 3 and 8).
     Ref {
         fields: Vec<usize>,
         dilations: Vec<usize>,
         #[serde(default = "three")]
         kernel: usize,
+        #[serde(default = "eight")]
+        group: usize,
     },
 }
 
@@ -55,11 +58,17 @@ fn three() -> usize {
     3
 }
 
+fn eight() -> usize {
+    C8
+}
+
 impl Arch {
     /// The default architecture for `--arch NAME` (`ref` or `rord-style`).
     pub fn named(name: &str) -> Option<Arch> {
         match name {
-            "ref" => Some(Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1, 1, 2, 2, 4], kernel: 3 }),
+            "ref" => {
+                Some(Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1, 1, 2, 2, 4], kernel: 3, group: C8 })
+            }
             "rord-style" | "rord" => Some(Arch::RordStyle { mchan: 2, dim: 128 }),
             _ => None,
         }
@@ -85,8 +94,8 @@ impl Arch {
     /// ReF's settings in the form `ref-nets` builds the network from.
     pub fn ref_arch(&self) -> Option<RefArch> {
         match self {
-            Arch::Ref { fields, dilations, kernel } => {
-                Some(RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel })
+            Arch::Ref { fields, dilations, kernel, group } => {
+                Some(RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel, group: *group })
             }
             Arch::RordStyle { .. } => None,
         }
@@ -157,18 +166,19 @@ struct Layer {
 struct Bn {
     affine: Option<(usize, usize)>,
     stats: usize,
-    /// Channels per statistic: 1 (BatchNorm2d) or 8 (e2cnn's InnerBatchNorm over a field).
+    /// Channels per statistic: 1 (BatchNorm2d) or N (e2cnn's InnerBatchNorm over a field).
     group: usize,
 }
 
 #[derive(Debug, Clone)]
 struct Steer {
-    /// `D x (8 * i * k * k)`, row-major.
+    /// `D x (N * i * k * k)`, row-major.
     basis: Vec<f32>,
     dims: [usize; 4],
     n_out: usize,
     n_in: usize,
     in_type: FieldType,
+    group: Cyclic,
 }
 
 /// A checkpoint's named tensors and its safetensors metadata.
@@ -245,18 +255,19 @@ impl Model {
                 }
                 dim = r.dim;
             }
-            Arch::Ref { fields, dilations, kernel } => {
+            Arch::Ref { fields, dilations, kernel, group } => {
                 let ref_arch = arch.ref_arch().ok_or_else(|| TrainError::Model("not a ReF architecture".into()))?;
                 if let Some(problem) = ref_arch.problem() {
                     return Err(TrainError::Model(format!("ReF: {problem}")));
                 }
-                let k = *kernel;
+                let (k, order) = (*kernel, *group);
+                let cyclic = Cyclic::new(order);
                 let mut n_in = 0usize;
                 for (l, (&n_out, &d)) in fields.iter().zip(dilations).enumerate() {
                     let in_type = if n_in == 0 { FieldType::Trivial } else { FieldType::Regular };
                     let fields_in = if n_in == 0 { 3 } else { n_in };
-                    let basis: Basis = c8_block_basis(in_type, k, d);
-                    let (cin, cout) = (fields_in * in_type.size(), n_out * GROUP);
+                    let basis: Basis = block_basis(cyclic, in_type, k, d);
+                    let (cin, cout) = (fields_in * in_type.size(cyclic), n_out * order);
                     let count = basis.coefficients(n_out, fields_in);
                     // Generalised He init: scale the coefficients so that the expanded filter
                     // has variance 2 / fan_in.
@@ -268,13 +279,13 @@ impl Model {
                     let conv = 3 * l;
                     let weight = params.push(format!("body.{conv}.weights"), vec![count], coef);
                     let bias = params.push(format!("body.{conv}.bias"), vec![n_out], vec![0.0; n_out]);
-                    let norm = format!("body.{}.batch_norm_[{GROUP}]", conv + 1);
+                    let norm = format!("body.{}.batch_norm_[{order}]", conv + 1);
                     let g = params.push(format!("{norm}.weight"), vec![n_out], vec![1.0; n_out]);
                     let b = params.push(format!("{norm}.bias"), vec![n_out], vec![0.0; n_out]);
                     running.push(Running { mean: vec![0.0; n_out], var: vec![1.0; n_out] });
-                    let bn = Some(Bn { affine: Some((g, b)), stats: running.len() - 1, group: GROUP });
+                    let bn = Some(Bn { affine: Some((g, b)), stats: running.len() - 1, group: order });
                     let dims = basis.dims;
-                    let steer = Steer { basis: basis.data, dims, n_out, n_in: fields_in, in_type };
+                    let steer = Steer { basis: basis.data, dims, n_out, n_in: fields_in, in_type, group: cyclic };
                     layers.push(Layer {
                         cin,
                         cout,
@@ -339,8 +350,10 @@ impl Model {
         match &l.steer {
             None => b,
             Some(s) => {
-                let be =
-                    Tensor::<2>::from_data(TensorData::new(regular_bias_expansion(s.n_out), [l.cout, s.n_out]), device);
+                let be = Tensor::<2>::from_data(
+                    TensorData::new(regular_bias_expansion(s.group, s.n_out), [l.cout, s.n_out]),
+                    device,
+                );
                 be.matmul(b.reshape([s.n_out, 1])).reshape([l.cout])
             }
         }
@@ -392,9 +405,9 @@ impl Model {
         }
         let raw = match &self.arch {
             Arch::RordStyle { .. } => x,
-            Arch::Ref { .. } => {
-                let [b, c, h, w] = x.dims();
-                x.reshape([b, c / GROUP, GROUP, h * w]).max_dim(2).reshape([b, c / GROUP, h, w])
+            Arch::Ref { group: n, .. } => {
+                let (n, [b, c, h, w]) = (*n, x.dims());
+                x.reshape([b, c / n, n, h * w]).max_dim(2).reshape([b, c / n, h, w])
             }
         };
         let norm = raw.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(1e-12);
@@ -483,10 +496,10 @@ impl Model {
                     out.push((key, t(s.dims.to_vec(), &s.basis)?));
                     out.push((
                         format!("body.{conv}.bias_expansion"),
-                        t(vec![l.cout, s.n_out], &regular_bias_expansion(s.n_out))?,
+                        t(vec![l.cout, s.n_out], &regular_bias_expansion(s.group, s.n_out))?,
                     ));
                     let run = &self.running[bn.stats];
-                    let norm = format!("body.{}.batch_norm_[{GROUP}]", conv + 1);
+                    let norm = format!("body.{}.batch_norm_[{}]", conv + 1, s.group.order);
                     out.push((format!("{norm}.running_mean"), t(vec![s.n_out], &run.mean)?));
                     out.push((format!("{norm}.running_var"), t(vec![s.n_out], &run.var)?));
                 }

@@ -37,11 +37,14 @@ fn texture(w: u32, h: u32) -> RgbImage {
     RgbImage { width: w, height: h, data }
 }
 
-/// ReF with 3x3 and with 5x5 filters (the `--kernel` option), and RoRD-style.
-fn small_archs() -> [Arch; 3] {
+/// ReF with 3x3 and with 5x5 filters (the `--kernel` option), on C4 and C16 (`--group`), and
+/// RoRD-style.
+fn small_archs() -> [Arch; 5] {
     [
-        Arch::Ref { fields: vec![2, 3, 4], dilations: vec![1, 2, 1], kernel: 3 },
-        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 2], kernel: 5 },
+        Arch::Ref { fields: vec![2, 3, 4], dilations: vec![1, 2, 1], kernel: 3, group: 8 },
+        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 2], kernel: 5, group: 8 },
+        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 1], kernel: 3, group: 4 },
+        Arch::Ref { fields: vec![1, 2], dilations: vec![1, 2], kernel: 3, group: 16 },
         Arch::RordStyle { mchan: 1, dim: 16 },
     ]
 }
@@ -78,7 +81,7 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
     for arch in small_archs() {
         let m = warmed(arch.clone(), &img);
         let tag = match &arch {
-            Arch::Ref { kernel, .. } => format!("ref-k{kernel}"),
+            Arch::Ref { kernel, group, .. } => format!("ref-k{kernel}-c{group}"),
             Arch::RordStyle { .. } => arch.name().to_string(),
         };
         let path = dir.path().join(format!("{tag}.safetensors"));
@@ -160,6 +163,12 @@ fn ref_stays_exactly_equivariant_to_90_degrees() {
     save(&warmed(Arch::named("ref").unwrap_or_else(|| panic!("arch")), &img), &fresh);
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights/ref.safetensors");
     let mut nets = vec![("fresh weights", fresh)];
+    // Every group whose elements include the quarter turn (`--group 4`, `16`): exact too.
+    for group in [4, 16] {
+        let path = dir.path().join(format!("ref-c{group}.safetensors"));
+        save(&warmed(Arch::Ref { fields: vec![2, 2, 4], dilations: vec![1, 2, 1], kernel: 3, group }, &img), &path);
+        nets.push((if group == 4 { "fresh C4 weights" } else { "fresh C16 weights" }, path));
+    }
     if shipped.is_file() {
         nets.push(("shipped weights", shipped));
     }
@@ -193,7 +202,7 @@ fn equivariance_against_the_e2cnn_reference() {
     save(&warmed(Arch::named("ref").unwrap_or_else(|| panic!("arch")), &img), &fresh);
     // The recipe's network with every layer undilated (`--dilations 1,1,1,1,1`).
     let fresh_undilated = dir.path().join("ref-undilated.safetensors");
-    let undilated = Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1; 5], kernel: 3 };
+    let undilated = Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1; 5], kernel: 3, group: 8 };
     save(&warmed(undilated, &img), &fresh_undilated);
     let mut nets: Vec<(&str, RefNet)> = vec![
         ("e2cnn random init (golden)", golden),

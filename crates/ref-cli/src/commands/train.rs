@@ -50,7 +50,7 @@ pub struct TrainArgs {
     /// benchmark's].
     #[arg(long)]
     pub render_size: Option<String>,
-    /// ReF only: regular C8 fields per layer, comma-separated [default: the recipe's
+    /// ReF only: regular fields per layer, comma-separated [default: the recipe's
     /// 4,4,8,8,32; the paper's network: 4,8,16,32,64].
     #[arg(long, value_delimiter = ',')]
     pub fields: Option<Vec<usize>>,
@@ -61,6 +61,10 @@ pub struct TrainArgs {
     /// ReF only: the side of every layer's filter, odd [default: 3].
     #[arg(long)]
     pub kernel: Option<usize>,
+    /// ReF only: the order N of the rotation group C_N, each field's orientation channels
+    /// [default: 8; the paper's ablation: 4, 8, 16]; 2 to 64 (`ref_nets::refnet::MAX_GROUP`).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(2..=64))]
+    pub group: Option<usize>,
     /// RoRD-style only: R2D2's channel multiplier, `mchan` (channels 8, 8, 16, 16, 32, 32 x
     /// mchan, then the descriptor) [default: 2; R2D2's published network: 4].
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=64))]
@@ -75,15 +79,17 @@ pub struct TrainArgs {
 
 /// The architecture `arch` with the architecture flags applied.
 fn with_arch_flags(arch: &Arch, args: &TrainArgs) -> Result<Arch> {
-    let ref_flags = args.fields.is_some() || args.dilations.is_some() || args.kernel.is_some();
+    let ref_flags = args.fields.is_some() || args.dilations.is_some() || args.kernel.is_some() || args.group.is_some();
     let rord_flags = args.mchan.is_some() || args.dim.is_some();
-    let (fields, dilations, kernel) = match arch {
+    let (fields, dilations, kernel, group) = match arch {
         Arch::Ref { .. } if rord_flags => usage!("--mchan and --dim are settings of --arch rord-style"),
-        Arch::RordStyle { .. } if ref_flags => usage!("--fields, --dilations and --kernel are settings of --arch ref"),
+        Arch::RordStyle { .. } if ref_flags => {
+            usage!("--fields, --dilations, --kernel and --group are settings of --arch ref")
+        }
         Arch::RordStyle { mchan, dim } => {
             return Ok(Arch::RordStyle { mchan: args.mchan.unwrap_or(*mchan), dim: args.dim.unwrap_or(*dim) });
         }
-        Arch::Ref { fields, dilations, kernel } => (fields, dilations, kernel),
+        Arch::Ref { fields, dilations, kernel, group } => (fields, dilations, kernel, group),
     };
     let fields = args.fields.clone().unwrap_or_else(|| fields.clone());
     let dilations = match &args.dilations {
@@ -91,10 +97,10 @@ fn with_arch_flags(arch: &Arch, args: &TrainArgs) -> Result<Arch> {
         None if fields.len() == dilations.len() => dilations.clone(),
         None => usage!("--fields lists {} layers: give --dilations for each of them", fields.len()),
     };
-    let kernel = args.kernel.unwrap_or(*kernel);
-    let arch = Arch::Ref { fields, dilations, kernel };
+    let (kernel, group) = (args.kernel.unwrap_or(*kernel), args.group.unwrap_or(*group));
+    let arch = Arch::Ref { fields, dilations, kernel, group };
     if let Some(problem) = arch.problem() {
-        usage!("--fields, --dilations, --kernel: {problem}");
+        usage!("--fields, --dilations, --kernel, --group: {problem}");
     }
     Ok(arch)
 }
