@@ -507,7 +507,7 @@ fn train_builds_the_ref_architecture_the_flags_give() {
     let config: serde_json::Value = serde_json::from_str(&config).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(
         config["arch"]["ref"],
-        serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5, "group": 4})
+        serde_json::json!({"fields": [2, 3], "dilations": [1, 2], "kernel": 5, "group": 4, "post_convs": 0})
     );
     // The checkpoint records it, and the extractor builds that network from the file alone.
     let bytes = std::fs::read(&out).unwrap_or_else(|e| panic!("{e}"));
@@ -539,6 +539,7 @@ fn train_builds_the_ref_architecture_the_flags_give() {
     for (args, says) in [
         (vec!["--arch", "rord-style", "--kernel", "5"], "settings of --arch ref"),
         (vec!["--arch", "rord-style", "--group", "4"], "settings of --arch ref"),
+        (vec!["--arch", "rord-style", "--post-convs", "3"], "settings of --arch ref"),
         (vec!["--arch", "ref", "--mchan", "1"], "settings of --arch rord-style"),
         (vec!["--arch", "ref", "--fields", "4,8"], "give --dilations"),
         (vec!["--arch", "ref", "--kernel", "4"], "odd"),

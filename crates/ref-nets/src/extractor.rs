@@ -108,6 +108,13 @@ impl NetExtractor {
                         reason: format!("metadata `ref_arch` is not a ReF architecture: {e}"),
                     })?;
                 }
+                if config.ref_arch.post_convs > 0 && config.ref_descriptors == RefDescriptors::Unpooled {
+                    return Err(Error::WrongCheckpoint {
+                        path: weights.to_path_buf(),
+                        method: "ref".into(),
+                        reason: "unpooled descriptors need a network without convolutions after group pooling".into(),
+                    });
+                }
                 let mut n = RefNet::from_checkpoint(&ck, config.ref_arch.clone())?;
                 n.descriptors = config.ref_descriptors;
                 Net::Ref(n)

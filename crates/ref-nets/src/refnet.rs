@@ -31,8 +31,15 @@ pub const C8: usize = 8;
 /// The largest group order [`RefArch`] takes (C64: rotations by 5.6 degrees).
 pub const MAX_GROUP: usize = 64;
 
+/// The most standard convolutions [`RefArch::post_convs`] takes.
+pub const MAX_POST_CONVS: usize = 8;
+
 fn is_c8(order: &usize) -> bool {
     *order == C8
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Architecture settings that a checkpoint does not record.
@@ -50,11 +57,17 @@ pub struct RefArch {
     /// C8 network's settings, and so its features' fingerprints, read as before it existed.
     #[serde(skip_serializing_if = "is_c8")]
     pub group: usize,
+    /// Standard (not steerable) 3x3 convolutions after group pooling, stride 1, each keeping
+    /// the pooled channel count, with BatchNorm and ReLU after all but the last: the paper's
+    /// ablation that shows equivariance lost. 0 for ReF itself, and then left out of the
+    /// serialised form.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub post_convs: usize,
 }
 
 impl Default for RefArch {
     fn default() -> Self {
-        RefArch { fields: vec![4, 8, 16, 32, 64], dilations: vec![1, 1, 2, 2, 4], kernel: 3, group: C8 }
+        RefArch { fields: vec![4, 8, 16, 32, 64], dilations: vec![1, 1, 2, 2, 4], kernel: 3, group: C8, post_convs: 0 }
     }
 }
 
@@ -72,6 +85,9 @@ impl RefArch {
         }
         if !(2..=MAX_GROUP).contains(&self.group) {
             return Some(format!("group order {} is not between 2 and {MAX_GROUP}", self.group));
+        }
+        if self.post_convs > MAX_POST_CONVS {
+            return Some(format!("{} convolutions after pooling, more than {MAX_POST_CONVS}", self.post_convs));
         }
         None
     }
@@ -105,6 +121,8 @@ pub struct RefNet {
     pub arch: RefArch,
     pub descriptors: RefDescriptors,
     blocks: Vec<ConvBlock>,
+    /// The standard convolutions after group pooling ([`RefArch::post_convs`]).
+    post: Vec<ConvBlock>,
     clf: Head,
     sal: Head,
 }
@@ -188,6 +206,25 @@ impl RefNet {
             n_in = n_out;
         }
         let dim = n_in;
+        let mut post = Vec::new();
+        for j in 0..arch.post_convs {
+            let last = j + 1 == arch.post_convs;
+            let p = format!("post.{j}");
+            let weight = l.tensor4(&format!("{p}.conv.weight"), Some([dim, dim, 3, 3]))?;
+            let bias = l.vector(&format!("{p}.conv.bias"), dim)?;
+            let bn = if last {
+                None
+            } else {
+                Some(BatchNorm {
+                    gamma: l.vector(&format!("{p}.bn.weight"), dim)?,
+                    beta: l.vector(&format!("{p}.bn.bias"), dim)?,
+                    mean: l.vector(&format!("{p}.bn.running_mean"), dim)?,
+                    var: l.vector(&format!("{p}.bn.running_var"), dim)?,
+                    eps: 1e-5,
+                })
+            };
+            post.push(ConvBlock::new(weight, Some(bias), 1, 1, bn, !last, None)?);
+        }
         let head = |w: &str, b: &str, o: usize| -> Result<Head, Error> {
             head(l.tensor4(w, Some([o, dim, 1, 1]))?, l.vector(b, o)?)
         };
@@ -196,7 +233,7 @@ impl RefNet {
         } else {
             (head("clf.weight", "clf.bias", 2)?, head("sal.weight", "sal.bias", 1)?)
         };
-        Ok(RefNet { arch, descriptors: RefDescriptors::Pooled, blocks, clf, sal })
+        Ok(RefNet { arch, descriptors: RefDescriptors::Pooled, blocks, post, clf, sal })
     }
 
     /// The unpooled map after the last block (`group * fields` channels, post-ReLU).
@@ -204,9 +241,13 @@ impl RefNet {
         run_blocks(&self.blocks, input)
     }
 
-    /// The group-pooled map before normalisation.
+    /// The group-pooled map before normalisation (after the standard convolutions, if any).
     pub fn pooled(&self, input: &Dense) -> Result<Dense, Error> {
-        Ok(group_max(&run_blocks(&self.blocks, input)?, self.arch.group))
+        self.after_pooling(group_max(&run_blocks(&self.blocks, input)?, self.arch.group))
+    }
+
+    fn after_pooling(&self, pooled: Dense) -> Result<Dense, Error> {
+        if self.post.is_empty() { Ok(pooled) } else { run_blocks(&self.post, &pooled) }
     }
 }
 
@@ -256,7 +297,7 @@ impl ConfidenceNet for RefNet {
 
     fn forward(&self, input: &Dense) -> Result<DenseOutput, Error> {
         let x = run_blocks(&self.blocks, input)?;
-        let desc = l2_normalize(&group_max(&x, self.arch.group));
+        let desc = l2_normalize(&self.after_pooling(group_max(&x, self.arch.group))?);
         let [reliability, repeatability] = confidences(&desc, [&self.clf, &self.sal]);
         let descriptors = match self.descriptors {
             RefDescriptors::Pooled => desc,

@@ -51,6 +51,10 @@ pub enum Arch {
         kernel: usize,
         #[serde(default = "eight")]
         group: usize,
+        /// Standard convolutions after group pooling (the paper's ablation); runs saved
+        /// before this setting existed had none.
+        #[serde(default)]
+        post_convs: usize,
     },
 }
 
@@ -66,9 +70,13 @@ impl Arch {
     /// The default architecture for `--arch NAME` (`ref` or `rord-style`).
     pub fn named(name: &str) -> Option<Arch> {
         match name {
-            "ref" => {
-                Some(Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1, 1, 2, 2, 4], kernel: 3, group: C8 })
-            }
+            "ref" => Some(Arch::Ref {
+                fields: vec![4, 4, 8, 8, 32],
+                dilations: vec![1, 1, 2, 2, 4],
+                kernel: 3,
+                group: C8,
+                post_convs: 0,
+            }),
             "rord-style" | "rord" => Some(Arch::RordStyle { mchan: 2, dim: 128 }),
             _ => None,
         }
@@ -94,9 +102,13 @@ impl Arch {
     /// ReF's settings in the form `ref-nets` builds the network from.
     pub fn ref_arch(&self) -> Option<RefArch> {
         match self {
-            Arch::Ref { fields, dilations, kernel, group } => {
-                Some(RefArch { fields: fields.clone(), dilations: dilations.clone(), kernel: *kernel, group: *group })
-            }
+            Arch::Ref { fields, dilations, kernel, group, post_convs } => Some(RefArch {
+                fields: fields.clone(),
+                dilations: dilations.clone(),
+                kernel: *kernel,
+                group: *group,
+                post_convs: *post_convs,
+            }),
             Arch::RordStyle { .. } => None,
         }
     }
@@ -198,6 +210,8 @@ pub struct Model {
     pub params: Params,
     pub running: Vec<Running>,
     layers: Vec<Layer>,
+    /// ReF: the first layer after group pooling (`layers.len()` when none follows it).
+    pooled_at: usize,
     clf: (usize, usize),
     sal: (usize, usize),
     dim: usize,
@@ -232,6 +246,7 @@ impl Model {
         let mut running = Vec::new();
         let mut layers = Vec::new();
         let dim;
+        let mut pooled_at = usize::MAX;
         match &arch {
             Arch::RordStyle { .. } => {
                 let r = arch.r2d2().ok_or_else(|| TrainError::Model("not an R2D2 architecture".into()))?;
@@ -255,7 +270,7 @@ impl Model {
                 }
                 dim = r.dim;
             }
-            Arch::Ref { fields, dilations, kernel, group } => {
+            Arch::Ref { fields, dilations, kernel, group, post_convs } => {
                 let ref_arch = arch.ref_arch().ok_or_else(|| TrainError::Model("not a ReF architecture".into()))?;
                 if let Some(problem) = ref_arch.problem() {
                     return Err(TrainError::Model(format!("ReF: {problem}")));
@@ -301,6 +316,26 @@ impl Model {
                     n_in = n_out;
                 }
                 dim = n_in;
+                pooled_at = layers.len();
+                // The ablation's standard convolutions on the pooled map, initialised as PyTorch.
+                for j in 0..*post_convs {
+                    let last = j + 1 == *post_convs;
+                    let fan = dim * 9;
+                    let weight = params.push(
+                        format!("post.{j}.conv.weight"),
+                        vec![dim, dim, 3, 3],
+                        torch_default(&mut rng, dim * fan, fan),
+                    );
+                    let bias = params.push(format!("post.{j}.conv.bias"), vec![dim], torch_default(&mut rng, dim, fan));
+                    let bn = (!last).then(|| {
+                        let g = params.push(format!("post.{j}.bn.weight"), vec![dim], vec![1.0; dim]);
+                        let b = params.push(format!("post.{j}.bn.bias"), vec![dim], vec![0.0; dim]);
+                        running.push(Running { mean: vec![0.0; dim], var: vec![1.0; dim] });
+                        Bn { affine: Some((g, b)), stats: running.len() - 1, group: 1 }
+                    });
+                    let (cin, cout, kernel, dilation, padding, relu) = (dim, dim, 3, 1, 1, !last);
+                    layers.push(Layer { cin, cout, kernel, dilation, padding, relu, weight, bias, bn, steer: None });
+                }
             }
         }
         let head = |params: &mut Params, rng: &mut Pcg64Mcg, name: &str, o: usize| {
@@ -310,7 +345,7 @@ impl Model {
         };
         let clf = head(&mut params, &mut rng, "clf", 2);
         let sal = head(&mut params, &mut rng, "sal", 1);
-        Ok(Model { arch, params, running, layers, clf, sal, dim })
+        Ok(Model { arch, params, running, layers, pooled_at, clf, sal, dim })
     }
 
     /// Descriptor dimension.
@@ -366,7 +401,10 @@ impl Model {
         let device = input.device();
         let mut x = input;
         let mut stats = Vec::new();
-        for l in &self.layers {
+        for (li, l) in self.layers.iter().enumerate() {
+            if li == self.pooled_at {
+                x = self.group_pool(x);
+            }
             let opts = ConvOptions::new([1, 1], [l.padding, l.padding], [l.dilation, l.dilation], 1);
             x = conv2d(x, self.filter(l, p, &device), self.conv_bias(l, p, &device), opts);
             match l.bn {
@@ -403,13 +441,7 @@ impl Model {
                 x = relu(x);
             }
         }
-        let raw = match &self.arch {
-            Arch::RordStyle { .. } => x,
-            Arch::Ref { group: n, .. } => {
-                let (n, [b, c, h, w]) = (*n, x.dims());
-                x.reshape([b, c / n, n, h * w]).max_dim(2).reshape([b, c / n, h, w])
-            }
-        };
+        let raw = if self.pooled_at == self.layers.len() { self.group_pool(x) } else { x };
         let norm = raw.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(1e-12);
         let descriptors = raw.clone() / norm;
         // R2D2 applies its heads to the raw output squared, ReF to the normalised descriptors.
@@ -430,6 +462,17 @@ impl Model {
         let s = softplus(head(self.sal, 1), 1.0);
         let repeatability = s.clone() / s.add_scalar(1.0);
         (Outputs { descriptors, reliability, repeatability }, stats)
+    }
+
+    /// ReF's group max pooling over each field's orientation channels.
+    fn group_pool(&self, x: Tensor<4>) -> Tensor<4> {
+        match &self.arch {
+            Arch::RordStyle { .. } => x,
+            Arch::Ref { group: n, .. } => {
+                let (n, [b, c, h, w]) = (*n, x.dims());
+                x.reshape([b, c / n, n, h * w]).max_dim(2).reshape([b, c / n, h, w])
+            }
+        }
     }
 
     /// Folds a step's batch statistics into the running ones (PyTorch: momentum 0.1, unbiased
@@ -503,14 +546,28 @@ impl Model {
                     out.push((format!("{norm}.running_mean"), t(vec![s.n_out], &run.mean)?));
                     out.push((format!("{norm}.running_var"), t(vec![s.n_out], &run.var)?));
                 }
+                for (j, l) in self.layers[self.pooled_at.min(self.layers.len())..].iter().enumerate() {
+                    if let Some(bn) = l.bn {
+                        let run = &self.running[bn.stats];
+                        out.push((format!("post.{j}.bn.running_mean"), t(vec![l.cout], &run.mean)?));
+                        out.push((format!("post.{j}.bn.running_var"), t(vec![l.cout], &run.var)?));
+                    }
+                }
                 let ref_arch = self.arch.ref_arch().ok_or_else(|| TrainError::Model("not ReF".into()))?;
                 meta.insert(
                     "ref_arch".into(),
                     serde_json::to_string(&ref_arch).map_err(|e| TrainError::Model(e.to_string()))?,
                 );
+                let post = match ref_arch.post_convs {
+                    0 => String::new(),
+                    n => format!(" + {n} standard convolutions after group pooling"),
+                };
                 meta.insert(
                     "label".into(),
-                    "ReF (C8-steerable, trained by ref-dataset without rotation augmentation)".into(),
+                    format!(
+                        "ReF (C{}-steerable{post}, trained by ref-dataset without rotation augmentation)",
+                        ref_arch.group
+                    ),
                 );
             }
         }

@@ -37,14 +37,15 @@ fn texture(w: u32, h: u32) -> RgbImage {
     RgbImage { width: w, height: h, data }
 }
 
-/// ReF with 3x3 and with 5x5 filters (the `--kernel` option), on C4 and C16 (`--group`), and
-/// RoRD-style.
-fn small_archs() -> [Arch; 5] {
+/// ReF with 3x3 and with 5x5 filters (the `--kernel` option), on C4 and C16 (`--group`), with
+/// three standard convolutions after pooling (`--post-convs`), and RoRD-style.
+fn small_archs() -> [Arch; 6] {
     [
-        Arch::Ref { fields: vec![2, 3, 4], dilations: vec![1, 2, 1], kernel: 3, group: 8 },
-        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 2], kernel: 5, group: 8 },
-        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 1], kernel: 3, group: 4 },
-        Arch::Ref { fields: vec![1, 2], dilations: vec![1, 2], kernel: 3, group: 16 },
+        Arch::Ref { fields: vec![2, 3, 4], dilations: vec![1, 2, 1], kernel: 3, group: 8, post_convs: 0 },
+        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 2], kernel: 5, group: 8, post_convs: 0 },
+        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 1], kernel: 3, group: 4, post_convs: 0 },
+        Arch::Ref { fields: vec![1, 2], dilations: vec![1, 2], kernel: 3, group: 16, post_convs: 0 },
+        Arch::Ref { fields: vec![2, 3], dilations: vec![1, 1], kernel: 3, group: 8, post_convs: 3 },
         Arch::RordStyle { mchan: 1, dim: 16 },
     ]
 }
@@ -81,7 +82,7 @@ fn exported_checkpoints_compute_what_the_training_graph_computes() {
     for arch in small_archs() {
         let m = warmed(arch.clone(), &img);
         let tag = match &arch {
-            Arch::Ref { kernel, group, .. } => format!("ref-k{kernel}-c{group}"),
+            Arch::Ref { kernel, group, post_convs, .. } => format!("ref-k{kernel}-c{group}-p{post_convs}"),
             Arch::RordStyle { .. } => arch.name().to_string(),
         };
         let path = dir.path().join(format!("{tag}.safetensors"));
@@ -166,12 +167,30 @@ fn ref_stays_exactly_equivariant_to_90_degrees() {
     // Every group whose elements include the quarter turn (`--group 4`, `16`): exact too.
     for group in [4, 16] {
         let path = dir.path().join(format!("ref-c{group}.safetensors"));
-        save(&warmed(Arch::Ref { fields: vec![2, 2, 4], dilations: vec![1, 2, 1], kernel: 3, group }, &img), &path);
+        save(
+            &warmed(
+                Arch::Ref { fields: vec![2, 2, 4], dilations: vec![1, 2, 1], kernel: 3, group, post_convs: 0 },
+                &img,
+            ),
+            &path,
+        );
         nets.push((if group == 4 { "fresh C4 weights" } else { "fresh C16 weights" }, path));
     }
     if shipped.is_file() {
         nets.push(("shipped weights", shipped));
     }
+    // The ablation: standard convolutions after group pooling are not equivariant, and the
+    // measurement shows it (the 90-degree error is far above rounding).
+    let post = dir.path().join("ref-post3.safetensors");
+    let post_arch = Arch::Ref { fields: vec![2, 2, 4], dilations: vec![1, 1, 1], kernel: 3, group: 8, post_convs: 3 };
+    save(&warmed(post_arch, &img), &post);
+    let e = measure(&ref_net_of(&post), &img, 96, 30.0).unwrap_or_else(|e| panic!("{e}"));
+    eprintln!("fresh weights, 3 standard convolutions after pooling: {e:?}");
+    assert!(e.rot90_max_abs > 1e-2, "standard convolutions after pooling stayed equivariant: {e:?}");
+    // Its unpooled map is not its descriptor: refused, naming the file.
+    let unpooled = NetConfig { ref_descriptors: ref_nets::refnet::RefDescriptors::Unpooled, ..NetConfig::default() };
+    let err = NetExtractor::load(Method::Ref, &post, unpooled).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(err.contains("ref-post3.safetensors") && err.contains("after group pooling"), "{err}");
     for (what, path) in nets {
         let net = ref_net_of(&path);
         let e = measure(&net, &img, 96, 30.0).unwrap_or_else(|e| panic!("{e}"));
@@ -202,7 +221,8 @@ fn equivariance_against_the_e2cnn_reference() {
     save(&warmed(Arch::named("ref").unwrap_or_else(|| panic!("arch")), &img), &fresh);
     // The recipe's network with every layer undilated (`--dilations 1,1,1,1,1`).
     let fresh_undilated = dir.path().join("ref-undilated.safetensors");
-    let undilated = Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1; 5], kernel: 3, group: 8 };
+    let undilated =
+        Arch::Ref { fields: vec![4, 4, 8, 8, 32], dilations: vec![1; 5], kernel: 3, group: 8, post_convs: 0 };
     save(&warmed(undilated, &img), &fresh_undilated);
     let mut nets: Vec<(&str, RefNet)> = vec![
         ("e2cnn random init (golden)", golden),

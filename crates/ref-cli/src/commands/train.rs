@@ -65,6 +65,10 @@ pub struct TrainArgs {
     /// [default: 8; the paper's ablation: 4, 8, 16]; 2 to 64 (`ref_nets::refnet::MAX_GROUP`).
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(2..=64))]
     pub group: Option<usize>,
+    /// ReF only: standard 3x3 convolutions after group pooling, stride 1 (the paper's ablation,
+    /// which loses equivariance) [default: 0]; 0 to 8.
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=8))]
+    pub post_convs: Option<usize>,
     /// RoRD-style only: R2D2's channel multiplier, `mchan` (channels 8, 8, 16, 16, 32, 32 x
     /// mchan, then the descriptor) [default: 2; R2D2's published network: 4].
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=64))]
@@ -79,17 +83,21 @@ pub struct TrainArgs {
 
 /// The architecture `arch` with the architecture flags applied.
 fn with_arch_flags(arch: &Arch, args: &TrainArgs) -> Result<Arch> {
-    let ref_flags = args.fields.is_some() || args.dilations.is_some() || args.kernel.is_some() || args.group.is_some();
+    let ref_flags = args.fields.is_some()
+        || args.dilations.is_some()
+        || args.kernel.is_some()
+        || args.group.is_some()
+        || args.post_convs.is_some();
     let rord_flags = args.mchan.is_some() || args.dim.is_some();
-    let (fields, dilations, kernel, group) = match arch {
+    let (fields, dilations, kernel, group, post_convs) = match arch {
         Arch::Ref { .. } if rord_flags => usage!("--mchan and --dim are settings of --arch rord-style"),
         Arch::RordStyle { .. } if ref_flags => {
-            usage!("--fields, --dilations, --kernel and --group are settings of --arch ref")
+            usage!("--fields, --dilations, --kernel, --group and --post-convs are settings of --arch ref")
         }
         Arch::RordStyle { mchan, dim } => {
             return Ok(Arch::RordStyle { mchan: args.mchan.unwrap_or(*mchan), dim: args.dim.unwrap_or(*dim) });
         }
-        Arch::Ref { fields, dilations, kernel, group } => (fields, dilations, kernel, group),
+        Arch::Ref { fields, dilations, kernel, group, post_convs } => (fields, dilations, kernel, group, post_convs),
     };
     let fields = args.fields.clone().unwrap_or_else(|| fields.clone());
     let dilations = match &args.dilations {
@@ -98,9 +106,10 @@ fn with_arch_flags(arch: &Arch, args: &TrainArgs) -> Result<Arch> {
         None => usage!("--fields lists {} layers: give --dilations for each of them", fields.len()),
     };
     let (kernel, group) = (args.kernel.unwrap_or(*kernel), args.group.unwrap_or(*group));
-    let arch = Arch::Ref { fields, dilations, kernel, group };
+    let post_convs = args.post_convs.unwrap_or(*post_convs);
+    let arch = Arch::Ref { fields, dilations, kernel, group, post_convs };
     if let Some(problem) = arch.problem() {
-        usage!("--fields, --dilations, --kernel, --group: {problem}");
+        usage!("--fields, --dilations, --kernel, --group, --post-convs: {problem}");
     }
     Ok(arch)
 }
