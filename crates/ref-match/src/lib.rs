@@ -46,10 +46,13 @@
 pub mod ensemble;
 pub mod mnn;
 pub mod ransac;
+mod screen;
 mod similarity;
 
 pub use ensemble::{EnsemblePart, PooledMatch, ensemble};
-pub use mnn::{Match, MatchConfig, correspondences, match_features, mutual_nearest_neighbours};
+pub use mnn::{
+    Match, MatchConfig, correspondences, match_features, mutual_nearest_neighbours, mutual_nearest_neighbours_fp32,
+};
 pub use ransac::{Correspondence, GeometricModel, RansacConfig, Verification, Verifier, verify};
 
 /// Errors of this crate.

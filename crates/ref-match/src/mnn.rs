@@ -117,6 +117,54 @@ pub fn mutual_nearest_neighbours(
     dim: usize,
     config: &MatchConfig,
 ) -> Result<Vec<Match>, Error> {
+    check(query, reference, dim, config)?;
+    let (n, m) = (query.len() / dim, reference.len() / dim);
+    if n == 0 || m == 0 {
+        return Ok(Vec::new());
+    }
+    let second = config.ratio.is_some();
+    // The bf16 screen gives the same result (see `screen`); it needs no second-best values.
+    if !second
+        && crate::screen::DIMS.contains(&dim)
+        && crate::screen::available()
+        && let Some((rows, cols)) = crate::screen::best_pairs(query, reference, dim)
+    {
+        let mut out = Vec::new();
+        for (i, &(value, j)) in rows.iter().enumerate() {
+            let jj = j as usize;
+            if jj >= m || cols[jj].1 as usize != i || config.min_similarity.is_some_and(|s| value < s) {
+                continue;
+            }
+            // i < n fits u32 (checked above).
+            out.push(Match { query: i as u32, reference: j, similarity: value });
+        }
+        return Ok(out);
+    }
+    Ok(plain(query, reference, dim, config, n, m))
+}
+
+/// [`mutual_nearest_neighbours`] with the plain fp32 similarity product only (never the bf16
+/// screen, which gives the same matches): the reference the screen is tested and benchmarked
+/// against.
+///
+/// # Errors
+/// As [`mutual_nearest_neighbours`].
+pub fn mutual_nearest_neighbours_fp32(
+    query: &[f32],
+    reference: &[f32],
+    dim: usize,
+    config: &MatchConfig,
+) -> Result<Vec<Match>, Error> {
+    check(query, reference, dim, config)?;
+    let (n, m) = (query.len() / dim, reference.len() / dim);
+    if n == 0 || m == 0 {
+        return Ok(Vec::new());
+    }
+    Ok(plain(query, reference, dim, config, n, m))
+}
+
+/// The checks of [`mutual_nearest_neighbours`]'s arguments.
+fn check(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig) -> Result<(), Error> {
     config.validate()?;
     if dim == 0 {
         return Err(Error::Shape { what: "descriptor dimension 0".into() });
@@ -129,15 +177,17 @@ pub fn mutual_nearest_neighbours(
             return Err(Error::NonFinite { what, index: i / dim });
         }
     }
-    let (n, m) = (query.len() / dim, reference.len() / dim);
-    if n == 0 || m == 0 {
-        return Ok(Vec::new());
+    if u32::try_from((query.len() / dim).max(reference.len() / dim)).is_err() {
+        return Err(Error::Shape {
+            what: format!("{} descriptors do not fit u32 indices", (query.len() / dim).max(reference.len() / dim)),
+        });
     }
-    if u32::try_from(n.max(m)).is_err() {
-        return Err(Error::Shape { what: format!("{} descriptors do not fit u32 indices", n.max(m)) });
-    }
-    let second = config.ratio.is_some();
+    Ok(())
+}
 
+/// Mutual nearest neighbours by the tiled fp32 product (`n, m > 0`, arguments checked).
+fn plain(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig, n: usize, m: usize) -> Vec<Match> {
+    let second = config.ratio.is_some();
     let mut rows = vec![Best::NONE; n];
     let cols = query
         .par_chunks(ROW_BLOCK * dim)
@@ -175,7 +225,7 @@ pub fn mutual_nearest_neighbours(
         // i, j < n, m, which fit u32 (checked above).
         out.push(Match { query: i as u32, reference: r.index, similarity: r.value });
     }
-    Ok(out)
+    out
 }
 
 /// The keypoint coordinates of each match: `a` in the query image, `b` in the reference image.
@@ -398,7 +448,7 @@ fn row_max(values: &[f32]) -> Option<(f32, usize)> {
 
 /// Largest value of a slice (-inf when empty). Sixteen independent lanes so that the maximum
 /// vectorises; the maximum is exact, so the lane split does not change the result.
-fn lane_max(values: &[f32]) -> f32 {
+pub(crate) fn lane_max(values: &[f32]) -> f32 {
     const L: usize = 16;
     let mut lanes = [f32::NEG_INFINITY; L];
     let chunks = values.chunks_exact(L);
@@ -489,6 +539,88 @@ mod tests {
                 assert!(got.windows(2).all(|w| w[0].query < w[1].query));
             }
         }
+    }
+
+    /// The bf16 screen (taken by `mutual_nearest_neighbours` on CPUs with AVX-512 BF16) gives
+    /// the plain fp32 path's matches bit for bit: random descriptors, planted near-duplicates
+    /// whose similarities differ below bf16's resolution, exact ties, and many equal
+    /// descriptors (more candidates than the screen keeps, so it falls back), at 1 and 2
+    /// threads.
+    #[test]
+    fn the_bf16_screen_gives_the_fp32_matches() {
+        if !crate::screen::available() {
+            eprintln!("SKIPPED the_bf16_screen_gives_the_fp32_matches: no AVX-512 BF16 on this CPU");
+            return;
+        }
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
+        let mut cases: Vec<(String, Vec<f32>, Vec<f32>, usize)> = Vec::new();
+        for &(n, m, dim) in &[(1, 1, 4), (7, 300, 3), (300, 700, 16), (513, 257, 32), (2048, 2048, 128), (40, 600, 512)]
+        {
+            cases.push((
+                format!("random {n}x{m}x{dim}"),
+                unit_rows(&mut rng, n, dim),
+                unit_rows(&mut rng, m, dim),
+                dim,
+            ));
+        }
+        // Near-duplicates: every reference a copy of a query moved by 1e-4, so the best and the
+        // runner-up differ far below bf16's 2^-8.
+        let dim = 64;
+        let a = unit_rows(&mut rng, 500, dim);
+        let mut b = Vec::new();
+        for r in 0..500 {
+            for _ in 0..2 {
+                let mut v: Vec<f32> =
+                    a[r * dim..(r + 1) * dim].iter().map(|x| x + rng.random_range(-1e-4..1e-4)).collect();
+                let s = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+                v.iter_mut().for_each(|x| *x /= s);
+                b.extend(v);
+            }
+        }
+        cases.push(("near-duplicates".into(), a.clone(), b, dim));
+        // Exact ties: the same reference three times.
+        let mut tied = Vec::new();
+        for r in 0..100 {
+            tied.extend_from_slice(&a[r * dim..(r + 1) * dim]);
+            tied.extend_from_slice(&a[r * dim..(r + 1) * dim]);
+            tied.extend_from_slice(&a[(r + 1) * dim..(r + 2) * dim]);
+        }
+        cases.push(("ties".into(), a[..200 * dim].to_vec(), tied, dim));
+        // Many equal descriptors: every row has hundreds of candidates.
+        let same: Vec<f32> = (0..400).flat_map(|_| a[..dim].to_vec()).collect();
+        cases.push(("all equal".into(), same.clone(), same, dim));
+        for (what, a, b, dim) in &cases {
+            let want =
+                mutual_nearest_neighbours_fp32(a, b, *dim, &MatchConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+            for threads in [1, 2] {
+                let pool =
+                    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap_or_else(|e| panic!("{e}"));
+                let got = pool
+                    .install(|| mutual_nearest_neighbours(a, b, *dim, &MatchConfig::default()))
+                    .unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(got.len(), want.len(), "{what}, {threads} threads");
+                for (g, w) in got.iter().zip(&want) {
+                    assert_eq!(
+                        (g.query, g.reference, g.similarity.to_bits()),
+                        (w.query, w.reference, w.similarity.to_bits()),
+                        "{what}, {threads} threads"
+                    );
+                }
+            }
+            eprintln!("{what}: {} matches, equal", want.len());
+        }
+        // The premise of the near-duplicate case: bf16 alone would pick differently somewhere.
+        let (a, b) = (&cases[6].1, &cases[6].2);
+        let bf = |x: &[f32]| -> Vec<f32> {
+            x.iter()
+                .map(|&v| f32::from_bits((v.to_bits() + 0x7fff + ((v.to_bits() >> 16) & 1)) & 0xffff_0000))
+                .collect()
+        };
+        let rounded = mutual_nearest_neighbours_fp32(&bf(a), &bf(b), 64, &MatchConfig::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let exact = mutual_nearest_neighbours_fp32(a, b, 64, &MatchConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        let pairs = |v: &[Match]| v.iter().map(|m| (m.query, m.reference)).collect::<Vec<_>>();
+        assert_ne!(pairs(&rounded), pairs(&exact), "the near-duplicate case does not need the rescoring");
     }
 
     #[test]
