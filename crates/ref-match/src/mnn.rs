@@ -117,30 +117,7 @@ pub fn mutual_nearest_neighbours(
     dim: usize,
     config: &MatchConfig,
 ) -> Result<Vec<Match>, Error> {
-    check(query, reference, dim, config)?;
-    let (n, m) = (query.len() / dim, reference.len() / dim);
-    if n == 0 || m == 0 {
-        return Ok(Vec::new());
-    }
-    let second = config.ratio.is_some();
-    // The bf16 screen gives the same result (see `screen`); it needs no second-best values.
-    if !second
-        && crate::screen::DIMS.contains(&dim)
-        && crate::screen::available()
-        && let Some((rows, cols)) = crate::screen::best_pairs(query, reference, dim)
-    {
-        let mut out = Vec::new();
-        for (i, &(value, j)) in rows.iter().enumerate() {
-            let jj = j as usize;
-            if jj >= m || cols[jj].1 as usize != i || config.min_similarity.is_some_and(|s| value < s) {
-                continue;
-            }
-            // i < n fits u32 (checked above).
-            out.push(Match { query: i as u32, reference: j, similarity: value });
-        }
-        return Ok(out);
-    }
-    Ok(plain(query, reference, dim, config, n, m))
+    mnn(query, reference, dim, config, true)
 }
 
 /// [`mutual_nearest_neighbours`] with the plain fp32 similarity product only (never the bf16
@@ -155,10 +132,32 @@ pub fn mutual_nearest_neighbours_fp32(
     dim: usize,
     config: &MatchConfig,
 ) -> Result<Vec<Match>, Error> {
+    mnn(query, reference, dim, config, false)
+}
+
+fn mnn(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig, screen: bool) -> Result<Vec<Match>, Error> {
     check(query, reference, dim, config)?;
     let (n, m) = (query.len() / dim, reference.len() / dim);
     if n == 0 || m == 0 {
         return Ok(Vec::new());
+    }
+    // The bf16 screen gives the same result (see `screen`); it needs no second-best values.
+    if screen
+        && config.ratio.is_none()
+        && crate::screen::DIMS.contains(&dim)
+        && crate::screen::available()
+        && let Some((rows, cols)) = crate::screen::best_pairs(query, reference, dim)
+    {
+        let mut out = Vec::new();
+        for (i, &(value, j)) in rows.iter().enumerate() {
+            let jj = j as usize;
+            if jj >= m || cols[jj].1 as usize != i || config.min_similarity.is_some_and(|s| value < s) {
+                continue;
+            }
+            // i < n fits u32 (checked above).
+            out.push(Match { query: i as u32, reference: j, similarity: value });
+        }
+        return Ok(out);
     }
     Ok(plain(query, reference, dim, config, n, m))
 }
@@ -478,11 +477,11 @@ fn second_max(values: &[f32], skip: usize) -> f32 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    fn unit_rows(rng: &mut rand_pcg::Pcg64, n: usize, dim: usize) -> Vec<f32> {
+    pub(crate) fn unit_rows(rng: &mut rand_pcg::Pcg64, n: usize, dim: usize) -> Vec<f32> {
         let mut v: Vec<f32> = (0..n * dim).map(|_| rng.random_range(-1.0f32..1.0)).collect();
         for row in v.chunks_exact_mut(dim) {
             let norm = row.iter().map(|x| x * x).sum::<f32>().sqrt();

@@ -277,18 +277,8 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
         .enumerate()
         .map(|(i, cand)| {
             let t = threshold(cand.max, row_margin[i]);
-            let a = &query[i * dim..(i + 1) * dim];
-            let mut best = (f32::NEG_INFINITY, u32::MAX);
-            for k in 0..cand.len {
-                if cand.value[k] >= t {
-                    let j = cand.index[k] as usize;
-                    let s = dot_fma(a, &reference[j * dim..(j + 1) * dim]);
-                    if s > best.0 {
-                        best = (s, cand.index[k]);
-                    }
-                }
-            }
-            best
+            let kept = (0..cand.len).filter(|&k| cand.value[k] >= t).map(|k| cand.index[k]);
+            rescore(&query[i * dim..(i + 1) * dim], reference, dim, kept)
         })
         .collect();
     // Columns: merge the workers' lists with the global screened maximum, by row index.
@@ -306,18 +296,23 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
                 return None;
             }
             cand.sort_unstable();
-            let b = &reference[j * dim..(j + 1) * dim];
-            let mut best = (f32::NEG_INFINITY, u32::MAX);
-            for i in cand {
-                let s = dot_fma(&query[i as usize * dim..(i as usize + 1) * dim], b);
-                if s > best.0 {
-                    best = (s, i);
-                }
-            }
-            Some(best)
+            Some(rescore(&reference[j * dim..(j + 1) * dim], query, dim, cand.into_iter()))
         })
         .collect();
     Some((row_best, col_best?))
+}
+
+/// The best of `candidates` (indices into `others`, ascending) for descriptor `x` by exact
+/// similarity, ties to the first.
+fn rescore(x: &[f32], others: &[f32], dim: usize, candidates: impl Iterator<Item = u32>) -> Best {
+    let mut best = (f32::NEG_INFINITY, u32::MAX);
+    for i in candidates {
+        let s = dot_fma(x, &others[i as usize * dim..(i as usize + 1) * dim]);
+        if s > best.0 {
+            best = (s, i);
+        }
+    }
+    best
 }
 
 /// Screens query rows `row0..` (descriptors `a`) against every reference column tile: updates
@@ -422,16 +417,8 @@ unsafe fn screen_block(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
-
-    fn unit_rows(rng: &mut rand_pcg::Pcg64, n: usize, dim: usize) -> Vec<f32> {
-        let mut v: Vec<f32> = (0..n * dim).map(|_| rng.random_range(-1.0f32..1.0)).collect();
-        for r in v.chunks_mut(dim) {
-            let s = r.iter().map(|x| x * x).sum::<f32>().sqrt();
-            r.iter_mut().for_each(|x| *x /= s);
-        }
-        v
-    }
+    use crate::mnn::tests::unit_rows;
+    use rand::SeedableRng;
 
     /// The premise of the exact rescoring: `gemm`'s tile element is the fused multiply-add
     /// chain, bit for bit, for every dimension the screen takes ([`DIMS`]); the negative
