@@ -141,25 +141,33 @@ fn mnn(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig, scree
     if n == 0 || m == 0 {
         return Ok(Vec::new());
     }
-    // The bf16 screen gives the same result (see `screen`); it needs no second-best values.
     if screen
-        && config.ratio.is_none()
-        && crate::screen::DIMS.contains(&dim)
-        && crate::screen::available()
-        && let Some((rows, cols)) = crate::screen::best_pairs(query, reference, dim)
+        && dim >= crate::screen::MIN_DIM
+        && let Some(out) = screened(query, reference, dim, config)
     {
-        let mut out = Vec::new();
-        for (i, &(value, j)) in rows.iter().enumerate() {
-            let jj = j as usize;
-            if jj >= m || cols[jj].1 as usize != i || config.min_similarity.is_some_and(|s| value < s) {
-                continue;
-            }
-            // i < n fits u32 (checked above).
-            out.push(Match { query: i as u32, reference: j, similarity: value });
-        }
         return Ok(out);
     }
     Ok(plain(query, reference, dim, config, n, m))
+}
+
+/// The matches through the bf16 screen, the same as [`plain`]'s (see `screen`); `None` when
+/// the CPU lacks AVX-512 BF16, the dimension is outside the screen's, a ratio test needs
+/// second-best values, or a candidate list overflowed. Arguments checked, `n, m > 0`.
+fn screened(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig) -> Option<Vec<Match>> {
+    if config.ratio.is_some() || !crate::screen::DIMS.contains(&dim) || !crate::screen::available() {
+        return None;
+    }
+    let (rows, cols) = crate::screen::best_pairs(query, reference, dim)?;
+    let mut out = Vec::new();
+    for (i, &(value, j)) in rows.iter().enumerate() {
+        let jj = j as usize;
+        if jj >= cols.len() || cols[jj].1 as usize != i || config.min_similarity.is_some_and(|s| value < s) {
+            continue;
+        }
+        // i < n fits u32 (checked by the caller).
+        out.push(Match { query: i as u32, reference: j, similarity: value });
+    }
+    Some(out)
 }
 
 /// The checks of [`mutual_nearest_neighbours`]'s arguments.
@@ -540,8 +548,9 @@ pub(crate) mod tests {
         }
     }
 
-    /// The bf16 screen (taken by `mutual_nearest_neighbours` on CPUs with AVX-512 BF16) gives
-    /// the plain fp32 path's matches bit for bit: random descriptors, planted near-duplicates
+    /// The bf16 screen (taken by `mutual_nearest_neighbours` on CPUs with AVX-512 BF16, from
+    /// 64-D descriptors up; here called directly at every size) gives the plain fp32 path's
+    /// matches bit for bit: random descriptors, planted near-duplicates
     /// whose similarities differ below bf16's resolution, exact ties, and many equal
     /// descriptors (more candidates than the screen keeps, so it falls back), at 1 and 2
     /// threads.
@@ -589,14 +598,16 @@ pub(crate) mod tests {
         let same: Vec<f32> = (0..400).flat_map(|_| a[..dim].to_vec()).collect();
         cases.push(("all equal".into(), same.clone(), same, dim));
         for (what, a, b, dim) in &cases {
-            let want =
-                mutual_nearest_neighbours_fp32(a, b, *dim, &MatchConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+            let cfg = MatchConfig { min_similarity: Some(0.1), ..MatchConfig::default() };
+            let want = mutual_nearest_neighbours_fp32(a, b, *dim, &cfg).unwrap_or_else(|e| panic!("{e}"));
             for threads in [1, 2] {
                 let pool =
                     rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap_or_else(|e| panic!("{e}"));
-                let got = pool
-                    .install(|| mutual_nearest_neighbours(a, b, *dim, &MatchConfig::default()))
-                    .unwrap_or_else(|e| panic!("{e}"));
+                let Some(got) = pool.install(|| screened(a, b, *dim, &cfg)) else {
+                    // Only the degenerate case may leave more candidates than the screen keeps.
+                    assert_eq!(what, "all equal", "the screen gave up on {what}");
+                    continue;
+                };
                 assert_eq!(got.len(), want.len(), "{what}, {threads} threads");
                 for (g, w) in got.iter().zip(&want) {
                     assert_eq!(

@@ -35,10 +35,16 @@ const KR: usize = 8;
 const KC: usize = 32;
 /// Candidates kept per row or column before the screen gives up.
 pub(crate) const MAX_CANDIDATES: usize = 32;
-/// The descriptor dimensions the screen takes: where `gemm`'s element is the fused
+/// The descriptor dimensions the screen is exact for: where `gemm`'s element is the fused
 /// multiply-add chain (`tests::gemm_is_the_fma_chain`, every dimension from 3 to 512; at 2
 /// `gemm` sums differently).
 pub(crate) const DIMS: std::ops::RangeInclusive<usize> = 3..=512;
+/// The smallest dimension the screen is used for. Below it the fp32 product is cheap next to
+/// the screen's scans, and ReF's 32-D descriptors (non-negative, their similarities crowded
+/// near the top) leave dozens of candidates within the bound, so the screen overflows and
+/// falls back: measured on the benchmark's ReF features 1.3-1.6x the plain path's time, and
+/// 0.74-0.79x on SIFT's 128-D (`examples/mnn_bench.rs --features`, 2026-12-24).
+pub(crate) const MIN_DIM: usize = 64;
 
 /// Whether this CPU runs the screen (AVX-512F and AVX-512 BF16).
 pub(crate) fn available() -> bool {
