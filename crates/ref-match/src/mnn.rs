@@ -557,7 +557,7 @@ pub(crate) mod tests {
     #[test]
     fn the_bf16_screen_gives_the_fp32_matches() {
         if !crate::screen::available() {
-            eprintln!("SKIPPED the_bf16_screen_gives_the_fp32_matches: no AVX-512 BF16 on this CPU");
+            ref_testkit::skip("no AVX-512 BF16 on this CPU");
             return;
         }
         let mut rng = rand_pcg::Pcg64::seed_from_u64(17);

@@ -464,7 +464,7 @@ mod tests {
     #[test]
     fn screened_products_are_within_the_bound() {
         if !available() {
-            eprintln!("SKIPPED screened_products_are_within_the_bound: no AVX-512 BF16 on this CPU");
+            ref_testkit::skip("no AVX-512 BF16 on this CPU");
             return;
         }
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
