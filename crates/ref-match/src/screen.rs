@@ -59,7 +59,9 @@ pub(crate) fn available() -> bool {
 }
 
 /// `a · b` as one fused multiply-add chain in index order: the value `gemm` computes for one
-/// element of a similarity tile (for the descriptor dimensions in [`DIMS`]; tested).
+/// element of a similarity tile (for the descriptor dimensions in [`DIMS`]; tested), and the
+/// one [`exact_dots`] computes eight at a time (tested).
+#[cfg(test)]
 pub(crate) fn dot_fma(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).fold(0.0f32, |s, (x, y)| x.mul_add(*y, s))
 }
@@ -277,48 +279,80 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
     if scans.iter().any(|s| s.full) {
         return None;
     }
-    // Rows: rescore the candidates at the final threshold, in column order.
-    let row_best: Vec<Best> = rows
-        .par_iter()
-        .enumerate()
-        .map(|(i, cand)| {
-            let t = threshold(cand.max, row_margin[i]);
-            let kept = (0..cand.len).filter(|&k| cand.value[k] >= t).map(|k| cand.index[k]);
-            rescore(&query[i * dim..(i + 1) * dim], reference, dim, kept)
-        })
-        .collect();
-    // Columns: merge the workers' lists with the global screened maximum, by row index.
-    let col_best: Option<Vec<Best>> = (0..m)
-        .into_par_iter()
-        .map(|j| {
-            let max = scans.iter().map(|s| s.cols[j].max).fold(f32::NEG_INFINITY, |x, y| if y > x { y } else { x });
-            let t = threshold(max, col_margin[j]);
-            let mut cand: Vec<u32> = Vec::new();
-            for s in &scans {
-                let l = &s.cols[j];
-                cand.extend((0..l.len).filter(|&k| l.value[k] >= t).map(|k| l.index[k]));
-            }
-            if cand.len() > MAX_CANDIDATES * 4 {
-                return None;
-            }
-            cand.sort_unstable();
-            Some(rescore(&reference[j * dim..(j + 1) * dim], query, dim, cand.into_iter()))
-        })
-        .collect();
-    Some((row_best, col_best?))
+    // Rows: the candidates at the final threshold, in column order, rescored.
+    let mut pairs: Vec<(u32, u32)> = Vec::new();
+    let mut starts = Vec::with_capacity(n + 1);
+    for (i, cand) in rows.iter().enumerate() {
+        starts.push(pairs.len());
+        let t = threshold(cand.max, row_margin[i]);
+        // i < n fits u32 (checked by the caller).
+        pairs.extend((0..cand.len).filter(|&k| cand.value[k] >= t).map(|k| (i as u32, cand.index[k])));
+    }
+    starts.push(pairs.len());
+    let exact = exact_dots(&pairs, query, reference, dim);
+    let row_best = best_of(&pairs, &exact, &starts, |&(_, j)| j);
+    // Columns: the workers' lists merged with the global screened maximum, by row index.
+    pairs.clear();
+    starts.clear();
+    for (j, &margin) in col_margin.iter().enumerate() {
+        starts.push(pairs.len());
+        let max = scans.iter().map(|s| s.cols[j].max).fold(f32::NEG_INFINITY, |x, y| if y > x { y } else { x });
+        let t = threshold(max, margin);
+        let from = pairs.len();
+        for s in &scans {
+            let l = &s.cols[j];
+            pairs.extend((0..l.len).filter(|&k| l.value[k] >= t).map(|k| (l.index[k], j as u32)));
+        }
+        if pairs.len() - from > MAX_CANDIDATES * 4 {
+            return None;
+        }
+        pairs[from..].sort_unstable();
+    }
+    starts.push(pairs.len());
+    let exact = exact_dots(&pairs, query, reference, dim);
+    let col_best = best_of(&pairs, &exact, &starts, |&(i, _)| i);
+    Some((row_best, col_best))
 }
 
-/// The best of `candidates` (indices into `others`, ascending) for descriptor `x` by exact
-/// similarity, ties to the first.
-fn rescore(x: &[f32], others: &[f32], dim: usize, candidates: impl Iterator<Item = u32>) -> Best {
-    let mut best = (f32::NEG_INFINITY, u32::MAX);
-    for i in candidates {
-        let s = dot_fma(x, &others[i as usize * dim..(i as usize + 1) * dim]);
-        if s > best.0 {
-            best = (s, i);
+/// For each group `starts[g]..starts[g + 1]` of `pairs` (in ascending order of the index
+/// `other` gives), the largest exact value and that index; ties to the first.
+fn best_of(pairs: &[(u32, u32)], exact: &[f32], starts: &[usize], other: impl Fn(&(u32, u32)) -> u32) -> Vec<Best> {
+    starts
+        .windows(2)
+        .map(|w| {
+            let mut best = (f32::NEG_INFINITY, u32::MAX);
+            for k in w[0]..w[1] {
+                if exact[k] > best.0 {
+                    best = (exact[k], other(&pairs[k]));
+                }
+            }
+            best
+        })
+        .collect()
+}
+
+/// `dot_fma(query_i, reference_j)` for every pair `(i, j)`: the same chains, eight at a time
+/// so that they overlap in the pipeline (one chain alone waits on each FMA's latency).
+fn exact_dots(pairs: &[(u32, u32)], query: &[f32], reference: &[f32], dim: usize) -> Vec<f32> {
+    const LANES: usize = 8;
+    let mut out = vec![0.0f32; pairs.len()];
+    out.par_chunks_mut(256).zip(pairs.par_chunks(256)).for_each(|(out, pairs)| {
+        for (o, p) in out.chunks_mut(LANES).zip(pairs.chunks(LANES)) {
+            let row = |l: usize| {
+                let (i, j) = p[l.min(p.len() - 1)];
+                (&query[i as usize * dim..][..dim], &reference[j as usize * dim..][..dim])
+            };
+            let v: [(&[f32], &[f32]); LANES] = std::array::from_fn(row);
+            let mut acc = [0.0f32; LANES];
+            for k in 0..dim {
+                for l in 0..LANES {
+                    acc[l] = v[l].0[k].mul_add(v[l].1[k], acc[l]);
+                }
+            }
+            o.copy_from_slice(&acc[..o.len()]);
         }
-    }
-    best
+    });
+    out
 }
 
 /// Screens query rows `row0..` (descriptors `a`) against every reference column tile: updates
@@ -449,6 +483,19 @@ mod tests {
             }
         }
         assert_eq!(bad, vec![2], "dimensions where gemm's element is not the chain");
+    }
+
+    #[test]
+    fn exact_dots_are_the_fma_chains() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(12);
+        let dim = 128;
+        let (a, b) = (unit_rows(&mut rng, 30, dim), unit_rows(&mut rng, 20, dim));
+        let pairs: Vec<(u32, u32)> = (0..43u32).map(|k| ((k * 7) % 30, (k * 11) % 20)).collect();
+        let got = exact_dots(&pairs, &a, &b, dim);
+        for (&(i, j), g) in pairs.iter().zip(&got) {
+            let (i, j) = (i as usize, j as usize);
+            assert_eq!(g.to_bits(), dot_fma(&a[i * dim..(i + 1) * dim], &b[j * dim..(j + 1) * dim]).to_bits());
+        }
     }
 
     #[test]
