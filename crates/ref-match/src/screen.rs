@@ -247,10 +247,13 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
     let packed_b = pack_columns(reference, dim);
 
     let mut rows = vec![Candidates::EMPTY; n];
+    // As few workers as there are threads: each holds a candidate list for every column.
+    let per_worker = n.div_ceil(ROW_BLOCK).div_ceil(rayon::current_num_threads()).max(1);
     let scans = query
         .par_chunks(ROW_BLOCK * dim)
         .zip(rows.par_chunks_mut(ROW_BLOCK))
         .enumerate()
+        .with_min_len(per_worker)
         .fold(
             || ColumnScan { cols: vec![Candidates::EMPTY; m], full: false },
             |mut scan, (block, (a, row_cands))| {
