@@ -13,9 +13,11 @@
 //! largest `t`, then `t_j* >= s_j* - E >= s_j - E >= T - 2E` for the `j` that attains `T`: every
 //! best (every tie included) has `t >= T - 2E`. Those candidates are rescored with `dot_fma`,
 //! which gives `s` exactly, and the best is taken with ties to the lower index, as the plain
-//! path takes it. The same holds for columns. When a row or column has more than
-//! [`MAX_CANDIDATES`] candidates (descriptors nearly equal to one another), the screen gives up
-//! and the caller runs the plain path.
+//! path takes it. The same holds for columns. A row or column with more than
+//! [`MAX_CANDIDATES`] candidates (a descriptor close to many others) is rescored against every
+//! index instead. The screen gives up, and the caller runs the plain path, when more than
+//! [`MAX_FULL`] rows and columns need that, or when the first tile already shows similarities
+//! crowded within the bound ([`DENSE`]), as the benchmark's ReF descriptors are.
 //!
 //! **Determinism.** Tiles do not depend on the thread count; a column's candidates from the
 //! threads' row blocks are merged, filtered with the global screened maximum and sorted by row,
@@ -35,6 +37,13 @@ const KR: usize = 8;
 const KC: usize = 32;
 /// Candidates kept per row or column before the screen gives up.
 pub(crate) const MAX_CANDIDATES: usize = 32;
+/// Candidates per row and column of the first tile above which the screen gives up (see
+/// [`screen_block`]).
+const DENSE: usize = 2;
+/// Rows and columns rescored against every index (their lists overflowed) above which the
+/// screen gives up: each costs about `1 / min(n, m)` of the plain product.
+const MAX_FULL: usize = 8;
+
 /// The descriptor dimensions the screen is exact for: where `gemm`'s element is the fused
 /// multiply-add chain (`tests::gemm_is_the_fma_chain`, every dimension from 3 to 512; at 2
 /// `gemm` sums differently).
@@ -165,14 +174,21 @@ unsafe fn kernel(a: &[u32], b: &[u32], d2: usize, out: &mut [f32]) {
 #[derive(Clone)]
 struct Candidates {
     max: f32,
+    /// More candidates than the list holds: rescore against every index instead.
+    overflow: bool,
     len: usize,
     index: [u32; MAX_CANDIDATES],
     value: [f32; MAX_CANDIDATES],
 }
 
 impl Candidates {
-    const EMPTY: Candidates =
-        Candidates { max: f32::NEG_INFINITY, len: 0, index: [0; MAX_CANDIDATES], value: [0.0; MAX_CANDIDATES] };
+    const EMPTY: Candidates = Candidates {
+        max: f32::NEG_INFINITY,
+        overflow: false,
+        len: 0,
+        index: [0; MAX_CANDIDATES],
+        value: [0.0; MAX_CANDIDATES],
+    };
 
     /// Drops the candidates below `threshold`, keeping the order.
     fn prune(&mut self, threshold: f32) {
@@ -187,18 +203,23 @@ impl Candidates {
         self.len = k;
     }
 
-    /// Adds a candidate; `false` when the list is full even after pruning with `threshold`.
+    /// Adds a candidate, or marks the list overflowed when it is full even after pruning with
+    /// `threshold`; `true` when this call overflowed it.
     fn push(&mut self, index: u32, value: f32, threshold: f32) -> bool {
+        if self.overflow {
+            return false;
+        }
         if self.len == MAX_CANDIDATES {
             self.prune(threshold);
             if self.len == MAX_CANDIDATES {
-                return false;
+                self.overflow = true;
+                return true;
             }
         }
         self.index[self.len] = index;
         self.value[self.len] = value;
         self.len += 1;
-        true
+        false
     }
 }
 
@@ -228,11 +249,12 @@ pub(crate) type Best = (f32, u32);
 /// One worker's column candidates.
 struct ColumnScan {
     cols: Vec<Candidates>,
-    full: bool,
+    /// The screen gave up in this worker.
+    given_up: bool,
 }
 
 /// Each row's and each column's best (exact fp32 similarity, index; ties to the lower index),
-/// or `None` when a candidate list overflowed. `query` is `n x dim`, `reference` `m x dim`,
+/// or `None` when the screen gives up (module docs). `query` is `n x dim`, `reference` `m x dim`,
 /// finite, `n, m > 0`; the caller checks [`available`].
 pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option<(Vec<Best>, Vec<Best>)> {
     let (n, m) = (query.len() / dim, reference.len() / dim);
@@ -255,12 +277,12 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
         .enumerate()
         .with_min_len(per_worker)
         .fold(
-            || ColumnScan { cols: vec![Candidates::EMPTY; m], full: false },
+            || ColumnScan { cols: vec![Candidates::EMPTY; m], given_up: false },
             |mut scan, (block, (a, row_cands))| {
                 let row0 = block * ROW_BLOCK;
-                if !scan.full {
+                if !scan.given_up {
                     // SAFETY: the caller checked `available()`.
-                    scan.full = !unsafe {
+                    scan.given_up = !unsafe {
                         screen_block(
                             a,
                             dim,
@@ -279,37 +301,58 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
             },
         )
         .collect::<Vec<_>>();
-    if scans.iter().any(|s| s.full) {
+    if scans.iter().any(|s| s.given_up) {
         return None;
     }
-    // Rows: the candidates at the final threshold, in column order, rescored.
+    // Rows: the candidates at the final threshold, in column order, rescored; an overflowed
+    // row against every column.
+    let mut full = 0usize;
     let mut pairs: Vec<(u32, u32)> = Vec::new();
     let mut starts = Vec::with_capacity(n + 1);
     for (i, cand) in rows.iter().enumerate() {
         starts.push(pairs.len());
+        // i < n and j < m fit u32 (checked by the caller).
+        if cand.overflow {
+            full += 1;
+            pairs.extend((0..m).map(|j| (i as u32, j as u32)));
+            continue;
+        }
         let t = threshold(cand.max, row_margin[i]);
-        // i < n fits u32 (checked by the caller).
         pairs.extend((0..cand.len).filter(|&k| cand.value[k] >= t).map(|k| (i as u32, cand.index[k])));
     }
     starts.push(pairs.len());
+    if full > MAX_FULL {
+        return None;
+    }
     let exact = exact_dots(&pairs, query, reference, dim);
     let row_best = best_of(&pairs, &exact, &starts, |&(_, j)| j);
-    // Columns: the workers' lists merged with the global screened maximum, by row index.
+    // Columns: the workers' lists merged with the global screened maximum, by row index; a
+    // column whose list overflowed in any worker, or whose merged list is long, against every
+    // row.
     pairs.clear();
     starts.clear();
     for (j, &margin) in col_margin.iter().enumerate() {
         starts.push(pairs.len());
-        let max = scans.iter().map(|s| s.cols[j].max).fold(f32::NEG_INFINITY, |x, y| if y > x { y } else { x });
-        let t = threshold(max, margin);
         let from = pairs.len();
-        for s in &scans {
-            let l = &s.cols[j];
-            pairs.extend((0..l.len).filter(|&k| l.value[k] >= t).map(|k| (l.index[k], j as u32)));
+        if !scans.iter().any(|s| s.cols[j].overflow) {
+            let max = scans.iter().map(|s| s.cols[j].max).fold(f32::NEG_INFINITY, |x, y| if y > x { y } else { x });
+            let t = threshold(max, margin);
+            for s in &scans {
+                let l = &s.cols[j];
+                pairs.extend((0..l.len).filter(|&k| l.value[k] >= t).map(|k| (l.index[k], j as u32)));
+            }
+            if pairs.len() - from <= MAX_CANDIDATES * 4 {
+                pairs[from..].sort_unstable();
+                continue;
+            }
         }
-        if pairs.len() - from > MAX_CANDIDATES * 4 {
-            return None;
-        }
-        pairs[from..].sort_unstable();
+        pairs.truncate(from);
+        full += 1;
+        pairs.extend((0..n).map(|i| (i as u32, j as u32)));
+    }
+    // Beyond a few full rescorings the plain product is cheaper.
+    if full > MAX_FULL {
+        return None;
     }
     starts.push(pairs.len());
     let exact = exact_dots(&pairs, query, reference, dim);
@@ -359,7 +402,9 @@ fn exact_dots(pairs: &[(u32, u32)], query: &[f32], reference: &[f32], dim: usize
 }
 
 /// Screens query rows `row0..` (descriptors `a`) against every reference column tile: updates
-/// the rows' candidates and the worker's column candidates. `false` when a list overflowed.
+/// the rows' candidates and the worker's column candidates. `false` when the first tile shows
+/// the similarities crowded within the bound ([`DENSE`]), or more than [`MAX_FULL`] lists
+/// overflowed.
 ///
 /// # Safety
 /// The CPU must have AVX-512F and AVX-512 BF16.
@@ -384,7 +429,14 @@ unsafe fn screen_block(
     let mut tile = vec![0.0f32; rows_padded * COL_TILE];
     let mut col_max = [f32::NEG_INFINITY; COL_TILE];
     let mut col_thr = [0.0f32; COL_TILE];
+    let (mut pushed, mut overflowed) = (0usize, 0usize);
     for (t, j0) in (0..m).step_by(COL_TILE).enumerate() {
+        // After the first tile: descriptors whose similarities crowd within the bound (more
+        // than DENSE candidates per row and column on average) would cost more to rescore
+        // than the plain product; give up while little is spent.
+        if t == 1 && pushed > DENSE * (rows + COL_TILE.min(m)) {
+            return false;
+        }
         let width = COL_TILE.min(m - j0);
         let bt = &packed_b[t * d2 * COL_TILE..(t + 1) * d2 * COL_TILE];
         for r0 in (0..rows_padded).step_by(KR) {
@@ -427,10 +479,15 @@ unsafe fn screen_block(
                 for (l, (&v, &ct)) in chunk.iter().zip(thr).enumerate() {
                     let j = j0 + k0 * 16 + l;
                     // j < m and row0 + r < n fit u32 (checked by the caller).
-                    if v >= rt && !cand.push(j as u32, v, rt) {
-                        return false;
+                    if v >= rt {
+                        pushed += 1;
+                        overflowed += usize::from(cand.push(j as u32, v, rt));
                     }
-                    if v >= ct && !cols[j].push((row0 + r) as u32, v, ct) {
+                    if v >= ct {
+                        pushed += 1;
+                        overflowed += usize::from(cols[j].push((row0 + r) as u32, v, ct));
+                    }
+                    if overflowed > MAX_FULL {
                         return false;
                     }
                 }
