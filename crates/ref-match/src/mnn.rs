@@ -604,8 +604,10 @@ pub(crate) mod tests {
                 let pool =
                     rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap_or_else(|e| panic!("{e}"));
                 let Some(got) = pool.install(|| screened(a, b, *dim, &cfg)) else {
-                    // Only the degenerate case may leave more candidates than the screen keeps.
-                    assert_eq!(what, "all equal", "the screen gave up on {what}");
+                    // The screen may give up where similarities crowd within its bound (all
+                    // equal; 512-D random vectors, whose similarities spread by about
+                    // 1/sqrt(512)), never on the others.
+                    assert!(what == "all equal" || what.ends_with("x512"), "the screen gave up on {what}");
                     continue;
                 };
                 assert_eq!(got.len(), want.len(), "{what}, {threads} threads");
