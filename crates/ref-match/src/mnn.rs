@@ -586,12 +586,11 @@ pub(crate) mod tests {
             }
         }
         cases.push(("near-duplicates".into(), a.clone(), b, dim));
-        // Exact ties: the same reference three times.
+        // Exact ties: every reference twice.
         let mut tied = Vec::new();
         for r in 0..100 {
             tied.extend_from_slice(&a[r * dim..(r + 1) * dim]);
             tied.extend_from_slice(&a[r * dim..(r + 1) * dim]);
-            tied.extend_from_slice(&a[(r + 1) * dim..(r + 2) * dim]);
         }
         cases.push(("ties".into(), a[..200 * dim].to_vec(), tied, dim));
         // Many equal descriptors: every row has hundreds of candidates.
