@@ -136,8 +136,7 @@ pub fn mutual_nearest_neighbours_fp32(
 }
 
 fn mnn(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig, screen: bool) -> Result<Vec<Match>, Error> {
-    check(query, reference, dim, config)?;
-    let (n, m) = (query.len() / dim, reference.len() / dim);
+    let (n, m) = check(query, reference, dim, config)?;
     if n == 0 || m == 0 {
         return Ok(Vec::new());
     }
@@ -152,7 +151,7 @@ fn mnn(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig, scree
 
 /// The matches through the bf16 screen, the same as [`plain`]'s (see `screen`); `None` when
 /// the CPU lacks AVX-512 BF16, the dimension is outside the screen's, a ratio test needs
-/// second-best values, or a candidate list overflowed. Arguments checked, `n, m > 0`.
+/// second-best values, or the screen gives up. Arguments checked, `n, m > 0`.
 fn screened(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig) -> Option<Vec<Match>> {
     if config.ratio.is_some() || !crate::screen::DIMS.contains(&dim) || !crate::screen::available() {
         return None;
@@ -170,8 +169,8 @@ fn screened(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig) 
     Some(out)
 }
 
-/// The checks of [`mutual_nearest_neighbours`]'s arguments.
-fn check(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig) -> Result<(), Error> {
+/// The checks of [`mutual_nearest_neighbours`]'s arguments; the descriptor counts `(n, m)`.
+fn check(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig) -> Result<(usize, usize), Error> {
     config.validate()?;
     if dim == 0 {
         return Err(Error::Shape { what: "descriptor dimension 0".into() });
@@ -184,12 +183,11 @@ fn check(query: &[f32], reference: &[f32], dim: usize, config: &MatchConfig) -> 
             return Err(Error::NonFinite { what, index: i / dim });
         }
     }
-    if u32::try_from((query.len() / dim).max(reference.len() / dim)).is_err() {
-        return Err(Error::Shape {
-            what: format!("{} descriptors do not fit u32 indices", (query.len() / dim).max(reference.len() / dim)),
-        });
+    let (n, m) = (query.len() / dim, reference.len() / dim);
+    if u32::try_from(n.max(m)).is_err() {
+        return Err(Error::Shape { what: format!("{} descriptors do not fit u32 indices", n.max(m)) });
     }
-    Ok(())
+    Ok((n, m))
 }
 
 /// Mutual nearest neighbours by the tiled fp32 product (`n, m > 0`, arguments checked).
@@ -287,7 +285,7 @@ impl Best {
     }
 }
 
-fn max(a: f32, b: f32) -> f32 {
+pub(crate) fn max(a: f32, b: f32) -> f32 {
     if b > a { b } else { a }
 }
 

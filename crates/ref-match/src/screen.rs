@@ -9,8 +9,8 @@
 //! moves a product by at most `(2^-7 + 2^-16) |a_k b_k|`, and each chain of `d` fp32 roundings
 //! adds at most `gamma_d = d 2^-24 / (1 - d 2^-24)` times `sum |a_k b_k|`; so
 //! `|t - s| <= E = c_d ||a|| ||b||` with `c_d = 1.001 (2^-7 + 2^-16 + 2.1 gamma_d)`
-//! (Cauchy-Schwarz), plus `1e-30` for the flushed subnormals. If `j*` is a row's best under `s` and `T` the row's
-//! largest `t`, then `t_j* >= s_j* - E >= s_j - E >= T - 2E` for the `j` that attains `T`: every
+//! (Cauchy-Schwarz), plus `1e-30` for the flushed subnormals. If `j*` is a row's best under
+//! `s` and `T` the row's largest `t`, then `t_j* >= s_j* - E >= s_j - E >= T - 2E` for the `j` that attains `T`: every
 //! best (every tie included) has `t >= T - 2E`. Those candidates are rescored with `dot_fma`,
 //! which gives `s` exactly, and the best is taken with ties to the lower index, as the plain
 //! path takes it. The same holds for columns. A row or column with more than
@@ -35,8 +35,9 @@ const COL_TILE: usize = crate::mnn::COL_TILE;
 /// Rows and columns of one kernel call.
 const KR: usize = 8;
 const KC: usize = 32;
-/// Candidates kept per row or column before the screen gives up.
-pub(crate) const MAX_CANDIDATES: usize = 32;
+/// Candidates kept per row or column; a list that would hold more is rescored against every
+/// index instead.
+const MAX_CANDIDATES: usize = 32;
 /// Candidates per row and column of the first tile above which the screen gives up (see
 /// [`screen_block`]).
 const DENSE: usize = 2;
@@ -50,8 +51,8 @@ const MAX_FULL: usize = 8;
 pub(crate) const DIMS: std::ops::RangeInclusive<usize> = 3..=512;
 /// The smallest dimension the screen is used for. Below it the fp32 product is cheap next to
 /// the screen's scans, and ReF's 32-D descriptors (non-negative, their similarities crowded
-/// near the top) leave dozens of candidates within the bound, so the screen overflows and
-/// falls back: measured on the benchmark's ReF features 1.3-1.6x the plain path's time, and
+/// near the top) leave dozens of candidates within the bound, so the screen gives up and the
+/// plain product runs after it: measured on the benchmark's ReF features 1.3-1.6x the plain path's time, and
 /// 0.74-0.79x on SIFT's 128-D (`examples/mnn_bench.rs --features`, 2026-12-24).
 pub(crate) const MIN_DIM: usize = 64;
 
@@ -128,8 +129,9 @@ fn group_rows(packed: &[u32], d2: usize) -> Vec<u32> {
 }
 
 /// `out[r][c] = a_r · b_c` in bf16 with fp32 accumulation for an 8 x 32 block: `a` holds one
-/// group of 8 rows as [`group_rows`] lays it out, `b` the tile's packed columns from column `c0` (row stride
-/// [`COL_TILE`]), `out` the f32 tile from row `r0` and column `c0` (row stride [`COL_TILE`]).
+/// group of 8 rows as [`group_rows`] lays it out, `b` the tile's packed columns from the
+/// block's first column (row stride [`COL_TILE`]), `out` the f32 tile from the block's first
+/// row and column (row stride [`COL_TILE`]).
 ///
 /// # Safety
 /// The CPU must have AVX-512F and AVX-512 BF16; `a` must hold `8 * d2` values, `b` at least
@@ -244,7 +246,7 @@ fn norms(x: &[f32], dim: usize) -> Vec<f64> {
 }
 
 /// A row's or column's best: exact similarity and index.
-pub(crate) type Best = (f32, u32);
+pub(crate) type Top = (f32, u32);
 
 /// One worker's column candidates.
 struct ColumnScan {
@@ -256,7 +258,7 @@ struct ColumnScan {
 /// Each row's and each column's best (exact fp32 similarity, index; ties to the lower index),
 /// or `None` when the screen gives up (module docs). `query` is `n x dim`, `reference` `m x dim`,
 /// finite, `n, m > 0`; the caller checks [`available`].
-pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option<(Vec<Best>, Vec<Best>)> {
+pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option<(Vec<Top>, Vec<Top>)> {
     let (n, m) = (query.len() / dim, reference.len() / dim);
     let d2 = dim.div_ceil(2);
     let c = bound_factor(dim);
@@ -335,7 +337,7 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
         starts.push(pairs.len());
         let from = pairs.len();
         if !scans.iter().any(|s| s.cols[j].overflow) {
-            let max = scans.iter().map(|s| s.cols[j].max).fold(f32::NEG_INFINITY, |x, y| if y > x { y } else { x });
+            let max = scans.iter().map(|s| s.cols[j].max).fold(f32::NEG_INFINITY, crate::mnn::max);
             let t = threshold(max, margin);
             for s in &scans {
                 let l = &s.cols[j];
@@ -362,7 +364,7 @@ pub(crate) fn best_pairs(query: &[f32], reference: &[f32], dim: usize) -> Option
 
 /// For each group `starts[g]..starts[g + 1]` of `pairs` (in ascending order of the index
 /// `other` gives), the largest exact value and that index; ties to the first.
-fn best_of(pairs: &[(u32, u32)], exact: &[f32], starts: &[usize], other: impl Fn(&(u32, u32)) -> u32) -> Vec<Best> {
+fn best_of(pairs: &[(u32, u32)], exact: &[f32], starts: &[usize], other: impl Fn(&(u32, u32)) -> u32) -> Vec<Top> {
     starts
         .windows(2)
         .map(|w| {
@@ -454,7 +456,7 @@ unsafe fn screen_block(
         col_max[..width].copy_from_slice(&tile[..width]);
         for r in 1..rows {
             for (cm, &v) in col_max[..width].iter_mut().zip(&tile[r * COL_TILE..r * COL_TILE + width]) {
-                *cm = if v > *cm { v } else { *cm };
+                *cm = crate::mnn::max(*cm, v);
             }
         }
         for k in 0..width {

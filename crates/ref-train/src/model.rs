@@ -275,8 +275,7 @@ impl Model {
                 if let Some(problem) = ref_arch.problem() {
                     return Err(TrainError::Model(format!("ReF: {problem}")));
                 }
-                let (k, order) = (*kernel, *group);
-                let cyclic = Cyclic::new(order);
+                let (k, order, cyclic) = (*kernel, *group, ref_arch.cyclic());
                 let mut n_in = 0usize;
                 for (l, (&n_out, &d)) in fields.iter().zip(dilations).enumerate() {
                     let in_type = if n_in == 0 { FieldType::Trivial } else { FieldType::Regular };
