@@ -554,6 +554,36 @@ fn train_builds_the_ref_architecture_the_flags_give() {
     }
 }
 
+/// `--conditions random` trains on views under drawn flight conditions: recorded in the run's
+/// config (and the tint off), a clash with `plain` on resume, refused for an unknown name.
+#[test]
+fn train_under_random_flight_conditions() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let o = dir.path().join("lit.safetensors").to_string_lossy().into_owned();
+    let args = |steps: &'static str, conditions: &'static str, resume: bool| {
+        let mut a = common::cli::TINY_TRAIN.to_vec();
+        a.extend(["--out", o.as_str(), "--steps", steps, "--conditions", conditions]);
+        if resume {
+            a.push("--resume");
+        }
+        a
+    };
+    ok(&args("1", "random", false));
+    let cfg =
+        std::fs::read_to_string(dir.path().join("lit.safetensors.train/config.json")).unwrap_or_else(|e| panic!("{e}"));
+    let cfg: serde_json::Value = serde_json::from_str(&cfg).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(cfg["data"]["conditions"]["enabled"], serde_json::json!(true), "{cfg}");
+    assert_eq!(cfg["data"]["tint"]["enabled"], serde_json::json!(false), "{cfg}");
+    let o2 = run(&args("2", "plain", true));
+    assert_eq!(o2.status.code(), Some(INPUT), "{}", stderr(&o2));
+    assert!(stderr(&o2).contains("only --steps may change"), "{}", stderr(&o2));
+    ok(&args("2", "random", true));
+    let fresh = dir.path().join("y.safetensors").to_string_lossy().into_owned();
+    let o3 = run(&["train", "--arch", "ref", "--out", &fresh, "--conditions", "sunny", "--quiet"]);
+    assert_eq!(o3.status.code(), Some(USAGE), "{}", stderr(&o3));
+    assert!(stderr(&o3).contains("--conditions"), "{}", stderr(&o3));
+}
+
 #[test]
 fn train_checkpoints_resumes_and_refuses_a_clash() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));

@@ -6,7 +6,8 @@ mod common;
 use common::{bytes, clean, pair, shifted, small, source};
 use ref_train::TrainError;
 use ref_train::data::{
-    CitiesConfig, DataConfig, EVALUATION_SEED, Pair, PairKind, PairSource, RotationWarp, flow_colour_error, rotate_pair,
+    CitiesConfig, ConditionsConfig, DataConfig, EVALUATION_SEED, Pair, PairKind, PairSource, RotationWarp,
+    flow_colour_error, rotate_pair,
 };
 
 fn mean_error(p: &Pair, flow: &[[f32; 2]]) -> f64 {
@@ -113,6 +114,57 @@ fn photometric_changes_apply_only_when_enabled() {
             ref_train::data::encode_flow_npy(&c.flow, 96, 96)
         );
     }
+}
+
+/// Flight conditions drawn per view change how the views look (sun, shadows, camera, haze),
+/// never where anything is: poses, crops, flow and counts stay those of the plain pair, the
+/// pairs stay pure functions of their index, and plain configs do not mention conditions.
+#[test]
+fn flight_conditions_change_the_look_and_not_the_geometry() {
+    let lit_config = DataConfig { conditions: ConditionsConfig::random(), ..clean() };
+    let (plain, lit) = (source(clean(), 21), source(lit_config.clone(), 21));
+    let mean =
+        |img: &ref_features::RgbImage| img.data.iter().map(|&v| f64::from(v)).sum::<f64>() / img.data.len() as f64;
+    let (mut rendered, mut synthetic, mut brightness_changes) = (0, 0, Vec::new());
+    for i in 0..8 {
+        let (p, l) = (pair(&plain, i), pair(&lit, i));
+        assert_eq!(bytes(&l), bytes(&pair(&lit, i)), "pair {i}: not deterministic");
+        assert_eq!(
+            ref_train::data::encode_flow_npy(&p.flow, 96, 96),
+            ref_train::data::encode_flow_npy(&l.flow, 96, 96),
+            "pair {i}: the flow moved"
+        );
+        assert_eq!(p.info.counts, l.info.counts);
+        assert!(p.a != l.a && p.b != l.b, "pair {i}: the conditions changed nothing");
+        match (&p.info.kind, &l.info.kind) {
+            (PairKind::Rendered(pi), PairKind::Rendered(li)) => {
+                rendered += 1;
+                assert_eq!((pi.pose_a, pi.pose_b, pi.crop_a, pi.crop_b), (li.pose_a, li.pose_b, li.crop_a, li.crop_b));
+                assert!(pi.conditions_a.is_none() && pi.conditions_b.is_none());
+                let (ca, cb) = (li.conditions_a.as_ref(), li.conditions_b.as_ref());
+                assert!(ca.is_some() && cb.is_some() && ca != cb, "pair {i}: each view draws its own conditions");
+            }
+            (PairKind::Synthetic(pi), PairKind::Synthetic(li)) => {
+                synthetic += 1;
+                assert_eq!((pi.pose, pi.crop_a, pi.b_from_a), (li.pose, li.crop_a, li.b_from_a));
+                assert!(pi.conditions.is_none() && li.conditions.is_some());
+            }
+            _ => panic!("pair {i}: another kind of pair"),
+        }
+        brightness_changes.push(mean(&l.a) - mean(&p.a));
+    }
+    println!("lit minus plain mean brightness of a: {brightness_changes:.1?}");
+    assert!(rendered > 0 && synthetic > 0, "{rendered} rendered, {synthetic} synthetic");
+    let json = |c: &DataConfig| serde_json::to_string(c).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!json(&clean()).contains("conditions"), "plain configs stay as they were");
+    assert!(json(&lit_config).contains("\"conditions\""));
+    // A bad range is refused when the source is made, naming the field.
+    let bad = DataConfig {
+        conditions: ConditionsConfig { exposure_ev: [1.0, -1.0], ..ConditionsConfig::random() },
+        ..clean()
+    };
+    let e = PairSource::new(bad, 1).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.contains("conditions.exposure_ev"), "{e}");
 }
 
 #[test]

@@ -76,6 +76,13 @@ pub struct TrainArgs {
     /// RoRD-style only: the descriptor dimension [default: 128].
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=4096))]
     pub dim: Option<usize>,
+    /// How the training views look: `plain` (unlit, with a colour tint: what the shipped
+    /// weights saw) or `random` (each view under its own flight conditions, drawn from
+    /// ranges spanning the benchmark's presets: sun direction, colour and shadows, exposure,
+    /// white balance, vignetting, tone curve, sensor noise, motion blur, JPEG, haze; no tint)
+    /// [default: plain].
+    #[arg(long, value_parser = ["plain", "random"])]
+    pub conditions: Option<String>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -160,6 +167,17 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         }
         config.data.view.render_width = w;
         config.data.view.render_height = h;
+    }
+    match args.conditions.as_deref() {
+        Some("random") => {
+            config.data.conditions = ref_train::data::ConditionsConfig::random();
+            config.data.tint.enabled = false;
+        }
+        Some(_) => {
+            config.data.conditions = ref_train::data::ConditionsConfig::default();
+            config.data.tint = ref_train::data::TintConfig::default();
+        }
+        None => {}
     }
     if args.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
         usage!("{}: --out must name a .safetensors file", args.out.display());

@@ -17,6 +17,7 @@
 //! ```
 
 mod city;
+mod conditions;
 mod flow;
 mod npy;
 mod photometric;
@@ -33,6 +34,7 @@ use ref_features::RgbImage;
 use serde::{Deserialize, Serialize};
 
 pub use city::{CitiesConfig, EVALUATION_SEED};
+pub use conditions::ConditionsConfig;
 pub use flow::{ColourError, DepthTolerance, FlowCounts, NO_FLOW, flow_colour_error};
 pub use npy::{decode_flow_npy, encode_flow_npy};
 pub use photometric::{JitterConfig, TintConfig};
@@ -62,6 +64,9 @@ pub struct DataConfig {
     pub synthetic_fraction: f64,
     /// The time-of-day tint of rendered views.
     pub tint: TintConfig,
+    /// Flight conditions (sun and shadows, camera, haze) drawn per view; off by default.
+    #[serde(skip_serializing_if = "ConditionsConfig::is_default")]
+    pub conditions: ConditionsConfig,
     /// The rotation augmentation of `b` (off by default: the ReF recipe).
     pub rotation: RotationConfig,
 }
@@ -75,6 +80,7 @@ impl Default for DataConfig {
             synthetic: SyntheticConfig::default(),
             synthetic_fraction: 0.5,
             tint: TintConfig::default(),
+            conditions: ConditionsConfig::default(),
             rotation: RotationConfig::default(),
         }
     }
@@ -109,6 +115,7 @@ impl DataConfig {
         self.rendered.validate()?;
         self.synthetic.validate()?;
         self.tint.validate("tint")?;
+        self.conditions.validate()?;
         self.rotation.validate()?;
         if !(self.synthetic_fraction.is_finite() && (0.0..=1.0).contains(&self.synthetic_fraction)) {
             return Err(TrainError::config(
@@ -213,19 +220,37 @@ impl PairSource {
         let k = kind_rng.random_range(0..self.cities.len());
         let (city, city_seed) = (self.cities.get(k)?, self.cities.seed(k));
         let c = &self.config;
+        let mut look_rng = stream(self.seed, index, Stream::Conditions);
+        let looks = [c.conditions.draw(&mut look_rng), c.conditions.draw(&mut look_rng)];
         let (a, b, mut flow, mut counts, kind) = if synthetic {
             let mut streams = synthetic::SyntheticStreams {
                 view: stream(self.seed, index, Stream::View),
                 homography: stream(self.seed, index, Stream::Homography),
                 jitter: stream(self.seed, index, Stream::Jitter),
             };
-            let p = synthetic::synthetic_pair(&city, city_seed, &c.view, &c.synthetic, &c.tint, &mut streams)
-                .map_err(|e| in_pair(index, e))?;
+            let p = synthetic::synthetic_pair(
+                &city,
+                city_seed,
+                &c.view,
+                &c.synthetic,
+                &c.tint,
+                looks[0].as_ref(),
+                &mut streams,
+            )
+            .map_err(|e| in_pair(index, e))?;
             (p.a, p.b, p.flow, p.counts, PairKind::Synthetic(p.info))
         } else {
             let mut rng = stream(self.seed, index, Stream::View);
-            let p = rendered::rendered_pair(&city, city_seed, &c.view, &c.rendered, &c.tint, &mut rng)
-                .map_err(|e| in_pair(index, e))?;
+            let p = rendered::rendered_pair(
+                &city,
+                city_seed,
+                &c.view,
+                &c.rendered,
+                &c.tint,
+                [looks[0].as_ref(), looks[1].as_ref()],
+                &mut rng,
+            )
+            .map_err(|e| in_pair(index, e))?;
             (p.a, p.b, p.flow, p.counts, PairKind::Rendered(p.info))
         };
         let (b, rotation) = if c.rotation.enabled {

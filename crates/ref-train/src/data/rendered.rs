@@ -108,6 +108,12 @@ pub struct RenderedInfo {
     pub tint_a: [f32; 3],
     /// See `tint_a`.
     pub tint_b: [f32; 3],
+    /// The flight conditions view `a` was rendered under (`None`: plain, unlit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conditions_a: Option<ref_conditions::Conditions>,
+    /// See `conditions_a`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conditions_b: Option<ref_conditions::Conditions>,
 }
 
 pub(crate) struct Rendered {
@@ -118,19 +124,21 @@ pub(crate) struct Rendered {
     pub(crate) info: RenderedInfo,
 }
 
-/// Draws and renders one pair of views; the attempt with the most correspondences is kept,
-/// the first that reaches `min_valid_fraction` ends the search.
+/// Draws and renders one pair of views, under `looks` (the conditions of `a` and `b`, drawn
+/// once per pair) when given; the attempt with the most correspondences is kept, the first
+/// that reaches `min_valid_fraction` ends the search.
 pub(crate) fn rendered_pair(
     city: &City,
     city_seed: u64,
     view: &ViewConfig,
     cfg: &RenderedConfig,
     tint: &TintConfig,
+    looks: [Option<&ref_conditions::Conditions>; 2],
     rng: &mut Pcg64,
 ) -> Result<Rendered, TrainError> {
     let mut best: Option<Rendered> = None;
     for _ in 0..ATTEMPTS {
-        let attempt = attempt(city, city_seed, view, cfg, tint, rng)?;
+        let attempt = attempt(city, city_seed, view, cfg, tint, looks, rng)?;
         let fraction = attempt.counts.valid_fraction();
         if best.as_ref().is_none_or(|b| attempt.counts.valid > b.counts.valid) {
             best = Some(attempt);
@@ -148,6 +156,7 @@ fn attempt(
     view: &ViewConfig,
     cfg: &RenderedConfig,
     tint: &TintConfig,
+    looks: [Option<&ref_conditions::Conditions>; 2],
     rng: &mut Pcg64,
 ) -> Result<Rendered, TrainError> {
     let pose_a = first_view(city, view, cfg.extra_per_m(view), rng)?;
@@ -169,7 +178,10 @@ fn attempt(
     let jitter = [rng.random_range(-j..=j), rng.random_range(-j..=j)];
 
     let (cam_a, cam_b) = (camera(view, &pose_a), camera(view, &pose_b));
-    let (frame_a, frame_b) = rayon::join(|| render_view(city, view, &cam_a), || render_view(city, view, &cam_b));
+    let (frame_a, frame_b) = rayon::join(
+        || render_view(city, view, &pose_a, &cam_a, looks[0]),
+        || render_view(city, view, &pose_b, &cam_b, looks[1]),
+    );
     let (frame_a, frame_b) = (frame_a?, frame_b?);
     let hits = depth_flow(&cam_a, &frame_a, &cam_b, &frame_b, [crop_a[0], crop_a[1], cw, ch], cfg.depth_tolerance);
 
@@ -212,6 +224,8 @@ fn attempt(
         crop_b,
         tint_a,
         tint_b,
+        conditions_a: looks[0].cloned(),
+        conditions_b: looks[1].cloned(),
     };
     Ok(Rendered { a, b, flow, counts, info })
 }
@@ -249,8 +263,8 @@ mod tests {
                 &mut rng,
             );
             let (cam_a, cam_b) = (camera(&view, &pose_a), camera(&view, &pose_b));
-            let fa = render_view(&city, &view, &cam_a).unwrap_or_else(|e| panic!("{e}"));
-            let fb = render_view(&city, &view, &cam_b).unwrap_or_else(|e| panic!("{e}"));
+            let fa = render_view(&city, &view, &pose_a, &cam_a, None).unwrap_or_else(|e| panic!("{e}"));
+            let fb = render_view(&city, &view, &pose_b, &cam_b, None).unwrap_or_else(|e| panic!("{e}"));
             let window = [0, 0, fa.width, fa.height];
             let strict = depth_flow(&cam_a, &fa, &cam_b, &fb, window, cfg.depth_tolerance);
             let none = DepthTolerance { abs_m: f64::INFINITY, rel: 0.0 };

@@ -22,6 +22,8 @@ pub(crate) enum Stream {
     Jitter = 4,
     /// The rotation augmentation.
     Rotation = 5,
+    /// The flight conditions of each view.
+    Conditions = 6,
 }
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits.

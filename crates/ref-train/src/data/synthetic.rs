@@ -84,6 +84,9 @@ pub struct SyntheticInfo {
     pub b_from_a: Homography,
     /// Linear per-channel light gains of the view (its time-of-day tint; 1 when disabled).
     pub tint: [f32; 3],
+    /// The flight conditions the view was rendered under (`None`: plain, unlit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conditions: Option<ref_conditions::Conditions>,
 }
 
 pub(crate) struct Synthetic {
@@ -131,6 +134,7 @@ pub(crate) fn synthetic_pair(
     view: &ViewConfig,
     cfg: &SyntheticConfig,
     tint: &TintConfig,
+    look: Option<&ref_conditions::Conditions>,
     streams: &mut SyntheticStreams,
 ) -> Result<Synthetic, TrainError> {
     let view_rng = &mut streams.view;
@@ -139,7 +143,7 @@ pub(crate) fn synthetic_pair(
     let (cw, ch) = (view.crop_width, view.crop_height);
     let crop_a =
         [view_rng.random_range(0..=view.render_width - cw), view_rng.random_range(0..=view.render_height - ch)];
-    let frame = render_view(city, view, &camera(view, &pose))?;
+    let frame = render_view(city, view, &pose, &camera(view, &pose), look)?;
     let sky: Vec<bool> = frame.depth_m.iter().map(|&d| d <= 0.0 || d.is_nan()).collect();
     let mut source = RgbImage { width: frame.width, height: frame.height, data: frame.rgb };
     apply_linear_gains(&mut source, gains);
@@ -178,6 +182,6 @@ pub(crate) fn synthetic_pair(
             }
         }
     }
-    let info = SyntheticInfo { city_seed, pose, crop_a, b_from_a, tint: gains };
+    let info = SyntheticInfo { city_seed, pose, crop_a, b_from_a, tint: gains, conditions: look.cloned() };
     Ok(Synthetic { a, b, flow, counts, info })
 }

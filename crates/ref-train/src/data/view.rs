@@ -238,9 +238,19 @@ pub(crate) fn camera(view: &ViewConfig, pose: &ViewPose) -> Camera {
     view.model().camera(pose.world_from_camera())
 }
 
-/// Renders a view.
-pub(crate) fn render_view(city: &City, view: &ViewConfig, camera: &Camera) -> Result<Frame, TrainError> {
-    Ok(render(&city.raster, camera, &view.raster())?)
+/// Renders a view: plainly (unlit, as the rasteriser draws it), or under drawn flight
+/// conditions ([`crate::data::conditions`]).
+pub(crate) fn render_view(
+    city: &City,
+    view: &ViewConfig,
+    pose: &ViewPose,
+    camera: &Camera,
+    conditions: Option<&ref_conditions::Conditions>,
+) -> Result<Frame, TrainError> {
+    match conditions {
+        None => Ok(render(&city.raster, camera, &view.raster())?),
+        Some(c) => crate::data::conditions::render_under(city, view, pose, camera, c),
+    }
 }
 
 /// The camera of a crop whose top-left pixel is `(x0, y0)` of `camera`'s image.
