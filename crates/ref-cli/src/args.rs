@@ -327,6 +327,29 @@ pub struct ExtractorArgs {
     /// above override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Networks: the convolutions' arithmetic. `bf16` rounds weights and activations to
+    /// bfloat16 and sums in fp32 (AVX-512 BF16 CPUs only; faster, features differ slightly
+    /// and are cached apart; see docs/benchmarks.md).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
+    pub precision: PrecisionArg,
+}
+
+/// `--precision`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrecisionArg {
+    /// fp32 products and sums, as the reference implementations.
+    Fp32,
+    /// bf16 products with fp32 sums.
+    Bf16,
+}
+
+impl From<PrecisionArg> for ref_methods::Precision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::Fp32 => ref_methods::Precision::Fp32,
+            PrecisionArg::Bf16 => ref_methods::Precision::Bf16,
+        }
+    }
 }
 
 impl ExtractorArgs {
@@ -339,6 +362,7 @@ impl ExtractorArgs {
             scales: if self.single_scale { Scales::Single } else { Scales::Pyramid },
             descriptors: if self.unpooled { Descriptors::Unpooled } else { Descriptors::Pooled },
             settings: self.config.clone(),
+            precision: self.precision.into(),
         }
     }
 
@@ -385,6 +409,11 @@ pub struct MethodArgs {
     /// Threads for extraction and matching.
     #[arg(long, value_parser = threads())]
     pub jobs: Option<usize>,
+    /// The networks' convolution arithmetic (SIFT is unaffected). `bf16` rounds weights and
+    /// activations to bfloat16 and sums in fp32 (AVX-512 BF16 CPUs only; faster, features
+    /// differ slightly and are cached apart; see docs/benchmarks.md).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
+    pub precision: PrecisionArg,
 }
 
 impl MethodArgs {
@@ -397,9 +426,13 @@ impl MethodArgs {
             .filter(|s| !s.is_empty())
             .map(ref_methods::parse_method)
             .collect::<Result<Vec<_>, _>>()?;
-        let overrides =
-            ref_methods::Overrides { top_k: Some(self.top_k), single_scale: self.single_scale, ..Default::default() }
-                .with_weights(&self.weights);
+        let overrides = ref_methods::Overrides {
+            top_k: Some(self.top_k),
+            single_scale: self.single_scale,
+            precision: (self.precision == PrecisionArg::Bf16).then_some(ref_methods::Precision::Bf16),
+            ..Default::default()
+        }
+        .with_weights(&self.weights);
         ref_methods::MethodSet::build(&configs, &overrides).context("building the methods")
     }
 }
@@ -532,6 +565,7 @@ mod tests {
                 single_scale: false,
                 unpooled: false,
                 config: None,
+                precision: PrecisionArg::Fp32,
             };
             let ev = MethodArgs {
                 method: method.into(),
@@ -539,6 +573,7 @@ mod tests {
                 top_k: EVAL_TOP_K,
                 single_scale: false,
                 jobs: None,
+                precision: PrecisionArg::Fp32,
             };
             let set = ev.build().unwrap_or_else(|e| panic!("{method}: {e:#}"));
             let mine = ex.eval_config().unwrap_or_else(|e| panic!("{method}: {e:#}"));

@@ -78,6 +78,9 @@ pub struct ExtractorConfig {
     /// fields above override it.
     #[serde(default)]
     pub settings: Option<PathBuf>,
+    /// Networks: the convolutions' arithmetic, `fp32` (default) or `bf16` (AVX-512 BF16).
+    #[serde(default, skip_serializing_if = "ref_nets::conv::Precision::is_fp32")]
+    pub precision: ref_nets::conv::Precision,
 }
 
 impl ExtractorConfig {
@@ -90,6 +93,7 @@ impl ExtractorConfig {
             scales: Scales::default(),
             descriptors: Descriptors::default(),
             settings: None,
+            precision: ref_nets::conv::Precision::Fp32,
         }
     }
 }

@@ -16,6 +16,7 @@ pub mod config;
 pub mod weights;
 
 pub use config::{Descriptors, ExtractorConfig, Kind, MethodConfig, Scales, parse_method, preset, presets};
+pub use ref_nets::conv::Precision;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -74,6 +75,12 @@ impl ExtractorConfig {
             if self.descriptors == Descriptors::Unpooled {
                 return Err(MethodError::invalid("--unpooled", "applies to ref only"));
             }
+            if !self.precision.is_fp32() {
+                return Err(MethodError::invalid(
+                    "precision",
+                    "applies to the networks only (sift has no convolutions)",
+                ));
+            }
             let mut cfg: SiftConfig = read_settings(self.settings.as_deref())?;
             if self.top_k.is_some() {
                 cfg.n_features = self.top_k;
@@ -94,6 +101,9 @@ impl ExtractorConfig {
         if self.top_k.is_some() {
             cfg.pyramid.top_k = self.top_k;
             cfg.d2net.top_k = self.top_k;
+        }
+        if !self.precision.is_fp32() {
+            cfg.precision = self.precision;
         }
         if self.descriptors == Descriptors::Unpooled {
             if self.kind != Kind::Ref {
@@ -146,6 +156,9 @@ pub struct Overrides {
     pub top_k: Option<usize>,
     /// `--single-scale`.
     pub single_scale: bool,
+    /// `--precision`: the networks' arithmetic (SIFT is unaffected); `None` keeps each
+    /// extractor's own.
+    pub precision: Option<ref_nets::conv::Precision>,
 }
 
 impl Overrides {
@@ -238,6 +251,11 @@ impl MethodSet {
                 }
                 if overrides.single_scale {
                     e.scales = Scales::Single;
+                }
+                if let Some(p) = overrides.precision
+                    && e.kind != Kind::Sift
+                {
+                    e.precision = p;
                 }
                 if e.kind != Kind::Sift && e.weights.is_none() {
                     e.weights = Some(e.resolved_weights()?);

@@ -43,6 +43,48 @@ pub struct Conv2d {
     /// `(scale, shift)` per output channel, applied after the bias.
     affine: Option<(Vec<f32>, Vec<f32>)>,
     relu: bool,
+    /// The taps packed for the bf16 products, when the layer runs in bf16.
+    bf16: Option<crate::conv_bf16::PackedTaps>,
+}
+
+/// The arithmetic of the networks' convolutions.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// fp32 products and sums (the reference implementations' arithmetic; the default).
+    #[default]
+    Fp32,
+    /// Weights and activations rounded to bfloat16, products summed in fp32
+    /// (AVX-512 BF16 only; see [`crate::conv_bf16`]).
+    Bf16,
+}
+
+impl Precision {
+    /// Whether this is the default, fp32.
+    pub fn is_fp32(&self) -> bool {
+        *self == Precision::Fp32
+    }
+
+    /// The name on the command line (`fp32`, `bf16`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::Fp32 => "fp32",
+            Precision::Bf16 => "bf16",
+        }
+    }
+
+    /// Checks that this CPU can run it.
+    ///
+    /// # Errors
+    /// bf16 on a CPU without AVX-512 BF16.
+    pub fn check(self) -> Result<(), Error> {
+        if self == Precision::Bf16 && !crate::conv_bf16::available() {
+            return Err(Error::Layer(
+                "bf16 convolutions need a CPU with AVX-512 BF16 (avx512_bf16); use fp32 here".into(),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Inference-mode BatchNorm statistics for [`Conv2d::new`].
@@ -104,7 +146,27 @@ impl Conv2d {
                 }
             }
         }
-        Ok(Conv2d { cin, cout, kernel: k, dilation, padding, weight, taps, bias, affine, relu })
+        Ok(Conv2d { cin, cout, kernel: k, dilation, padding, weight, taps, bias, affine, relu, bf16: None })
+    }
+
+    /// Runs the layer's products in `precision` from now on.
+    ///
+    /// # Errors
+    /// bf16 on a CPU without AVX-512 BF16 ([`Precision::check`]).
+    pub fn set_precision(&mut self, precision: Precision) -> Result<(), Error> {
+        precision.check()?;
+        self.bf16 = match precision {
+            Precision::Fp32 => None,
+            Precision::Bf16 => {
+                Some(crate::conv_bf16::PackedTaps::new(&self.taps, self.kernel * self.kernel, self.cout, self.cin))
+            }
+        };
+        Ok(())
+    }
+
+    /// The layer's precision.
+    pub fn precision(&self) -> Precision {
+        if self.bf16.is_some() { Precision::Bf16 } else { Precision::Fp32 }
     }
 
     /// `dilation * (kernel - 1)`: how far the kernel reaches beyond its first tap.
@@ -165,12 +227,14 @@ impl Conv2d {
         let gather = self.cin * k * k <= GATHER_MAX_DEPTH;
         let padded = &x.data;
         targets.into_par_iter().zip(&bands).for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(acc, cols): &mut (Vec<f32>, Vec<f32>), (mut target, &(r0, rows))| {
+            || (Vec::new(), Vec::new(), Vec::new()),
+            |(acc, cols, packed): &mut (Vec<f32>, Vec<f32>, Vec<u32>), (mut target, &(r0, rows))| {
                 let n = rows * wp;
                 let q0 = r0 * wp;
                 acc.resize(self.cout * n, 0.0);
-                if gather {
+                if let Some(w) = &self.bf16 {
+                    crate::conv_bf16::product_taps(w, padded, self.cin, plane, q0, n, &offsets, acc, packed);
+                } else if gather {
                     let depth = self.cin * k * k;
                     cols.resize(depth * n, 0.0);
                     for ci in 0..self.cin {
@@ -655,6 +719,59 @@ mod tests {
             let err = got.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
             assert!(err < 1e-4, "case {case}: max error {err}");
         }
+    }
+
+    /// bf16 convolutions on every layer shape of the fp32 test: within the bf16 rounding of the
+    /// inputs of the exact result (relative to the sum of the terms' magnitudes), clearly not
+    /// the fp32 result bit for bit (so the bf16 path really ran), and independent of the
+    /// thread count.
+    #[test]
+    fn bf16_is_within_its_rounding_of_the_definition_on_any_thread_count() {
+        if !crate::conv_bf16::available() {
+            println!("skipped: this CPU has no AVX-512 BF16");
+            assert!(Precision::Bf16.check().is_err(), "bf16 must be refused where it cannot run");
+            return;
+        }
+        for (case, &(cin, cout, k, p, d)) in
+            [(3, 8, 3, 1, 1), (40, 16, 3, 2, 2), (24, 12, 2, 4, 8), (33, 5, 3, 0, 1), (70, 9, 1, 0, 1)]
+                .iter()
+                .enumerate()
+        {
+            let (h, w) = (37, 61 + case);
+            let x = Dense { c: cin, h, w, data: pseudo(cin * h * w, case as u32) };
+            let weight = pseudo(cout * cin * k * k, 100 + case as u32);
+            let bias = pseudo(cout, 200 + case as u32);
+            let fp32 = Conv2d::new(weight.clone(), [cout, cin, k, k], Some(bias.clone()), p, d, None, false)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let mut bf16 = fp32.clone();
+            bf16.set_precision(Precision::Bf16).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(bf16.precision(), Precision::Bf16);
+            let run = |conv: &Conv2d, threads: usize| {
+                let pool =
+                    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap_or_else(|e| panic!("{e}"));
+                pool.install(|| conv.forward(&x).unwrap_or_else(|e| panic!("{e}")))
+            };
+            let got = run(&bf16, 1);
+            assert_eq!(got.data, run(&bf16, 3).data, "case {case}: bf16 depends on the thread count");
+            let want = reference(&x, &weight, cout, k, p, d, &bias);
+            let abs_w: Vec<f32> = weight.iter().map(|v| v.abs()).collect();
+            let abs_x = Dense { data: x.data.iter().map(|v| v.abs()).collect(), ..x.clone() };
+            let magnitude = reference(&abs_x, &abs_w, cout, k, p, d, &vec![0.0; cout]);
+            let mut worst = 0.0f32;
+            for ((g, r), m) in got.data.iter().zip(&want.data).zip(&magnitude.data) {
+                // Each term's two factors are rounded by at most 2^-9 relative each.
+                let bound = m * (2.0 / 512.0 + 1.0 / (512.0 * 512.0)) + 1e-5;
+                assert!((g - r).abs() <= bound, "case {case}: {g} vs {r} (bound {bound})");
+                worst = worst.max((g - r).abs() / m.max(1e-6));
+            }
+            assert_ne!(got.data, run(&fp32, 1).data, "case {case}: bf16 gave fp32's values");
+            println!("case {case}: bf16 error at most {worst:.2e} of the terms' magnitude");
+        }
+        let mut back =
+            Conv2d::new(pseudo(2 * 3 * 9, 1), [2, 3, 3, 3], None, 1, 1, None, false).unwrap_or_else(|e| panic!("{e}"));
+        back.set_precision(Precision::Bf16).unwrap_or_else(|e| panic!("{e}"));
+        back.set_precision(Precision::Fp32).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back.precision(), Precision::Fp32);
     }
 
     #[test]

@@ -71,6 +71,15 @@ pub fn caffe_input(image: &RgbImage) -> Dense {
 }
 
 impl D2Net {
+    /// Runs the convolutions in `precision` (the 1x1 heads stay fp32).
+    ///
+    /// # Errors
+    /// bf16 on a CPU without AVX-512 BF16.
+    pub fn set_precision(&mut self, precision: crate::conv::Precision) -> Result<(), Error> {
+        crate::layers::set_precision(&mut self.blocks, precision)?;
+        Ok(())
+    }
+
     /// Loads a RoRD / D2-Net checkpoint (`{'model': state_dict}`, keys
     /// `dense_feature_extraction.model.N.*`; also accepts the bare `model.N.*` keys).
     pub fn from_checkpoint(ck: &Checkpoint) -> Result<Self, Error> {

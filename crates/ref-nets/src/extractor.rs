@@ -51,6 +51,10 @@ pub struct NetConfig {
     pub ref_descriptors: RefDescriptors,
     /// RoRD / D2-Net extraction.
     pub d2net: D2NetConfig,
+    /// The convolutions' arithmetic (fp32 unless asked; left out of the fingerprint's
+    /// settings when fp32, so fp32 caches are unchanged).
+    #[serde(skip_serializing_if = "crate::conv::Precision::is_fp32")]
+    pub precision: crate::conv::Precision,
 }
 
 enum Net {
@@ -125,6 +129,12 @@ impl NetExtractor {
             }
             Method::Rord => Net::Rord(D2Net::from_checkpoint(&ck)?),
         };
+        let mut net = net;
+        match &mut net {
+            Net::R2d2(n) => n.set_precision(config.precision)?,
+            Net::Ref(n) => n.set_precision(config.precision)?,
+            Net::Rord(n) => n.set_precision(config.precision)?,
+        }
         let weights_hash = hash_path(weights)?;
         let cfg = serde_json::to_string(&config).map_err(|e| Error::Layer(e.to_string()))?;
         let mut parts =

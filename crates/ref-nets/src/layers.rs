@@ -53,6 +53,14 @@ impl ConvBlock {
     }
 }
 
+/// Runs every block's convolution in `precision` from now on.
+///
+/// # Errors
+/// bf16 on a CPU without AVX-512 BF16.
+pub fn set_precision(blocks: &mut [ConvBlock], precision: crate::conv::Precision) -> Result<(), Error> {
+    blocks.iter_mut().try_for_each(|b| b.conv.set_precision(precision))
+}
+
 /// Runs `blocks` in order. Each convolution writes straight into the zero-bordered layout the
 /// next one reads, and the two largest buffers are reused from layer to layer.
 pub fn run_blocks(blocks: &[ConvBlock], input: &Dense) -> Result<Dense, Error> {

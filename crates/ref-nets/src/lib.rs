@@ -14,6 +14,7 @@
 //! reference implementations output them.
 
 pub mod conv;
+pub mod conv_bf16;
 pub mod d2net;
 pub mod dense;
 pub mod detect;

@@ -158,6 +158,15 @@ pub struct R2d2Net {
 }
 
 impl R2d2Net {
+    /// Runs the convolutions in `precision` (the 1x1 heads stay fp32).
+    ///
+    /// # Errors
+    /// bf16 on a CPU without AVX-512 BF16.
+    pub fn set_precision(&mut self, precision: crate::conv::Precision) -> Result<(), Error> {
+        crate::layers::set_precision(&mut self.blocks, precision)?;
+        Ok(())
+    }
+
     /// Builds the network from an official checkpoint (`{'net': ..., 'state_dict': ...}`, keys
     /// with or without `module.`) or from a safetensors file with a `net` metadata entry.
     pub fn from_checkpoint(ck: &Checkpoint) -> Result<Self, Error> {

@@ -158,6 +158,16 @@ fn repeat_fields(v: &[f32], group: usize) -> Vec<f32> {
 }
 
 impl RefNet {
+    /// Runs the convolutions in `precision` (the 1x1 heads stay fp32).
+    ///
+    /// # Errors
+    /// bf16 on a CPU without AVX-512 BF16.
+    pub fn set_precision(&mut self, precision: crate::conv::Precision) -> Result<(), Error> {
+        crate::layers::set_precision(&mut self.blocks, precision)?;
+        crate::layers::set_precision(&mut self.post, precision)?;
+        Ok(())
+    }
+
     /// Builds ReF from a checkpoint in any of the accepted forms.
     pub fn from_checkpoint(ck: &Checkpoint, arch: RefArch) -> Result<Self, Error> {
         let l = Loader::new(ck, "ref");

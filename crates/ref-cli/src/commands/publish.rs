@@ -265,6 +265,7 @@ fn colmap_database(
         single_scale: false,
         unpooled: false,
         config: None,
+        precision: crate::args::PrecisionArg::Fp32,
     }
     .eval_config()?
     .build()?;

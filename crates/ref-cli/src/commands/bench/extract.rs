@@ -23,6 +23,80 @@ pub struct ExtractBenchArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// With `--precision bf16`: also time the fp32 network (alternating, image by image) and
+    /// report how far the bf16 features are from fp32's: keypoints at the same position,
+    /// moved, missing; descriptor cosines and score differences of the kept ones.
+    #[arg(long)]
+    pub against_fp32: bool,
+}
+
+/// How bf16 features differ from fp32's on the same images.
+#[derive(Debug, Default, Serialize)]
+struct Drift {
+    /// fp32 time per image (median) over bf16's.
+    fp32_per_image_s_median: f64,
+    /// bf16's median time over fp32's.
+    time_ratio: f64,
+    /// fp32 keypoints, over all images.
+    keypoints_fp32: usize,
+    /// bf16 keypoints, over all images.
+    keypoints_bf16: usize,
+    /// bf16 keypoints at an fp32 keypoint's position (within 1e-3 px).
+    same_position: usize,
+    /// bf16 keypoints within 1 px of an fp32 keypoint, but not at it.
+    within_1px: usize,
+    /// bf16 keypoints farther than 1 px from every fp32 keypoint.
+    new: usize,
+    /// Smallest and mean descriptor cosine of same-position keypoints.
+    cosine_min: f64,
+    cosine_mean: f64,
+    /// Largest score difference of same-position keypoints, relative to the fp32 score.
+    score_rel_max: f64,
+}
+
+fn drift(pairs: &[(ref_features::Features, ref_features::Features)]) -> Drift {
+    let mut d = Drift { cosine_min: 1.0, ..Drift::default() };
+    let mut cos_sum = 0.0;
+    for (f32f, bf) in pairs {
+        d.keypoints_fp32 += f32f.len();
+        d.keypoints_bf16 += bf.len();
+        // Nearest fp32 keypoint of each bf16 keypoint, through a grid of 1 px cells.
+        let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+        for (i, k) in f32f.keypoints.iter().enumerate() {
+            grid.entry((k.x.floor() as i64, k.y.floor() as i64)).or_default().push(i);
+        }
+        for (j, k) in bf.keypoints.iter().enumerate() {
+            let (cx, cy) = (k.x.floor() as i64, k.y.floor() as i64);
+            let mut best: Option<(f32, usize)> = None;
+            for gx in cx - 1..=cx + 1 {
+                for gy in cy - 1..=cy + 1 {
+                    for &i in grid.get(&(gx, gy)).map_or(&[][..], |v| v.as_slice()) {
+                        let o = &f32f.keypoints[i];
+                        let dist = (o.x - k.x).hypot(o.y - k.y);
+                        if best.is_none_or(|(b, _)| dist < b) {
+                            best = Some((dist, i));
+                        }
+                    }
+                }
+            }
+            match best {
+                Some((dist, i)) if dist <= 1e-3 => {
+                    d.same_position += 1;
+                    let (a, b) =
+                        (&f32f.descriptors[i * f32f.dim..][..f32f.dim], &bf.descriptors[j * bf.dim..][..bf.dim]);
+                    let c: f64 = a.iter().zip(b).map(|(x, y)| f64::from(*x) * f64::from(*y)).sum();
+                    d.cosine_min = d.cosine_min.min(c);
+                    cos_sum += c;
+                    let (s0, s1) = (f64::from(f32f.scores[i]), f64::from(bf.scores[j]));
+                    d.score_rel_max = d.score_rel_max.max((s1 - s0).abs() / s0.abs().max(1e-12));
+                }
+                Some((dist, _)) if dist <= 1.0 => d.within_1px += 1,
+                _ => d.new += 1,
+            }
+        }
+    }
+    d.cosine_mean = cos_sum / d.same_position.max(1) as f64;
+    d
 }
 
 #[derive(Debug, Serialize)]
@@ -38,27 +112,56 @@ struct Report {
     per_image_s_min: f64,
     images_per_s: f64,
     keypoints_per_image: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    against_fp32: Option<Drift>,
 }
 
 pub fn run(a: &ExtractBenchArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let extractor = a.extractor.build()?;
     let load_s = t0.elapsed().as_secs_f64();
+    let twin = if a.against_fp32 {
+        if a.extractor.precision != crate::args::PrecisionArg::Bf16 {
+            crate::exit::usage!("--against-fp32 compares a --precision bf16 network with its fp32 twin");
+        }
+        let mut fp32 = a.extractor.clone();
+        fp32.precision = crate::args::PrecisionArg::Fp32;
+        Some(fp32.build()?)
+    } else {
+        None
+    };
     let images = a.images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
     let mut keypoints = 0usize;
+    let mut compared = Vec::new();
     for img in &images {
-        keypoints += extractor.extract(img)?.len();
+        let f = extractor.extract(img)?;
+        keypoints += f.len();
+        if let Some(t) = &twin {
+            compared.push((t.extract(img)?, f));
+        }
     }
-    let mut times = Vec::new();
+    let (mut times, mut twin_times) = (Vec::new(), Vec::new());
     for _ in 0..a.repeats.max(1) {
         for img in &images {
             let t = Instant::now();
             std::hint::black_box(extractor.extract(img)?);
             times.push(t.elapsed().as_secs_f64());
+            if let Some(x) = &twin {
+                let t = Instant::now();
+                std::hint::black_box(x.extract(img)?);
+                twin_times.push(t.elapsed().as_secs_f64());
+            }
         }
     }
     times.sort_by(f64::total_cmp);
+    twin_times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
+    let drift = twin.as_ref().map(|_| {
+        let mut d = drift(&compared);
+        d.fp32_per_image_s_median = twin_times[twin_times.len() / 2];
+        d.time_ratio = median / d.fp32_per_image_s_median;
+        d
+    });
     let r = Report {
         method: extractor.method().into(),
         images: images.len(),
@@ -71,6 +174,7 @@ pub fn run(a: &ExtractBenchArgs) -> anyhow::Result<()> {
         per_image_s_min: times[0],
         images_per_s: 1.0 / median,
         keypoints_per_image: keypoints as f64 / images.len() as f64,
+        against_fp32: drift,
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
@@ -88,6 +192,21 @@ pub fn run(a: &ExtractBenchArgs) -> anyhow::Result<()> {
             r.keypoints_per_image,
             load_s
         );
+        if let Some(d) = &r.against_fp32 {
+            println!(
+                "against fp32: {:.1} ms/image median, bf16/fp32 time {:.3}; keypoints {} (fp32 {}): {} at the same position, {} moved by at most 1 px, {} new; descriptor cosine min {:.5} mean {:.6}; largest relative score change {:.2e}",
+                1e3 * d.fp32_per_image_s_median,
+                d.time_ratio,
+                d.keypoints_bf16,
+                d.keypoints_fp32,
+                d.same_position,
+                d.within_1px,
+                d.new,
+                d.cosine_min,
+                d.cosine_mean,
+                d.score_rel_max
+            );
+        }
     }
     Ok(())
 }
