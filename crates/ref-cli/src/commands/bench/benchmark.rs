@@ -37,6 +37,9 @@ pub struct BenchmarkArgs {
     /// Flight conditions (a preset or file) [default: render's].
     #[arg(long)]
     pub conditions: Option<String>,
+    /// The networks' convolution arithmetic, passed to every `eval` (`eval --precision`).
+    #[arg(long, value_enum, default_value_t = crate::args::PrecisionArg::Fp32)]
+    pub precision: crate::args::PrecisionArg,
     /// Remove what an earlier run left in --out (its `dataset/`, `results/` and report) first.
     #[arg(long)]
     pub force: bool,
@@ -116,6 +119,9 @@ pub fn run(a: &BenchmarkArgs) -> anyhow::Result<()> {
             ["eval", "--dataset", &ds, "--out", &res, "--method", m, "--json"].map(String::from).to_vec();
         if let Some(n) = a.max_queries {
             args.extend(["--max-queries".into(), n.to_string()]);
+        }
+        if a.precision == crate::args::PrecisionArg::Bf16 {
+            args.extend(["--precision".into(), "bf16".into()]);
         }
         let (stage, stdout) = timed(&exe, &format!("eval {m}"), &args)?;
         let summary: serde_json::Value = serde_json::from_str(&stdout)
