@@ -579,6 +579,9 @@ fn train_under_random_flight_conditions() {
     assert!(stderr(&o2).contains("only --steps may change"), "{}", stderr(&o2));
     ok(&args("2", "random", true));
     let fresh = dir.path().join("y.safetensors").to_string_lossy().into_owned();
+    let o4 = run(&["train", "--arch", "ref", "--out", &fresh, "--conditions-ramp", "100", "--quiet"]);
+    assert_eq!(o4.status.code(), Some(USAGE), "{}", stderr(&o4));
+    assert!(stderr(&o4).contains("--conditions-ramp"), "{}", stderr(&o4));
     let o3 = run(&["train", "--arch", "ref", "--out", &fresh, "--conditions", "sunny", "--quiet"]);
     assert_eq!(o3.status.code(), Some(USAGE), "{}", stderr(&o3));
     assert!(stderr(&o3).contains("--conditions"), "{}", stderr(&o3));

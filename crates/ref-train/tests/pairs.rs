@@ -158,6 +158,15 @@ fn flight_conditions_change_the_look_and_not_the_geometry() {
     let json = |c: &DataConfig| serde_json::to_string(c).unwrap_or_else(|e| panic!("{e}"));
     assert!(!json(&clean()).contains("conditions"), "plain configs stay as they were");
     assert!(json(&lit_config).contains("\"conditions\""));
+    // A ramp over many pairs leaves the first pairs plain; over one pair, none.
+    let ramped = |ramp_pairs| {
+        source(DataConfig { conditions: ConditionsConfig { ramp_pairs, ..ConditionsConfig::random() }, ..clean() }, 21)
+    };
+    let (long, short) = (ramped(1 << 40), ramped(1));
+    for i in 0..3 {
+        assert_eq!(bytes(&pair(&long, i)), bytes(&pair(&plain, i)), "pair {i}: the ramp has not started");
+        assert_eq!(bytes(&pair(&short, i)), bytes(&pair(&lit, i)), "pair {i}: the ramp is over");
+    }
     // A bad range is refused when the source is made, naming the field.
     let bad = DataConfig {
         conditions: ConditionsConfig { exposure_ev: [1.0, -1.0], ..ConditionsConfig::random() },

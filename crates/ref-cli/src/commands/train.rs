@@ -83,6 +83,11 @@ pub struct TrainArgs {
     /// [default: plain].
     #[arg(long, value_parser = ["plain", "random"])]
     pub conditions: Option<String>,
+    /// With `--conditions random`: phase the conditions in over the first N steps (step s
+    /// renders a pair under conditions with probability about s / N, otherwise plainly)
+    /// [default: 0, all from the first step].
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<u64>::new().range(0..=1_000_000_000))]
+    pub conditions_ramp: Option<u64>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -178,6 +183,12 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             config.data.tint = ref_train::data::TintConfig::default();
         }
         None => {}
+    }
+    if let Some(steps) = args.conditions_ramp {
+        if !config.data.conditions.enabled {
+            usage!("--conditions-ramp phases in --conditions random, which this run does not use");
+        }
+        config.data.conditions.ramp_pairs = steps.saturating_mul(config.batch as u64);
     }
     if args.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
         usage!("{}: --out must name a .safetensors file", args.out.display());

@@ -77,6 +77,12 @@ pub struct ConditionsConfig {
     /// Meteorological visibility of a hazy view, metres, log-uniform, within 100 to 1e6.
     /// Default 2,000 to 20,000.
     pub visibility_m: [f32; 2],
+    /// Phase conditions in over the first this many pairs: pair `i` is rendered under drawn
+    /// conditions with probability `min(1, (i + 1) / ramp_pairs)`, otherwise plainly (0: every
+    /// pair from the first). R2D2's loss pushes the reliability to 0 wherever AP is below its
+    /// `base`, which on hard pairs is everywhere at the start (measured: RoRD-style's mean
+    /// reliability fell to 0.02 in 100 steps under full conditions).
+    pub ramp_pairs: u64,
 }
 
 impl Default for ConditionsConfig {
@@ -101,6 +107,7 @@ impl Default for ConditionsConfig {
             jpeg_quality: [55, 95],
             haze_probability: 0.5,
             visibility_m: [2_000.0, 20_000.0],
+            ramp_pairs: 0,
         }
     }
 }
@@ -177,6 +184,12 @@ impl ConditionsConfig {
     fn at(&self, t: f32) -> Conditions {
         let u = [t; 16];
         self.build(&u, [true; 5], 0)
+    }
+
+    /// Whether pair `index` is rendered under conditions, from a uniform `u` in [0, 1) drawn
+    /// for it ([`Self::ramp_pairs`]).
+    pub(crate) fn applies_to(&self, index: u64, u: f64) -> bool {
+        self.enabled && (self.ramp_pairs == 0 || u < ((index + 1) as f64 / self.ramp_pairs as f64).min(1.0))
     }
 
     /// Draws one view's conditions (always the same number of draws, enabled or not, so
@@ -305,6 +318,20 @@ mod tests {
         bad(ConditionsConfig { jpeg_probability: 1.5, ..d() }, "jpeg_probability");
         bad(ConditionsConfig { max_exposure_time_s: -0.01, ..d() }, "max_exposure_time_s");
         bad(ConditionsConfig { jpeg_quality: [0, 90], ..d() }, "jpeg_quality");
+    }
+
+    #[test]
+    fn a_ramp_phases_conditions_in_linearly() {
+        let c = ConditionsConfig { ramp_pairs: 1000, ..ConditionsConfig::random() };
+        let mut rng = stream(5, 0, Stream::Conditions);
+        let on = |range: std::ops::Range<u64>, rng: &mut Pcg64| {
+            range.clone().filter(|&i| c.applies_to(i, rng.random::<f64>())).count() as f64
+                / (range.end - range.start) as f64
+        };
+        let (early, late, after) = (on(0..200, &mut rng), on(800..1000, &mut rng), on(1000..1200, &mut rng));
+        assert!(early < 0.2 && late > 0.8 && after == 1.0, "{early} {late} {after}");
+        assert!(!ConditionsConfig { ramp_pairs: 10, ..ConditionsConfig::default() }.applies_to(50, 0.0), "off is off");
+        assert!(ConditionsConfig::random().applies_to(0, 0.999), "no ramp: every pair");
     }
 
     #[test]

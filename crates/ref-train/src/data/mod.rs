@@ -221,7 +221,11 @@ impl PairSource {
         let (city, city_seed) = (self.cities.get(k)?, self.cities.seed(k));
         let c = &self.config;
         let mut look_rng = stream(self.seed, index, Stream::Conditions);
-        let looks = [c.conditions.draw(&mut look_rng), c.conditions.draw(&mut look_rng)];
+        let mut looks = [c.conditions.draw(&mut look_rng), c.conditions.draw(&mut look_rng)];
+        // Drawn after the looks, so a ramp leaves every pair's drawn conditions as they were.
+        if !c.conditions.applies_to(index, look_rng.random::<f64>()) {
+            looks = [None, None];
+        }
         let (a, b, mut flow, mut counts, kind) = if synthetic {
             let mut streams = synthetic::SyntheticStreams {
                 view: stream(self.seed, index, Stream::View),
