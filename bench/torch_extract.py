@@ -13,7 +13,7 @@ Usage (PyTorch from PyPI: `pip install torch==2.5.1 numpy pillow`):
   python bench/torch_extract.py --method r2d2 --weights W.pt [--single-scale] IMG... [--repeats 5]
 Prints one JSON object like `ref-dataset bench extract --json`.
 """
-import argparse, json, os, re, statistics, sys, time
+import argparse, contextlib, json, os, re, statistics, sys, time
 
 import numpy as np
 import torch
@@ -179,6 +179,7 @@ def main():
     ap.add_argument("--weights", required=True)
     ap.add_argument("--r2d2-repo")
     ap.add_argument("--single-scale", action="store_true")
+    ap.add_argument("--bf16", action="store_true", help="run under torch.autocast('cpu', dtype=torch.bfloat16): oneDNN's bf16 convolutions")
     ap.add_argument("--top-k", type=int, default=5000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
@@ -202,7 +203,8 @@ def main():
             t = ((torch.from_numpy(arr).permute(2, 0, 1)[None].float() / 255) - MEAN) / STD
         imgs.append(t)
     times, kps = [], 0
-    with torch.no_grad():
+    precision = torch.autocast("cpu", dtype=torch.bfloat16) if a.bf16 else contextlib.nullcontext()
+    with torch.no_grad(), precision:
         for t in imgs:
             kps += len(fn(t, a.single_scale, a.top_k)[0])
         for _ in range(a.repeats):
@@ -211,7 +213,7 @@ def main():
                 fn(t, a.single_scale, a.top_k)
                 times.append(time.perf_counter() - s)
     med = statistics.median(times)
-    print(json.dumps({"method": a.method, "peer": "pytorch " + torch.__version__, "images": len(imgs),
+    print(json.dumps({"method": a.method, "peer": "pytorch " + torch.__version__ + (" bf16 autocast" if a.bf16 else ""), "images": len(imgs),
                       "width": imgs[0].shape[3], "height": imgs[0].shape[2], "threads": torch.get_num_threads(),
                       "repeats": a.repeats, "load_s": load_s, "per_image_s_median": med, "per_image_s_min": min(times),
                       "images_per_s": 1 / med, "keypoints_per_image": kps / len(imgs)}, indent=1))
