@@ -238,6 +238,12 @@ fn equivariance_against_the_e2cnn_reference() {
             nets.push((what, ref_net_of(&weights.join(file))));
         }
     }
+    // More trained networks to measure (docs/training.md's table), comma-separated.
+    let extra = std::env::var("REF_EQUIVARIANCE_WEIGHTS").unwrap_or_default();
+    let extra: Vec<String> = extra.split(',').filter(|p| !p.is_empty()).map(str::to_owned).collect();
+    for path in &extra {
+        nets.push((path.as_str(), ref_net_of(Path::new(path))));
+    }
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(s.join("golden/ref_c8/equivariance_results.json")).unwrap_or_else(|e| panic!("{e}")),
     )
