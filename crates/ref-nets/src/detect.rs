@@ -184,6 +184,9 @@ pub fn extract_multiscale(net: &dyn ConfidenceNet, image: &RgbImage, cfg: &Pyram
             let c = out.reliability.channel(0)[y * ow + x];
             let q = out.repeatability.channel(0)[y * ow + x];
             let d: Vec<f32> = (0..dim).map(|k| out.descriptors.data[(k * oh + y) * ow + x]).collect();
+            if is_zero(&d) {
+                continue;
+            }
             let kp = Keypoint {
                 x: x as f32 * w as f32 / nw as f32,
                 y: y as f32 * h as f32 / nh as f32,
@@ -198,18 +201,18 @@ pub fn extract_multiscale(net: &dyn ConfidenceNet, image: &RgbImage, cfg: &Pyram
         f.scores.push(score);
         f.descriptors.extend_from_slice(&d);
     }
-    Ok(without_zero_descriptors(f.top_k(cfg.top_k)))
+    Ok(f.top_k(cfg.top_k))
 }
 
-/// Drops the keypoints whose descriptor is zero: where every channel of a network with a ReLU
-/// before its descriptor (ReF) is zero, L2 normalisation (PyTorch's, and ours) leaves a zero
-/// vector, which has no direction to match by and would only pair by ties. Applied after the
-/// top-k, so an image without such a keypoint keeps exactly the features it had (and its
-/// cache entries stay valid); an image with one keeps one keypoint fewer.
-fn without_zero_descriptors(f: Features) -> Features {
-    let keep: Vec<usize> =
-        (0..f.len()).filter(|&i| f.descriptor(i).iter().map(|v| v * v).sum::<f32>() > 0.25).collect();
-    if keep.len() == f.len() { f } else { f.select(&keep) }
+/// Whether a descriptor is zero: where every channel of a network with a ReLU before its
+/// descriptor (ReF) is zero, L2 normalisation (PyTorch's, and ours) leaves a zero vector,
+/// which has no direction to match by and would only pair by ties. Such peaks are skipped
+/// before the top-k, so they never take the place of a keypoint that can match: a network
+/// trained under flight conditions put its highest confidences exactly there (a constant
+/// reliability and repeatability where the descriptor is zero) and, filtered after the
+/// top-k, kept no keypoint at all.
+fn is_zero(d: &[f32]) -> bool {
+    d.iter().map(|v| v * v).sum::<f32>() <= 0.25
 }
 
 #[cfg(test)]
@@ -244,7 +247,7 @@ mod tests {
     }
 
     #[test]
-    fn keypoints_without_a_descriptor_are_dropped_after_the_top_k() {
+    fn keypoints_without_a_descriptor_are_skipped_before_the_top_k() {
         // Two peaks: the stronger one has a zero descriptor (every channel zero there).
         struct TwoPeaks;
         impl ConfidenceNet for TwoPeaks {
@@ -270,10 +273,11 @@ mod tests {
         assert_eq!(all.len(), 1, "the zero-descriptor peak is dropped");
         assert_eq!((all.keypoints[0].x, all.keypoints[0].y), (5.0, 5.0));
         all.validate().unwrap_or_else(|e| panic!("{e}"));
-        // After the top-k: with k = 1 the stronger, descriptor-less peak takes the place and
-        // is then dropped, leaving none (so features without such peaks never change).
+        // Before the top-k: with k = 1 the stronger, descriptor-less peak does not take the
+        // place of the one that can match (filtered after the top-k, none was left).
         let one = extract_multiscale(&TwoPeaks, &image, &cfg(Some(1))).unwrap_or_else(|e| panic!("{e}"));
-        assert!(one.is_empty());
+        assert_eq!(one.len(), 1);
+        assert_eq!((one.keypoints[0].x, one.keypoints[0].y), (5.0, 5.0));
     }
 
     #[test]

@@ -142,6 +142,9 @@ impl NetExtractor {
         if matches!(&net, Net::R2d2(n) if n.arch.fast) {
             parts.push(FAST_UPSAMPLING.as_bytes());
         }
+        if matches!(&net, Net::Ref(_)) {
+            parts.push(ZERO_DESCRIPTORS_BEFORE_TOP_K.as_bytes());
+        }
         let fingerprint = fingerprint_hash(&parts);
         Ok(NetExtractor { name, net, config, fingerprint })
     }
@@ -155,6 +158,12 @@ impl NetExtractor {
 /// from burn's `interpolate` to [`crate::resize::bilinear`] (PyTorch's own formula), which moves
 /// values by up to 1 ulp. Other networks' features, and so their caches, are unchanged.
 const FAST_UPSAMPLING: &str = "fast-upsampling/ref-nets-bilinear";
+
+/// Part of ReF's fingerprints only: peaks with a zero descriptor are skipped before the top-k
+/// instead of dropped after it (`detect::is_zero`), so an image that had such a peak among its
+/// best keeps a full top-k. Only ReF's descriptors (a ReLU before the pooling) can be zero;
+/// R2D2's are normalised convolution outputs, so their features and caches are unchanged.
+const ZERO_DESCRIPTORS_BEFORE_TOP_K: &str = "zero-descriptors/before-top-k";
 
 /// Refuses a checkpoint with a NaN or infinite weight: such a network detects nothing, and
 /// silently giving zero keypoints would read as a method failing the benchmark.
