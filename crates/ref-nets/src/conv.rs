@@ -698,21 +698,27 @@ mod tests {
         y
     }
 
+    /// `(cin, cout, k, padding, dilation)`: gathered and per-tap paths, R2D2's 2x2 layers,
+    /// dilations, no padding, and bands that do not divide the height.
+    const SHAPES: [(usize, usize, usize, usize, usize); 5] =
+        [(3, 8, 3, 1, 1), (40, 16, 3, 2, 2), (24, 12, 2, 4, 8), (33, 5, 3, 0, 1), (70, 9, 1, 0, 1)];
+
+    /// Input, weight, bias and the fp32 layer of test case `case`.
+    fn layer_case(case: usize) -> (Dense, Vec<f32>, Vec<f32>, Conv2d) {
+        let (cin, cout, k, p, d) = SHAPES[case];
+        let (h, w) = (37, 61 + case);
+        let x = Dense { c: cin, h, w, data: pseudo(cin * h * w, case as u32) };
+        let weight = pseudo(cout * cin * k * k, 100 + case as u32);
+        let bias = pseudo(cout, 200 + case as u32);
+        let conv = Conv2d::new(weight.clone(), [cout, cin, k, k], Some(bias.clone()), p, d, None, false)
+            .unwrap_or_else(|e| panic!("{e}"));
+        (x, weight, bias, conv)
+    }
+
     #[test]
     fn matches_the_definition_for_every_layer_shape() {
-        // (cin, cout, k, padding, dilation): gathered and per-tap paths, R2D2's 2x2 layers,
-        // dilations, no padding, and bands that do not divide the height.
-        for (case, &(cin, cout, k, p, d)) in
-            [(3, 8, 3, 1, 1), (40, 16, 3, 2, 2), (24, 12, 2, 4, 8), (33, 5, 3, 0, 1), (70, 9, 1, 0, 1)]
-                .iter()
-                .enumerate()
-        {
-            let (h, w) = (37, 61 + case);
-            let x = Dense { c: cin, h, w, data: pseudo(cin * h * w, case as u32) };
-            let weight = pseudo(cout * cin * k * k, 100 + case as u32);
-            let bias = pseudo(cout, 200 + case as u32);
-            let conv = Conv2d::new(weight.clone(), [cout, cin, k, k], Some(bias.clone()), p, d, None, false)
-                .unwrap_or_else(|e| panic!("{e}"));
+        for (case, &(_, cout, k, p, d)) in SHAPES.iter().enumerate() {
+            let (x, weight, bias, conv) = layer_case(case);
             let got = conv.forward(&x).unwrap_or_else(|e| panic!("{e}"));
             let want = reference(&x, &weight, cout, k, p, d, &bias);
             assert_eq!((got.c, got.h, got.w), (want.c, want.h, want.w), "case {case}");
@@ -732,17 +738,8 @@ mod tests {
             assert!(Precision::Bf16.check().is_err(), "bf16 must be refused where it cannot run");
             return;
         }
-        for (case, &(cin, cout, k, p, d)) in
-            [(3, 8, 3, 1, 1), (40, 16, 3, 2, 2), (24, 12, 2, 4, 8), (33, 5, 3, 0, 1), (70, 9, 1, 0, 1)]
-                .iter()
-                .enumerate()
-        {
-            let (h, w) = (37, 61 + case);
-            let x = Dense { c: cin, h, w, data: pseudo(cin * h * w, case as u32) };
-            let weight = pseudo(cout * cin * k * k, 100 + case as u32);
-            let bias = pseudo(cout, 200 + case as u32);
-            let fp32 = Conv2d::new(weight.clone(), [cout, cin, k, k], Some(bias.clone()), p, d, None, false)
-                .unwrap_or_else(|e| panic!("{e}"));
+        for (case, &(_, cout, k, p, d)) in SHAPES.iter().enumerate() {
+            let (x, weight, bias, fp32) = layer_case(case);
             let mut bf16 = fp32.clone();
             bf16.set_precision(Precision::Bf16).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(bf16.precision(), Precision::Bf16);
