@@ -277,10 +277,9 @@ pub(crate) fn render_under(
         .linear_rgb
         .as_deref()
         .ok_or_else(|| TrainError::config("conditions", "the rasteriser returned no linear image"))?;
-    // The drone flies along its heading (body +X); in the camera frame (OpenCV: x right,
-    // y down, z forward) that velocity is camera_from_world times the world's.
-    let h = pose.heading_deg.to_radians();
-    let world = glam::DVec3::new(h.cos(), 0.0, -h.sin()) * conditions.viewpoint.speed_m_s;
+    // The drone flies along its heading (as the benchmark's flights do); in the camera frame
+    // (OpenCV: x right, y down, z forward) that velocity is camera_from_world times the world's.
+    let world = ref_capture::conditions::velocity_m_s(&pose.drone(), conditions.viewpoint.speed_m_s);
     let v = camera.world_from_camera.matrix3.transpose() * world;
     let exposure = ref_sensor::Exposure {
         width: frame.width,

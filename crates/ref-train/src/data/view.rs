@@ -162,14 +162,7 @@ pub struct ViewPose {
 impl ViewPose {
     /// The camera pose: `world_from_body * tilt * nadir` (see `ref-rig`'s frames).
     pub fn world_from_camera(&self) -> DAffine3 {
-        let drone = DronePose {
-            index: 0,
-            distance_m: 0.0,
-            position: DVec3::from(self.position),
-            pitch_rad: 0.0,
-            roll_rad: 0.0,
-            heading_rad: self.heading_deg.to_radians(),
-        };
+        let drone = self.drone();
         let tilted = body_from_camera(&RigCamera {
             name: String::new(),
             yaw_deg: 0.0,
@@ -177,6 +170,21 @@ impl ViewPose {
             roll_deg: 0.0,
         });
         drone.world_from_body() * DAffine3::from_mat3(DMat3::from_rotation_x(self.bank_deg.to_radians())) * tilted
+    }
+}
+
+impl ViewPose {
+    /// The drone of this view, level (its tilt belongs to the camera, see
+    /// [`ViewPose::world_from_camera`]).
+    pub(crate) fn drone(&self) -> DronePose {
+        DronePose {
+            index: 0,
+            distance_m: 0.0,
+            position: DVec3::from(self.position),
+            pitch_rad: 0.0,
+            roll_rad: 0.0,
+            heading_rad: self.heading_deg.to_radians(),
+        }
     }
 }
 
