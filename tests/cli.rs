@@ -1273,3 +1273,56 @@ fn bench_benchmark_times_every_stage_of_a_fresh_run() {
     assert_eq!(o5.status.code(), Some(USAGE), "{}", stderr(&o5));
     assert!(stderr(&o5).contains("no-such-method") && !bad.join("dataset").exists(), "{}", stderr(&o5));
 }
+
+#[test]
+fn bench_compare_counts_changed_decisions_and_feature_drift_between_two_runs() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ds = tmp.path().join("ds");
+    common::fixture::tiny_dataset(&ds);
+    let d = ds.to_string_lossy().into_owned();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    for (out, k) in [(&a, "128"), (&b, "1")] {
+        let o = out.to_string_lossy().into_owned();
+        ok(&["eval", "--dataset", &d, "--out", &o, "--method", "sift", "--top-k", k, "--max-queries", "2"]);
+    }
+    let (ra, rb) = (a.join("sift").to_string_lossy().into_owned(), b.join("sift").to_string_lossy().into_owned());
+    let (ca, cb) = (a.join("cache").to_string_lossy().into_owned(), b.join("cache").to_string_lossy().into_owned());
+    let report = |args: &[&str]| -> serde_json::Value {
+        let mut all = vec!["bench", "compare", "--json"];
+        all.extend_from_slice(args);
+        serde_json::from_str(&ok(&all)).unwrap_or_else(|e| panic!("bench compare {args:?}: {e}"))
+    };
+    // A run against itself: nothing changed, every keypoint in place.
+    let same = report(&[&ra, &ra, "--cache", &ca]);
+    let groups = same["decisions"]["groups"].as_array().cloned().unwrap_or_default();
+    let all = groups.last().cloned().unwrap_or_default();
+    assert_eq!(all["label"], "all");
+    assert!(all["retrievals"].as_u64().is_some_and(|n| n > 0) && all["top1_changed"] == 0, "{same}");
+    let f = &same["features"][0];
+    assert!(f["images"].as_u64().is_some_and(|n| n > 0) && f["same_position"] == f["keypoints_b"], "{f}");
+    assert_eq!(f["new"], 0);
+    // The best keypoint of each image is one of its 128 best: it is at one of a's positions with
+    // the same descriptor (the drift measure pairs by image, not by cache key).
+    let sub = report(&[&ra, &rb, "--cache", &ca, &cb]);
+    let f = &sub["features"][0];
+    let (ka, kb) = (f["keypoints_a"].as_u64().unwrap_or(0), f["keypoints_b"].as_u64().unwrap_or(0));
+    assert!(kb > 0 && kb < ka && f["same_position"].as_u64() == Some(kb), "{f}");
+    assert!(f["cosine_min"].as_f64().is_some_and(|c| c > 0.999_999), "{f}");
+    let text = ok(&["bench", "compare", &ra, &rb]);
+    assert!(text.contains("top-1 reference changed:") && text.contains("| all |"), "{text}");
+    // Bad input: a folder without results, another dataset's run, features not in the cache.
+    let o = run(&["bench", "compare", &ra, &tmp.path().to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
+    assert!(stderr(&o).contains("recall.json"), "{}", stderr(&o));
+    let other = tmp.path().join("other.json");
+    let text = std::fs::read_to_string(Path::new(&ra).join("recall.json")).unwrap_or_default();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}"));
+    v["dataset"] = "elsewhere".into();
+    std::fs::write(&other, v.to_string()).unwrap_or_else(|e| panic!("{e}"));
+    let o = run(&["bench", "compare", &ra, &other.to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
+    assert!(stderr(&o).contains("different datasets"), "{}", stderr(&o));
+    let o = run(&["bench", "compare", &ra, &rb, "--cache", &ca]);
+    assert_eq!(o.status.code(), Some(INPUT), "b's features are not in a's cache: {}", stderr(&o));
+    assert!(stderr(&o).contains("no sift features"), "{}", stderr(&o));
+}

@@ -42,12 +42,18 @@ impl FeatureCache {
         FeatureCache { root: root.into() }
     }
 
+    /// The folder of one extractor configuration's entries (`method` and `fingerprint` as
+    /// the extractor gives them, or as `recall.json` records them).
+    pub fn folder(&self, method: &str, fingerprint: &str) -> PathBuf {
+        let dir = fingerprint_hash(&[fingerprint.as_bytes()]);
+        self.root.join(method).join(&dir[..16])
+    }
+
     /// The entry of an image (by content hash) for an extractor.
     pub fn entry(&self, extractor: &dyn FeatureExtractor, image_sha256: &str) -> PathBuf {
         let fp = extractor.fingerprint();
         let key = fingerprint_hash(&[image_sha256.as_bytes(), fp.as_bytes()]);
-        let dir = fingerprint_hash(&[fp.as_bytes()]);
-        self.root.join(extractor.method()).join(&dir[..16]).join(format!("{}.safetensors", &key[..32]))
+        self.folder(extractor.method(), &fp).join(format!("{}.safetensors", &key[..32]))
     }
 
     /// Reads a cached entry; `Ok(None)` when absent or unreadable.

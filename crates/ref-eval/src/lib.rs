@@ -19,6 +19,7 @@
 //! network code.
 
 pub mod cache;
+pub mod compare;
 pub mod config;
 pub mod interval;
 pub mod metrics;

@@ -195,6 +195,35 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<FeatureFile, Error> {
     Ok(FeatureFile { header, features })
 }
 
+/// Reads only a feature file's header (the safetensors JSON header's metadata), without its
+/// tensors or checksum: enough to tell which image and configuration a file holds.
+pub fn read_header(path: &Path) -> Result<FeatureHeader, Error> {
+    use std::io::Read as _;
+    let bad = |reason: String| Error::Format { path: path.to_path_buf(), reason };
+    let io = |source| Error::Io { path: path.to_path_buf(), source };
+    let mut f = ref_files::open_regular(path, ref_files::MAX_DATASET_FILE_BYTES).map_err(io)?;
+    let mut len = [0u8; 8];
+    f.read_exact(&mut len).map_err(|_| bad("shorter than a safetensors header".into()))?;
+    let n = u64::from_le_bytes(len);
+    // safetensors' own limit on a header.
+    if n > 100_000_000 {
+        return Err(bad(format!("header of {n} bytes, more than safetensors allows")));
+    }
+    let mut json = vec![0u8; n as usize];
+    f.read_exact(&mut json).map_err(|_| bad("truncated in its header".into()))?;
+    let v: serde_json::Value = serde_json::from_slice(&json).map_err(|e| bad(format!("header: {e}")))?;
+    let meta = v
+        .get("__metadata__")
+        .and_then(|m| m.get(META_KEY))
+        .and_then(|m| m.as_str())
+        .ok_or_else(|| bad(format!("no `{META_KEY}` metadata (not written by ref-dataset?)")))?;
+    let header: FeatureHeader = serde_json::from_str(meta).map_err(|e| bad(format!("metadata: {e}")))?;
+    if header.format != FORMAT {
+        return Err(bad(format!("format `{}`, this build reads `{FORMAT}`", header.format)));
+    }
+    Ok(header)
+}
+
 /// Reads a feature file.
 pub fn read_features(path: &Path) -> Result<FeatureFile, Error> {
     let bytes = ref_files::read_regular(path, ref_files::MAX_DATASET_FILE_BYTES)
@@ -224,6 +253,11 @@ mod tests {
         let back = read_features(&p).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(back.features, f);
         assert_eq!(back.header.method, "r2d2");
+        assert_eq!(read_header(&p).unwrap_or_else(|e| panic!("{e}")), back.header, "the header alone");
+        let cut = dir.path().join("cut.safetensors");
+        std::fs::write(&cut, &b1[..20]).unwrap_or_else(|e| panic!("{e}"));
+        let e = read_header(&cut).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("cut.safetensors") && e.contains("truncated in its header"), "{e}");
         assert_eq!(to_bytes("r2d2", "fp", "img.png", &f).unwrap_or_default(), b1, "the same bytes every time");
         // Any changed byte is refused by the checksum: in the header (a name that still
         // parses), in a tensor.

@@ -12,10 +12,12 @@
 //! D2-Net, so keypoints compare directly with theirs. A camera matrix K from `intrinsics.json`
 //! puts pixel centres at integer + 0.5; a keypoint `(x, y)` is at `(x + 0.5, y + 0.5)` there.
 
+pub mod drift;
 pub mod file;
 pub mod image;
 
-pub use file::{FeatureFile, FeatureHeader, read_features, to_bytes, to_bytes_of};
+pub use drift::FeatureDrift;
+pub use file::{FeatureFile, FeatureHeader, read_features, read_header, to_bytes, to_bytes_of};
 pub use image::RgbImage;
 
 /// One detected keypoint.

@@ -30,73 +30,15 @@ pub struct ExtractBenchArgs {
     pub against_fp32: bool,
 }
 
-/// How bf16 features differ from fp32's on the same images.
-#[derive(Debug, Default, Serialize)]
+/// How bf16 features differ from fp32's on the same images (`a` is fp32, `b` bf16).
+#[derive(Debug, Serialize)]
 struct Drift {
     /// fp32 time per image (median) over bf16's.
     fp32_per_image_s_median: f64,
     /// bf16's median time over fp32's.
     time_ratio: f64,
-    /// fp32 keypoints, over all images.
-    keypoints_fp32: usize,
-    /// bf16 keypoints, over all images.
-    keypoints_bf16: usize,
-    /// bf16 keypoints at an fp32 keypoint's position (within 1e-3 px).
-    same_position: usize,
-    /// bf16 keypoints within 1 px of an fp32 keypoint, but not at it.
-    within_1px: usize,
-    /// bf16 keypoints farther than 1 px from every fp32 keypoint.
-    new: usize,
-    /// Smallest and mean descriptor cosine of same-position keypoints.
-    cosine_min: f64,
-    cosine_mean: f64,
-    /// Largest score difference of same-position keypoints, relative to the fp32 score.
-    score_rel_max: f64,
-}
-
-fn drift(pairs: &[(ref_features::Features, ref_features::Features)]) -> Drift {
-    let mut d = Drift { cosine_min: 1.0, ..Drift::default() };
-    let mut cos_sum = 0.0;
-    for (f32f, bf) in pairs {
-        d.keypoints_fp32 += f32f.len();
-        d.keypoints_bf16 += bf.len();
-        // Nearest fp32 keypoint of each bf16 keypoint, through a grid of 1 px cells.
-        let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
-        for (i, k) in f32f.keypoints.iter().enumerate() {
-            grid.entry((k.x.floor() as i64, k.y.floor() as i64)).or_default().push(i);
-        }
-        for (j, k) in bf.keypoints.iter().enumerate() {
-            let (cx, cy) = (k.x.floor() as i64, k.y.floor() as i64);
-            let mut best: Option<(f32, usize)> = None;
-            for gx in cx - 1..=cx + 1 {
-                for gy in cy - 1..=cy + 1 {
-                    for &i in grid.get(&(gx, gy)).map_or(&[][..], |v| v.as_slice()) {
-                        let o = &f32f.keypoints[i];
-                        let dist = (o.x - k.x).hypot(o.y - k.y);
-                        if best.is_none_or(|(b, _)| dist < b) {
-                            best = Some((dist, i));
-                        }
-                    }
-                }
-            }
-            match best {
-                Some((dist, i)) if dist <= 1e-3 => {
-                    d.same_position += 1;
-                    let (a, b) =
-                        (&f32f.descriptors[i * f32f.dim..][..f32f.dim], &bf.descriptors[j * bf.dim..][..bf.dim]);
-                    let c: f64 = a.iter().zip(b).map(|(x, y)| f64::from(*x) * f64::from(*y)).sum();
-                    d.cosine_min = d.cosine_min.min(c);
-                    cos_sum += c;
-                    let (s0, s1) = (f64::from(f32f.scores[i]), f64::from(bf.scores[j]));
-                    d.score_rel_max = d.score_rel_max.max((s1 - s0).abs() / s0.abs().max(1e-12));
-                }
-                Some((dist, _)) if dist <= 1.0 => d.within_1px += 1,
-                _ => d.new += 1,
-            }
-        }
-    }
-    d.cosine_mean = cos_sum / d.same_position.max(1) as f64;
-    d
+    #[serde(flatten)]
+    features: ref_features::FeatureDrift,
 }
 
 #[derive(Debug, Serialize)]
@@ -157,10 +99,12 @@ pub fn run(a: &ExtractBenchArgs) -> anyhow::Result<()> {
     twin_times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     let drift = twin.as_ref().map(|_| {
-        let mut d = drift(&compared);
-        d.fp32_per_image_s_median = twin_times[twin_times.len() / 2];
-        d.time_ratio = median / d.fp32_per_image_s_median;
-        d
+        let fp32_median = twin_times[twin_times.len() / 2];
+        Drift {
+            fp32_per_image_s_median: fp32_median,
+            time_ratio: median / fp32_median,
+            features: ref_features::FeatureDrift::of(compared.iter().map(|(a, b)| (a, b))),
+        }
     });
     let r = Report {
         method: extractor.method().into(),
@@ -192,13 +136,13 @@ pub fn run(a: &ExtractBenchArgs) -> anyhow::Result<()> {
             r.keypoints_per_image,
             load_s
         );
-        if let Some(d) = &r.against_fp32 {
+        if let Some(Drift { fp32_per_image_s_median, time_ratio, features: d }) = &r.against_fp32 {
             println!(
                 "against fp32: {:.1} ms/image median, bf16/fp32 time {:.3}; keypoints {} (fp32 {}): {} at the same position, {} moved by at most 1 px, {} new; descriptor cosine min {:.5} mean {:.6}; largest relative score change {:.2e}",
-                1e3 * d.fp32_per_image_s_median,
-                d.time_ratio,
-                d.keypoints_bf16,
-                d.keypoints_fp32,
+                1e3 * fp32_per_image_s_median,
+                time_ratio,
+                d.keypoints_b,
+                d.keypoints_a,
                 d.same_position,
                 d.within_1px,
                 d.new,

@@ -7,6 +7,7 @@
 //! so a peer renderer can draw exactly the same frames.
 
 mod benchmark;
+mod compare;
 mod extract;
 
 use crate::args::{AaArg, ImportArgs, parse_size};
@@ -31,6 +32,9 @@ pub enum BenchCommand {
     /// The whole default benchmark from nothing (render both flights, evaluate each method
     /// with a fresh feature cache), timed stage by stage.
     Benchmark(benchmark::BenchmarkArgs),
+    /// Two runs side by side (fp32 and bf16, two verifiers, two versions): the retrieval
+    /// decisions that differ, per angle, and with `--cache` how far the features moved.
+    Compare(compare::CompareArgs),
 }
 
 #[derive(Debug, Args)]
@@ -136,6 +140,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Render(args) => render(&args),
         BenchCommand::Extract(args) => extract::run(&args),
         BenchCommand::Benchmark(args) => benchmark::run(&args),
+        BenchCommand::Compare(args) => compare::run(&args),
     }
 }
 
