@@ -299,19 +299,7 @@ mod tests {
                 retrievals.push(retrieval(10 * q, Some(yaw), &c, &cfg, |_, _| 0.3, |_, _| Some(1.0)));
             }
         }
-        EvalResult {
-            format: crate::report::FORMAT.into(),
-            method: "m".into(),
-            method_config: None,
-            dataset: "d".into(),
-            query_trajectory: "yellow".into(),
-            reference_trajectory: "brown".into(),
-            extractors: Vec::new(),
-            config: cfg,
-            rows: Vec::new(),
-            retrievals,
-            pairs_scored: 16,
-        }
+        crate::report::tests::fixture(cfg, Vec::new(), retrievals)
     }
 
     #[test]

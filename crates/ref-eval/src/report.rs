@@ -248,10 +248,10 @@ pub fn read_results(path: &Path) -> Result<EvalResult, EvalError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::EvalConfig;
-    use crate::metrics::{mean_row, recall_row, retrieval};
+    use crate::metrics::{RecallRow, Retrieval, mean_row, recall_row, retrieval};
 
     /// A result of 4 queries at 2 angles: candidates 5 m and 20 m away.
     fn result() -> EvalResult {
@@ -273,6 +273,11 @@ mod tests {
             })
             .collect();
         rows.push(mean_row(&retrievals.iter().collect::<Vec<_>>(), &cfg));
+        fixture(cfg, rows, retrievals)
+    }
+
+    /// A result of method `m` on dataset `d` (`yellow` against `brown`, 16 pairs scored).
+    pub(crate) fn fixture(config: EvalConfig, rows: Vec<RecallRow>, retrievals: Vec<Retrieval>) -> EvalResult {
         EvalResult {
             format: FORMAT.into(),
             method: "m".into(),
@@ -281,7 +286,7 @@ mod tests {
             query_trajectory: "yellow".into(),
             reference_trajectory: "brown".into(),
             extractors: Vec::new(),
-            config: cfg,
+            config,
             rows,
             retrievals,
             pairs_scored: 16,
