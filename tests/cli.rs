@@ -587,6 +587,87 @@ fn train_under_random_flight_conditions() {
     assert!(stderr(&o3).contains("--conditions"), "{}", stderr(&o3));
 }
 
+/// `--init` fine-tunes: a run started from another run's checkpoint records the file's SHA-256
+/// and says so in its checkpoint's label; the checkpoint decides the architecture (flags that
+/// would change it, a ReF checkpoint for `--arch rord-style` and a missing file are refused
+/// before anything is written), and `--resume` accepts only the file the run began from.
+/// `--rotation full` draws RoRD-style's rotations over the whole circle from the first step;
+/// `--rotation-step-deg` widens the adaptive range faster.
+#[test]
+fn train_init_fine_tunes_from_a_checkpoint() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let path = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    let train = |out: &str, steps: &'static str, extra: &[&str]| {
+        let mut a = common::cli::TINY_TRAIN.to_vec();
+        a.extend(["--out", out, "--steps", steps]);
+        a.extend(extra.iter().copied());
+        run(&a)
+    };
+    let (base, tuned) = (path("base.safetensors"), path("tuned.safetensors"));
+    let o = train(&base, "1", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = train(&tuned, "1", &["--init", &base, "--rotation", "full"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cfg = std::fs::read_to_string(dir.path().join("tuned.safetensors.train/config.json"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let cfg: serde_json::Value = serde_json::from_str(&cfg).unwrap_or_else(|e| panic!("{e}"));
+    let (sha, _) = ref_dataset_format::hash::sha256_file(Path::new(&base)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(cfg["init"]["sha256"], serde_json::json!(sha), "{cfg}");
+    assert_eq!(cfg["data"]["rotation"]["adaptive"], serde_json::Value::Null, "--rotation full: {cfg}");
+    assert_eq!(cfg["data"]["rotation"]["ramp_pairs"], serde_json::json!(0), "{cfg}");
+    let ck = ref_weights::load(Path::new(&tuned)).unwrap_or_else(|e| panic!("{e}"));
+    let label = ck.extra.get("label").and_then(|v| v.as_str()).unwrap_or_default().to_string();
+    assert!(label.contains("fine-tuned from base.safetensors"), "{label}");
+    // A run from scratch records no init.
+    let cfg0 = std::fs::read_to_string(dir.path().join("base.safetensors.train/config.json")).unwrap_or_default();
+    assert!(!cfg0.contains("\"init\""), "{cfg0}");
+    // Resumed: the same file is fine, another is refused, and a run from scratch takes none.
+    let o = train(&tuned, "2", &["--init", &base, "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../weights");
+    let rord = shipped.join("rord-style.safetensors").to_string_lossy().into_owned();
+    let o = train(&tuned, "3", &["--init", &rord, "--resume"]);
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
+    assert!(stderr(&o).contains("fine-tuned from"), "{}", stderr(&o));
+    let o = train(&base, "2", &["--init", &rord, "--resume"]);
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
+    assert!(stderr(&o).contains("random weights"), "{}", stderr(&o));
+    // Refused before anything is written.
+    let refmodel = shipped.join("ref.safetensors").to_string_lossy().into_owned();
+    let missing = path("none.safetensors");
+    for (extra, code, says) in [
+        (vec!["--init", base.as_str(), "--mchan", "1"], USAGE, "leave them out"),
+        (vec!["--init", refmodel.as_str()], USAGE, "holds a ref network"),
+        (vec!["--init", missing.as_str()], INPUT, "none.safetensors"),
+    ] {
+        let fresh = path("x.safetensors");
+        let o = train(&fresh, "1", &extra);
+        assert_eq!(o.status.code(), Some(code), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{extra:?}: {}", stderr(&o));
+        assert!(!dir.path().join("x.safetensors.train").exists(), "{extra:?}");
+    }
+    for (extra, says) in [
+        (vec!["--arch", "ref", "--rotation", "full"], "--rotation"),
+        (vec!["--arch", "rord-style", "--rotation", "full", "--rotation-step-deg", "2"], "--rotation-step-deg"),
+        (vec!["--arch", "rord-style", "--rotation-step-deg", "0"], "above 0"),
+    ] {
+        let fresh = path("x.safetensors");
+        let mut a = vec!["train", "--out", fresh.as_str(), "--quiet"];
+        a.extend(extra.iter().copied());
+        let o = run(&a);
+        assert_eq!(o.status.code(), Some(USAGE), "{a:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{a:?}: {}", stderr(&o));
+        assert!(!dir.path().join("x.safetensors.train").exists(), "{a:?}");
+    }
+    // A faster adaptive range is recorded in the config.
+    let quick = path("quick.safetensors");
+    let o = train(&quick, "1", &["--init", &base, "--rotation-step-deg", "1.5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cfg = std::fs::read_to_string(dir.path().join("quick.safetensors.train/config.json")).unwrap_or_default();
+    let cfg: serde_json::Value = serde_json::from_str(&cfg).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(cfg["data"]["rotation"]["adaptive"]["step_deg"], serde_json::json!(1.5), "{cfg}");
+}
+
 #[test]
 fn train_checkpoints_resumes_and_refuses_a_clash() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));

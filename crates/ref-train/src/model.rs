@@ -514,12 +514,10 @@ impl Model {
         match &self.arch {
             Arch::RordStyle { .. } => {
                 let r = self.arch.r2d2().ok_or_else(|| TrainError::Model("not R2D2".into()))?;
-                for (l, s) in self.layers.iter().zip(r.layers()) {
-                    if let Some(bn) = l.bn {
-                        let run = &self.running[bn.stats];
-                        out.push((format!("ops.{}.running_mean", s.index + 1), t(vec![l.cout], &run.mean)?));
-                        out.push((format!("ops.{}.running_var", s.index + 1), t(vec![l.cout], &run.var)?));
-                    }
+                for (i, prefix) in self.running_prefixes()?.iter().enumerate() {
+                    let run = &self.running[i];
+                    out.push((format!("{prefix}.running_mean"), t(vec![run.mean.len()], &run.mean)?));
+                    out.push((format!("{prefix}.running_var"), t(vec![run.var.len()], &run.var)?));
                 }
                 meta.insert("net".into(), r.net_string());
                 meta.insert(
@@ -529,7 +527,7 @@ impl Model {
             }
             Arch::Ref { .. } => {
                 for (li, l) in self.layers.iter().enumerate() {
-                    let (Some(s), Some(bn)) = (&l.steer, l.bn) else { continue };
+                    let Some(s) = &l.steer else { continue };
                     let conv = 3 * li;
                     let key = format!(
                         "body.{conv}._basisexpansion.block_expansion_('{}', 'regular').sampled_basis",
@@ -540,17 +538,11 @@ impl Model {
                         format!("body.{conv}.bias_expansion"),
                         t(vec![l.cout, s.n_out], &regular_bias_expansion(s.group, s.n_out))?,
                     ));
-                    let run = &self.running[bn.stats];
-                    let norm = format!("body.{}.batch_norm_[{}]", conv + 1, s.group.order);
-                    out.push((format!("{norm}.running_mean"), t(vec![s.n_out], &run.mean)?));
-                    out.push((format!("{norm}.running_var"), t(vec![s.n_out], &run.var)?));
                 }
-                for (j, l) in self.layers[self.pooled_at.min(self.layers.len())..].iter().enumerate() {
-                    if let Some(bn) = l.bn {
-                        let run = &self.running[bn.stats];
-                        out.push((format!("post.{j}.bn.running_mean"), t(vec![l.cout], &run.mean)?));
-                        out.push((format!("post.{j}.bn.running_var"), t(vec![l.cout], &run.var)?));
-                    }
+                for (i, prefix) in self.running_prefixes()?.iter().enumerate() {
+                    let run = &self.running[i];
+                    out.push((format!("{prefix}.running_mean"), t(vec![run.mean.len()], &run.mean)?));
+                    out.push((format!("{prefix}.running_var"), t(vec![run.var.len()], &run.var)?));
                 }
                 let ref_arch = self.arch.ref_arch().ok_or_else(|| TrainError::Model("not ReF".into()))?;
                 meta.insert(
@@ -573,6 +565,78 @@ impl Model {
         Ok((out, meta))
     }
 
+    /// The checkpoint key prefix of each BatchNorm's running statistics, in the order of
+    /// [`Model::running`]: `ops.N` (R2D2's `nn.BatchNorm2d` after convolution `N - 1`),
+    /// `body.N.batch_norm_[G]` (e2cnn's InnerBatchNorm) or `post.J.bn`.
+    fn running_prefixes(&self) -> Result<Vec<String>, TrainError> {
+        let mut names = vec![String::new(); self.running.len()];
+        let specs = self.arch.r2d2().map(|r| r.layers());
+        for (li, l) in self.layers.iter().enumerate() {
+            let Some(bn) = l.bn else { continue };
+            let name = match (&specs, &l.steer) {
+                (Some(specs), _) => {
+                    let s = specs.get(li).ok_or_else(|| TrainError::Model("R2D2 layers out of step".into()))?;
+                    format!("ops.{}", s.index + 1)
+                }
+                (None, Some(s)) => format!("body.{}.batch_norm_[{}]", 3 * li + 1, s.group.order),
+                (None, None) => format!("post.{}.bn", li - self.pooled_at),
+            };
+            let slot = names.get_mut(bn.stats).ok_or_else(|| TrainError::Model("BatchNorm out of step".into()))?;
+            *slot = name;
+        }
+        Ok(names)
+    }
+
+    /// Replaces every trainable parameter and BatchNorm statistic with the checkpoint's (the
+    /// start of a fine-tuning run, `ref-dataset train --init`): each under the name this
+    /// network exports it by, with `module.` prefixes (`nn.DataParallel`'s) removed, and of the
+    /// same shape. The fixed C_N basis is not read: it follows from the architecture, which
+    /// [`arch_of_checkpoint`] reads from the same file. Returns the number of values read.
+    ///
+    /// # Errors
+    /// A missing tensor, a tensor of another shape, or values that are not finite.
+    pub fn load_weights(&mut self, ck: &ref_weights::Checkpoint) -> Result<usize, TrainError> {
+        let ck = ck.clone().strip_prefix("module.");
+        let path = ck.path.clone();
+        let read = |name: &str, shape: &[usize]| -> Result<Vec<f32>, TrainError> {
+            let tensor = ck.require(name).map_err(|e| TrainError::io(&path, e))?;
+            let n: usize = shape.iter().product();
+            // e2cnn stores the basis coefficients flat; R2D2 its filters as OIHW.
+            if tensor.shape.as_slice() != shape && !(shape.len() == 1 && tensor.shape.iter().product::<usize>() == n) {
+                return Err(TrainError::io(
+                    &path,
+                    format!(
+                        "`{name}` has shape {:?}, this network needs {shape:?} (another architecture?)",
+                        tensor.shape
+                    ),
+                ));
+            }
+            let values = tensor.to_f32().map_err(|e| TrainError::io(&path, e))?;
+            if let Some(bad) = values.iter().position(|v| !v.is_finite()) {
+                return Err(TrainError::io(&path, format!("`{name}`: value {bad} is {}", values[bad])));
+            }
+            Ok(values)
+        };
+        let mut count = 0;
+        let mut params = self.params.clone();
+        for i in 0..params.len() {
+            params.values[i] = read(&params.names[i], &params.shapes[i])?;
+            count += params.values[i].len();
+        }
+        let mut running = self.running.clone();
+        for (r, prefix) in running.iter_mut().zip(self.running_prefixes()?) {
+            r.mean = read(&format!("{prefix}.running_mean"), &[r.mean.len()])?;
+            r.var = read(&format!("{prefix}.running_var"), &[r.var.len()])?;
+            if let Some(bad) = r.var.iter().position(|v| *v < 0.0) {
+                return Err(TrainError::io(&path, format!("`{prefix}.running_var`: value {bad} is negative")));
+            }
+            count += r.mean.len() + r.var.len();
+        }
+        self.params = params;
+        self.running = running;
+        Ok(count)
+    }
+
     /// The filters of every layer as plain OIHW arrays (for the equivariance checks).
     pub fn expanded_filters(&self) -> Vec<Vec<f32>> {
         self.layers
@@ -583,6 +647,45 @@ impl Model {
             })
             .collect()
     }
+}
+
+/// The network a checkpoint holds, as a training architecture: an R2D2 checkpoint's `net`
+/// entry (the official `.pt` files, or RoRD-style weights this crate exported) gives
+/// [`Arch::RordStyle`]; the `ref_arch` metadata of a ReF checkpoint this crate exported gives
+/// [`Arch::Ref`].
+///
+/// # Errors
+/// Neither entry, or an R2D2 network the training model does not build
+/// (`Fast_Quad_L2Net_ConfCFS`, `relu22=True`).
+pub fn arch_of_checkpoint(ck: &ref_weights::Checkpoint) -> Result<Arch, TrainError> {
+    let text = |key: &str| ck.extra.get(key).and_then(|v| v.as_str()).map(str::to_string);
+    let wrong = |problem: String| TrainError::io(&ck.path, problem);
+    if let Some(net) = text("net") {
+        let r = R2d2Arch::parse(&net).map_err(|e| wrong(format!("its `net` entry: {e}")))?;
+        if r.fast || r.relu22 {
+            return Err(wrong(format!("`{net}`: training builds `Quad_L2Net_ConfCFS` without relu22 only")));
+        }
+        return Ok(Arch::RordStyle { mchan: r.mchan, dim: r.dim });
+    }
+    if let Some(json) = text("ref_arch") {
+        let r: RefArch = serde_json::from_str(&json).map_err(|e| wrong(format!("its `ref_arch` entry: {e}")))?;
+        let arch = Arch::Ref {
+            fields: r.fields,
+            dilations: r.dilations,
+            kernel: r.kernel,
+            group: r.group,
+            post_convs: r.post_convs,
+        };
+        if let Some(problem) = arch.problem() {
+            return Err(wrong(format!("its `ref_arch` entry: {problem}")));
+        }
+        return Ok(arch);
+    }
+    Err(wrong(
+        "no `net` entry (an R2D2 checkpoint) and no `ref_arch` metadata (a ReF checkpoint `ref-dataset train` wrote): \
+         cannot tell which network it holds"
+            .into(),
+    ))
 }
 
 /// A 1-D tensor's values.

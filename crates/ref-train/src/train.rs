@@ -48,6 +48,43 @@ pub struct TrainConfig {
     pub loss: LossConfig,
     /// Steps between checkpoints.
     pub checkpoint_every: usize,
+    /// The checkpoint the weights start from (fine-tuning), instead of a random
+    /// initialisation from `seed`; absent in runs from scratch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<InitFrom>,
+}
+
+/// The starting weights of a fine-tuning run: the file and its SHA-256, which a fresh run
+/// checks before reading it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitFrom {
+    /// As given on the command line.
+    pub path: PathBuf,
+    /// Hex SHA-256 of the file's bytes.
+    pub sha256: String,
+}
+
+impl InitFrom {
+    /// `path` with its SHA-256 computed now.
+    ///
+    /// # Errors
+    /// The file cannot be read.
+    pub fn of(path: &Path) -> Result<InitFrom, TrainError> {
+        let (sha256, _) = ref_dataset_format::hash::sha256_file(path)?;
+        Ok(InitFrom { path: path.to_path_buf(), sha256 })
+    }
+
+    /// `path` with its SHA-256, and the architecture of the network it holds
+    /// ([`crate::model::arch_of_checkpoint`]).
+    ///
+    /// # Errors
+    /// The file cannot be read, is not a checkpoint, or holds no network training builds.
+    pub fn read(path: &Path) -> Result<(InitFrom, Arch), TrainError> {
+        let init = InitFrom::of(path)?;
+        let ck = ref_weights::load(path).map_err(|e| TrainError::io(path, e))?;
+        Ok((init, crate::model::arch_of_checkpoint(&ck)?))
+    }
 }
 
 impl TrainConfig {
@@ -86,6 +123,7 @@ impl TrainConfig {
             weight_decay: 5e-4,
             loss,
             checkpoint_every: 25,
+            init: None,
         })
     }
 
@@ -215,6 +253,33 @@ fn save_safetensors(
     write_atomic(path, &bytes)
 }
 
+/// Reads a fine-tuning run's starting weights into `model`, after checking that the file is
+/// the one recorded and holds this architecture.
+fn load_init(model: &mut Model, init: &InitFrom) -> Result<(), TrainError> {
+    let (sha256, _) = ref_dataset_format::hash::sha256_file(&init.path)?;
+    if sha256 != init.sha256 {
+        return Err(TrainError::Conflict {
+            path: init.path.clone(),
+            problem: format!("changed since the run was configured (SHA-256 {sha256}, recorded {})", init.sha256),
+        });
+    }
+    let ck = ref_weights::load(&init.path).map_err(|e| TrainError::io(&init.path, e))?;
+    let arch = crate::model::arch_of_checkpoint(&ck)?;
+    if arch != model.arch {
+        return Err(TrainError::Conflict {
+            path: init.path.clone(),
+            problem: format!(
+                "holds {} ({}), not the network being trained ({})",
+                arch.name(),
+                serde_json::to_string(&arch).unwrap_or_default(),
+                serde_json::to_string(&model.arch).unwrap_or_default()
+            ),
+        });
+    }
+    model.load_weights(&ck)?;
+    Ok(())
+}
+
 impl Trainer {
     /// Starts a run writing to `out`, or continues the one there when `resume` is set.
     ///
@@ -228,6 +293,9 @@ impl Trainer {
         let source = PairSource::new(config.data.clone(), config.data_seed)?;
         let device = Device::flex().autodiff();
         let mut model = Model::new(config.arch.clone(), config.seed)?;
+        if let Some(init) = config.init.as_ref().filter(|_| !state.exists()) {
+            load_init(&mut model, init)?;
+        }
         let zeros = |m: &Model| m.params.values.iter().map(|v| vec![0.0; v.len()]).collect::<Vec<_>>();
         let mut t = Trainer {
             adam: Adam { m: zeros(&model), v: zeros(&model) },
@@ -485,6 +553,15 @@ impl Trainer {
         let (tensors, mut meta) = self.model.export()?;
         meta.insert("steps".into(), self.step.to_string());
         meta.insert("train_config".into(), String::from_utf8_lossy(&cfg).into_owned());
+        if let Some(init) = &self.config.init {
+            let file =
+                init.path.file_name().map_or_else(|| init.path.display().to_string(), |n| n.to_string_lossy().into());
+            meta.insert("init".into(), format!("{file} (SHA-256 {})", init.sha256));
+            if let Some(label) = meta.get_mut("label") {
+                // Weights fine-tuned from a published checkpoint carry its licence: say so.
+                *label = label.replacen(" trained by ", &format!(" fine-tuned from {file} by "), 1);
+            }
+        }
         save_safetensors(&self.out, &tensors, meta)?;
         Ok(())
     }

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::ProgressBar;
 use ref_train::model::Arch;
-use ref_train::train::{TrainConfig, Trainer, saved_config, state_dir};
+use ref_train::train::{InitFrom, TrainConfig, Trainer, saved_config, state_dir};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -88,9 +88,39 @@ pub struct TrainArgs {
     /// [default: 0, all from the first step].
     #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<u64>::new().range(0..=1_000_000_000))]
     pub conditions_ramp: Option<u64>,
+    /// RoRD-style only: how `b`'s rotation is drawn. `adaptive` (the recipe): within a range
+    /// that starts at 0 and widens while the network keeps its mean AP at 0.5; `full`:
+    /// uniformly over 0-360 degrees from the first step (RoRD's own recipe, which fine-tunes a
+    /// pretrained network; from random weights this collapsed, see docs/training.md)
+    /// [default: adaptive].
+    #[arg(long, value_parser = ["adaptive", "full"])]
+    pub rotation: Option<String>,
+    /// RoRD-style with the adaptive range: degrees the range widens by (either way) after each
+    /// step whose last 25 steps kept the mean AP at 0.5 [default: 0.45, the full circle in 400
+    /// steps at the earliest]; a pretrained `--init` network matches well from the start and
+    /// can widen faster. Above 0, at most 180.
+    #[arg(long, value_name = "DEG", value_parser = rotation_step)]
+    pub rotation_step_deg: Option<f64>,
+    /// Fine-tune: start from this checkpoint's weights and BatchNorm statistics instead of a
+    /// random initialisation (Adam starts afresh). An official R2D2 checkpoint for
+    /// `--arch rord-style` (`r2d2_WASF_N16.pt`: its `net` entry sets --mchan and --dim, so
+    /// RoRD-style becomes RoRD's own recipe, a pretrained network fine-tuned with rotation
+    /// augmentation), or a checkpoint `ref-dataset train` wrote for the same architecture.
+    /// Its SHA-256 goes into `config.json`; weights derived from a published checkpoint keep
+    /// its licence (the official R2D2 weights: CC BY-NC-SA 3.0).
+    #[arg(long, value_name = "CHECKPOINT")]
+    pub init: Option<PathBuf>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `--rotation-step-deg`: above 0, at most 180.
+fn rotation_step(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= 180.0 => Ok(v),
+        _ => Err(format!("`{s}`: degrees above 0, at most 180")),
+    }
 }
 
 /// The architecture `arch` with the architecture flags applied.
@@ -141,6 +171,53 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         Some(saved) => saved,
         None => recipe,
     };
+    match (&args.init, args.resume) {
+        (Some(path), true) => {
+            // The run continues from its own state; --init may only name the file it began from.
+            let now = InitFrom::of(path).with_context(|| format!("--init {}", path.display()))?;
+            match &config.init {
+                Some(began) if began.sha256 == now.sha256 => {}
+                Some(began) => bail!(
+                    "{}: the run here was fine-tuned from {} (SHA-256 {}), not --init {} (SHA-256 {})",
+                    state_dir(&args.out).display(),
+                    began.path.display(),
+                    began.sha256,
+                    path.display(),
+                    now.sha256
+                ),
+                None => bail!(
+                    "{}: the run here started from random weights, not from --init {}",
+                    state_dir(&args.out).display(),
+                    path.display()
+                ),
+            }
+        }
+        (Some(path), false) => {
+            let (init, arch) = InitFrom::read(path).context("--init")?;
+            if arch.name() != config.arch.name() {
+                usage!(
+                    "--init {} holds a {} network, not {}: train it with --arch {}",
+                    path.display(),
+                    arch.name(),
+                    args.arch,
+                    arch.name()
+                );
+            }
+            // The checkpoint decides the architecture; flags may restate it, not change it.
+            let flagged = with_arch_flags(&arch, args)?;
+            if flagged != arch {
+                usage!(
+                    "--init {} holds {}; the architecture flags ask for {}: leave them out",
+                    path.display(),
+                    serde_json::to_string(&arch).unwrap_or_default(),
+                    serde_json::to_string(&flagged).unwrap_or_default()
+                );
+            }
+            config.arch = arch;
+            config.init = Some(init);
+        }
+        (None, _) => {}
+    }
     // On --resume, architecture flags that change the saved run are refused by
     // `Trainer::open` with the other settings.
     config.arch = with_arch_flags(&config.arch, args)?;
@@ -183,6 +260,24 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             config.data.tint = ref_train::data::TintConfig::default();
         }
         None => {}
+    }
+    if let Some(how) = args.rotation.as_deref() {
+        if !config.data.rotation.enabled {
+            usage!("--rotation is a setting of --arch rord-style (ReF trains without rotation augmentation)");
+        }
+        if how == "full" {
+            config.data.rotation.adaptive = None;
+            config.data.rotation.ramp_pairs = 0;
+        } else if let Some(recipe) = TrainConfig::recipe(&args.arch) {
+            config.data.rotation.adaptive = recipe.data.rotation.adaptive;
+            config.data.rotation.ramp_pairs = recipe.data.rotation.ramp_pairs;
+        }
+    }
+    if let Some(step) = args.rotation_step_deg {
+        match config.data.rotation.adaptive.as_mut().filter(|_| config.data.rotation.enabled) {
+            Some(a) => a.step_deg = step,
+            None => usage!("--rotation-step-deg sets the adaptive rotation range, which this run does not use"),
+        }
     }
     if let Some(steps) = args.conditions_ramp {
         if !config.data.conditions.enabled {
