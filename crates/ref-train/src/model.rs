@@ -511,14 +511,16 @@ impl Model {
         meta.insert("reliability_thr".into(), "0".into());
         meta.insert("repeatability_thr".into(), "0".into());
         meta.insert("arch".into(), serde_json::to_string(&self.arch).map_err(|e| TrainError::Model(e.to_string()))?);
+        // BatchNorm statistics under the names `running_prefixes` gives (the file's tensors are
+        // stored sorted by name, so their order here does not reach the bytes).
+        for (i, prefix) in self.running_prefixes()?.iter().enumerate() {
+            let run = &self.running[i];
+            out.push((format!("{prefix}.running_mean"), t(vec![run.mean.len()], &run.mean)?));
+            out.push((format!("{prefix}.running_var"), t(vec![run.var.len()], &run.var)?));
+        }
         match &self.arch {
             Arch::RordStyle { .. } => {
                 let r = self.arch.r2d2().ok_or_else(|| TrainError::Model("not R2D2".into()))?;
-                for (i, prefix) in self.running_prefixes()?.iter().enumerate() {
-                    let run = &self.running[i];
-                    out.push((format!("{prefix}.running_mean"), t(vec![run.mean.len()], &run.mean)?));
-                    out.push((format!("{prefix}.running_var"), t(vec![run.var.len()], &run.var)?));
-                }
                 meta.insert("net".into(), r.net_string());
                 meta.insert(
                     "label".into(),
@@ -538,11 +540,6 @@ impl Model {
                         format!("body.{conv}.bias_expansion"),
                         t(vec![l.cout, s.n_out], &regular_bias_expansion(s.group, s.n_out))?,
                     ));
-                }
-                for (i, prefix) in self.running_prefixes()?.iter().enumerate() {
-                    let run = &self.running[i];
-                    out.push((format!("{prefix}.running_mean"), t(vec![run.mean.len()], &run.mean)?));
-                    out.push((format!("{prefix}.running_var"), t(vec![run.var.len()], &run.var)?));
                 }
                 let ref_arch = self.arch.ref_arch().ok_or_else(|| TrainError::Model("not ReF".into()))?;
                 meta.insert(
