@@ -826,8 +826,28 @@ fn completions_man_pages_and_json_reports() {
     let methods: serde_json::Value =
         serde_json::from_str(&ok(&["methods", "--json"])).unwrap_or_else(|e| panic!("{e}"));
     let names: Vec<&str> = methods.as_array().into_iter().flatten().filter_map(|m| m["name"].as_str()).collect();
-    assert_eq!(names, ["ref", "rord-style", "r2d2", "sift", "ensemble", "ref-rotation-prior"]);
+    assert_eq!(
+        names,
+        [
+            "ref",
+            "rord-style",
+            "r2d2",
+            "sift",
+            "ensemble",
+            "ref-rotation-prior",
+            "ref-undilated",
+            "ref-c4-undilated",
+            "ref-c16-undilated"
+        ]
+    );
     assert_eq!(methods[4]["extractors"].as_array().map(Vec::len), Some(2), "the ensemble pools two extractors");
+    // The group-order presets name their own shipped networks.
+    for (k, file) in
+        [(6, "ref-undilated.safetensors"), (7, "ref-c4-undilated.safetensors"), (8, "ref-c16-undilated.safetensors")]
+    {
+        let w = methods[k]["default_weights"][0].as_str().unwrap_or_default();
+        assert!(w.ends_with(file), "{}: {w}", methods[k]["name"]);
+    }
     // A dataset verified as JSON.
     let ds = tmp.path().join("ds");
     ref_testkit::fixture::tiny_dataset(&ds);

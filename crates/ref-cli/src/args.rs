@@ -363,6 +363,7 @@ impl ExtractorArgs {
             descriptors: if self.unpooled { Descriptors::Unpooled } else { Descriptors::Pooled },
             settings: self.config.clone(),
             precision: self.precision.into(),
+            shipped: None,
         }
     }
 

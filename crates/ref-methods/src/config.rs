@@ -81,6 +81,10 @@ pub struct ExtractorConfig {
     /// Networks: the convolutions' arithmetic, `fp32` (default) or `bf16` (AVX-512 BF16).
     #[serde(default, skip_serializing_if = "ref_nets::conv::Precision::is_fp32")]
     pub precision: ref_nets::conv::Precision,
+    /// A preset's own shipped weights file (looked up as the defaults are,
+    /// [`crate::weights::shipped`]), used when `weights` is `None`; not part of method files.
+    #[serde(skip)]
+    pub shipped: Option<&'static str>,
 }
 
 impl ExtractorConfig {
@@ -94,6 +98,7 @@ impl ExtractorConfig {
             descriptors: Descriptors::default(),
             settings: None,
             precision: ref_nets::conv::Precision::Fp32,
+            shipped: None,
         }
     }
 }
@@ -190,6 +195,13 @@ pub fn presets() -> Vec<MethodConfig> {
     );
     prior.extractors[0].descriptors = Descriptors::Unpooled;
     prior.rotation_prior = true;
+    // The paper's group-order ablation: the recipe's ReF with every layer undilated, as C8
+    // and with the rotation group C4 or C16 (docs/training.md), each with its shipped weights.
+    let group_order = |name: &str, file: &'static str, description: &str| {
+        let mut m = MethodConfig::single(name, Kind::Ref, description);
+        m.extractors[0].shipped = Some(file);
+        m
+    };
     vec![
         MethodConfig::single("ref", Kind::Ref, "ReF, C8-steerable CNN, group-pooled descriptors (shipped weights)"),
         MethodConfig::single(
@@ -202,6 +214,21 @@ pub fn presets() -> Vec<MethodConfig> {
         MethodConfig::single("sift", Kind::Sift, "SIFT as OpenCV 4.12 computes it (no weights)"),
         ensemble,
         prior,
+        group_order(
+            "ref-undilated",
+            "ref-undilated.safetensors",
+            "ReF, C8-steerable, every layer undilated (the group-order ablation's C8; shipped weights)",
+        ),
+        group_order(
+            "ref-c4-undilated",
+            "ref-c4-undilated.safetensors",
+            "ReF with the rotation group C4 instead of C8, undilated (the paper's group-order ablation; shipped weights)",
+        ),
+        group_order(
+            "ref-c16-undilated",
+            "ref-c16-undilated.safetensors",
+            "ReF with the rotation group C16 instead of C8, undilated (the paper's group-order ablation; shipped weights)",
+        ),
     ]
 }
 

@@ -127,6 +127,9 @@ impl ExtractorConfig {
         if let Some(w) = &self.weights {
             return Ok(w.clone());
         }
+        if let Some(file) = self.shipped {
+            return weights::shipped(self.kind, file);
+        }
         match weights::default_weights(self.kind)? {
             Some(p) => Ok(p),
             None => Err(MethodError::invalid(
@@ -294,8 +297,10 @@ impl MethodSet {
             let joined = names.join("+");
             let (label, folder) = match m.name.as_str() {
                 "ensemble" => (format!("ensemble({joined})"), "ensemble".to_owned()),
-                // Not `ref`: the same extractor, matched differently.
-                n if m.rotation_prior => (n.to_owned(), n.to_owned()),
+                // Not `ref`: the same extractor, matched differently, or another network.
+                n if m.rotation_prior || m.extractors.iter().any(|e| e.shipped.is_some()) => {
+                    (n.to_owned(), n.to_owned())
+                }
                 n if config::is_composed(n) => (joined.clone(), joined.clone()),
                 n => (if m.extractors.len() == 1 { joined.clone() } else { format!("{n}({joined})") }, {
                     if config::is_builtin(n) { joined.clone() } else { n.to_owned() }
@@ -382,6 +387,46 @@ mod tests {
         own.matching = Some(ref_match::MatchConfig { ratio: Some(0.8), ..Default::default() });
         let set = MethodSet::build(&[own], &Overrides::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(set.spec(0, &base).1.matching.ratio, Some(0.8));
+    }
+
+    #[test]
+    fn the_group_order_presets_load_their_own_shipped_networks() {
+        let set = build(&["ref", "ref-undilated", "ref-c4-undilated", "ref-c16-undilated"], &Overrides::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let labels: Vec<(&str, &str)> = set.methods.iter().map(|m| (m.label.as_str(), m.folder.as_str())).collect();
+        assert_eq!(
+            labels,
+            [
+                ("ref", "ref"),
+                ("ref-undilated", "ref-undilated"),
+                ("ref-c4-undilated", "ref-c4-undilated"),
+                ("ref-c16-undilated", "ref-c16-undilated")
+            ],
+            "each its own results folder, none `ref`'s"
+        );
+        assert_eq!(set.extractors.len(), 4, "four networks");
+        let base = ref_eval::EvalConfig::default();
+        for (k, file) in [
+            "ref.safetensors",
+            "ref-undilated.safetensors",
+            "ref-c4-undilated.safetensors",
+            "ref-c16-undilated.safetensors",
+        ]
+        .iter()
+        .enumerate()
+        {
+            let recorded = set.spec(k, &base).0.config.unwrap_or_default();
+            let w = recorded["extractors"][0]["weights"].as_str().unwrap_or_default().to_owned();
+            assert!(std::path::Path::new(&w).file_name().is_some_and(|f| f == *file), "{k}: {w}");
+            assert!(recorded["extractors"][0].get("shipped").is_none(), "not a method-file field: {recorded}");
+        }
+        // `--weights ref=` replaces a preset's own file, as it does the default.
+        let other = Overrides::default().with_weights(&["ref=elsewhere.safetensors".into()]);
+        let e = build(&["ref-c4-undilated"], &other).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("elsewhere.safetensors"), "{e}");
+        // And the preset composes like the others.
+        let c = parse_method("ref-c4-undilated+sift").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.extractors[0].shipped, Some("ref-c4-undilated.safetensors"));
     }
 
     #[test]

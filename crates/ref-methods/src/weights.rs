@@ -1,8 +1,9 @@
 //! The weights this project trains and ships (`ref-dataset train`), used when a method names
 //! none: `weights/ref.safetensors` for `ref` and `weights/rord-style.safetensors` for `rord`
 //! (an R2D2-architecture network trained with rotation augmentation, reported as
-//! `rord-style`). They are looked up in `$REF_WEIGHTS_DIR`, then `./weights`, then the source
-//! tree this binary was built from. R2D2 has no shipped default: its official checkpoints are
+//! `rord-style`), and the group-order ablation's presets' own files (`ref-undilated`,
+//! `ref-c4-undilated`, `ref-c16-undilated`). They are looked up in `$REF_WEIGHTS_DIR`, then
+//! `./weights`, then the source tree this binary was built from. R2D2 has no shipped default: its official checkpoints are
 //! loaded with `--weights`.
 
 use std::path::{Path, PathBuf};
@@ -33,11 +34,17 @@ pub fn search_dirs() -> Vec<PathBuf> {
 /// in none of the folders.
 pub fn default_weights(kind: Kind) -> Result<Option<PathBuf>, MethodError> {
     let Some(file) = shipped_file(kind) else { return Ok(None) };
+    shipped(kind, file).map(Some)
+}
+
+/// A shipped weights file of a kind by name, from the first of [`search_dirs`] that has it; an
+/// error naming the folders searched when none does.
+pub fn shipped(kind: Kind, file: &str) -> Result<PathBuf, MethodError> {
     let dirs = search_dirs();
     for d in &dirs {
         let p = d.join(file);
         if p.is_file() {
-            return Ok(Some(p));
+            return Ok(p);
         }
     }
     Err(MethodError::invalid(

@@ -233,6 +233,8 @@ fn equivariance_against_the_e2cnn_reference() {
     for (what, file) in [
         ("ours, trained (weights/ref.safetensors)", "ref.safetensors"),
         ("ours, trained undilated (weights/ref-undilated.safetensors)", "ref-undilated.safetensors"),
+        ("ours, C4 trained undilated (weights/ref-c4-undilated.safetensors)", "ref-c4-undilated.safetensors"),
+        ("ours, C16 trained undilated (weights/ref-c16-undilated.safetensors)", "ref-c16-undilated.safetensors"),
     ] {
         if weights.join(file).is_file() {
             nets.push((what, ref_net_of(&weights.join(file))));
@@ -250,8 +252,10 @@ fn equivariance_against_the_e2cnn_reference() {
     .unwrap_or_else(|e| panic!("{e}"));
     let r = &json["rot"]["ReF_raw_theta45.0_r40"];
     let g = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}"));
+    let mut rot45 = std::collections::BTreeMap::new();
     for (what, net) in &nets {
         let e = measure(net, &img, 128, 40.0).unwrap_or_else(|e| panic!("{e}"));
+        rot45.insert(*what, e.rot45_centred_rel_mse);
         eprintln!(
             "| {what} | {:.1e} | {:.3} / {:.3} | {:.2} | {:.2} |",
             e.rot90_max_abs, e.rot45_cos_mean, e.rot45_cos_p05, e.rot45_centred_rel_mse, e.shift1_centred_rel_mse
@@ -288,6 +292,16 @@ fn equivariance_against_the_e2cnn_reference() {
             ] {
                 assert!((ours - theirs).abs() <= tol, "e2cnn 45 degrees {name}: ours {ours:.3}, e2cnn's {theirs:.3}");
             }
+        }
+    }
+    // The group-order ablation: C4 has no 45-degree element, so its trained network is far
+    // from equivariant there, while C8's and C16's undilated networks (both containing the
+    // eighth turn) are near it (measured 0.87 against 0.12 and 0.12): at least 3 times theirs.
+    let of = |file: &str| rot45.iter().find(|(k, _)| k.ends_with(&format!("(weights/{file})"))).map(|(_, v)| *v);
+    if let Some(c4) = of("ref-c4-undilated.safetensors") {
+        for other in ["ref-undilated.safetensors", "ref-c16-undilated.safetensors"] {
+            let e = of(other).unwrap_or_else(|| panic!("{other} is shipped with the C4 network"));
+            assert!(c4 >= 3.0 * e, "C4's 45-degree error {c4:.3} not at least 3 x {other}'s {e:.3}");
         }
     }
 }

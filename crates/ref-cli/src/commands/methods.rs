@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use ref_methods::{MethodConfig, parse_method, presets, weights};
+use ref_methods::{MethodConfig, parse_method, presets};
 
 #[derive(Debug, Args)]
 pub struct MethodsArgs {
@@ -17,7 +17,7 @@ pub struct MethodsArgs {
 
 /// What a method's extractors load when given no `--weights`.
 fn default_weights(m: &MethodConfig) -> Vec<Option<PathBuf>> {
-    m.extractors.iter().map(|e| e.weights.clone().or_else(|| weights::default_weights(e.kind).ok().flatten())).collect()
+    m.extractors.iter().map(|e| e.resolved_weights().ok()).collect()
 }
 
 pub fn run(args: &MethodsArgs) -> anyhow::Result<()> {
