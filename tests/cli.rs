@@ -837,14 +837,18 @@ fn completions_man_pages_and_json_reports() {
             "ref-rotation-prior",
             "ref-undilated",
             "ref-c4-undilated",
-            "ref-c16-undilated"
+            "ref-c16-undilated",
+            "ref-post3-undilated"
         ]
     );
     assert_eq!(methods[4]["extractors"].as_array().map(Vec::len), Some(2), "the ensemble pools two extractors");
-    // The group-order presets name their own shipped networks.
-    for (k, file) in
-        [(6, "ref-undilated.safetensors"), (7, "ref-c4-undilated.safetensors"), (8, "ref-c16-undilated.safetensors")]
-    {
+    // The ablation presets name their own shipped networks.
+    for (k, file) in [
+        (6, "ref-undilated.safetensors"),
+        (7, "ref-c4-undilated.safetensors"),
+        (8, "ref-c16-undilated.safetensors"),
+        (9, "ref-post3-undilated.safetensors"),
+    ] {
         let w = methods[k]["default_weights"][0].as_str().unwrap_or_default();
         assert!(w.ends_with(file), "{}: {w}", methods[k]["name"]);
     }

@@ -195,9 +195,10 @@ pub fn presets() -> Vec<MethodConfig> {
     );
     prior.extractors[0].descriptors = Descriptors::Unpooled;
     prior.rotation_prior = true;
-    // The paper's group-order ablation: the recipe's ReF with every layer undilated, as C8
-    // and with the rotation group C4 or C16 (docs/training.md), each with its shipped weights.
-    let group_order = |name: &str, file: &'static str, description: &str| {
+    // The paper's ablations (docs/training.md), each with its own shipped weights: the group
+    // order (the recipe's ReF with every layer undilated, as C8 and with the rotation group C4
+    // or C16) and three standard convolutions after group pooling.
+    let own_network = |name: &str, file: &'static str, description: &str| {
         let mut m = MethodConfig::single(name, Kind::Ref, description);
         m.extractors[0].shipped = Some(file);
         m
@@ -214,20 +215,25 @@ pub fn presets() -> Vec<MethodConfig> {
         MethodConfig::single("sift", Kind::Sift, "SIFT as OpenCV 4.12 computes it (no weights)"),
         ensemble,
         prior,
-        group_order(
+        own_network(
             "ref-undilated",
             "ref-undilated.safetensors",
             "ReF, C8-steerable, every layer undilated (the group-order ablation's C8; shipped weights)",
         ),
-        group_order(
+        own_network(
             "ref-c4-undilated",
             "ref-c4-undilated.safetensors",
             "ReF with the rotation group C4 instead of C8, undilated (the paper's group-order ablation; shipped weights)",
         ),
-        group_order(
+        own_network(
             "ref-c16-undilated",
             "ref-c16-undilated.safetensors",
             "ReF with the rotation group C16 instead of C8, undilated (the paper's group-order ablation; shipped weights)",
+        ),
+        own_network(
+            "ref-post3-undilated",
+            "ref-post3-undilated.safetensors",
+            "ReF, C8 undilated, then three standard convolutions after group pooling (the paper's post-pooling ablation: not equivariant; shipped weights)",
         ),
     ]
 }

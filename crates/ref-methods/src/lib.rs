@@ -390,9 +390,12 @@ mod tests {
     }
 
     #[test]
-    fn the_group_order_presets_load_their_own_shipped_networks() {
-        let set = build(&["ref", "ref-undilated", "ref-c4-undilated", "ref-c16-undilated"], &Overrides::default())
-            .unwrap_or_else(|e| panic!("{e}"));
+    fn the_ablation_presets_load_their_own_shipped_networks() {
+        let set = build(
+            &["ref", "ref-undilated", "ref-c4-undilated", "ref-c16-undilated", "ref-post3-undilated"],
+            &Overrides::default(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         let labels: Vec<(&str, &str)> = set.methods.iter().map(|m| (m.label.as_str(), m.folder.as_str())).collect();
         assert_eq!(
             labels,
@@ -400,17 +403,19 @@ mod tests {
                 ("ref", "ref"),
                 ("ref-undilated", "ref-undilated"),
                 ("ref-c4-undilated", "ref-c4-undilated"),
-                ("ref-c16-undilated", "ref-c16-undilated")
+                ("ref-c16-undilated", "ref-c16-undilated"),
+                ("ref-post3-undilated", "ref-post3-undilated")
             ],
             "each its own results folder, none `ref`'s"
         );
-        assert_eq!(set.extractors.len(), 4, "four networks");
+        assert_eq!(set.extractors.len(), 5, "five networks");
         let base = ref_eval::EvalConfig::default();
         for (k, file) in [
             "ref.safetensors",
             "ref-undilated.safetensors",
             "ref-c4-undilated.safetensors",
             "ref-c16-undilated.safetensors",
+            "ref-post3-undilated.safetensors",
         ]
         .iter()
         .enumerate()

@@ -1,10 +1,10 @@
 //! The weights this project trains and ships (`ref-dataset train`), used when a method names
 //! none: `weights/ref.safetensors` for `ref` and `weights/rord-style.safetensors` for `rord`
 //! (an R2D2-architecture network trained with rotation augmentation, reported as
-//! `rord-style`), and the group-order ablation's presets' own files (`ref-undilated`,
-//! `ref-c4-undilated`, `ref-c16-undilated`). They are looked up in `$REF_WEIGHTS_DIR`, then
-//! `./weights`, then the source tree this binary was built from. R2D2 has no shipped default: its official checkpoints are
-//! loaded with `--weights`.
+//! `rord-style`), and the ablation presets' own files (`ref-undilated`, `ref-c4-undilated`,
+//! `ref-c16-undilated`, `ref-post3-undilated`). They are looked up in `$REF_WEIGHTS_DIR`,
+//! then `./weights`, then the source tree this binary was built from. R2D2 has no shipped
+//! default: its official checkpoints are loaded with `--weights`.
 
 use std::path::{Path, PathBuf};
 

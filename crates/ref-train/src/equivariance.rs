@@ -5,7 +5,9 @@
 //! back at the corresponding point.
 //!
 //! - **90 degrees** is a symmetry of the pixel grid and an element of C8: the descriptors must
-//!   agree to float rounding ([`Equivariance::rot90_max_abs`]).
+//!   agree to float rounding ([`Equivariance::rot90_max_abs`]). For a network that is not
+//!   equivariant (standard convolutions after pooling, `--post-convs`) the same comparison is
+//!   also reported as the 45-degree one is (cosine mean, centred relative MSE).
 //! - **45 degrees** is an element of C8 but not a grid symmetry: only approximate. Reported as
 //!   the mean and 5th percentile of the descriptor cosine and the centred relative MSE
 //!   `mean |A - B|^2 / mean |A - mean(A)|^2` (0 perfect, about 2 unrelated), next to the same
@@ -27,6 +29,9 @@ pub struct Equivariance {
     pub radius: f64,
     /// Largest descriptor difference after a 90-degree rotation (descriptors are unit vectors).
     pub rot90_max_abs: f32,
+    /// The 90-degree comparison on the disc as the 45-degree one (1 and 0 when exact).
+    pub rot90_cos_mean: f64,
+    pub rot90_centred_rel_mse: f64,
     pub rot45_cos_mean: f64,
     pub rot45_cos_p05: f64,
     pub rot45_centred_rel_mse: f64,
@@ -93,6 +98,10 @@ fn compare(a: &Dense, b: &Dense, b_from_a: &Homography, radius: f64) -> (Vec<f64
     (cos, err / spread.max(1e-30))
 }
 
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
 /// Measures `net` on `crop x crop` windows about the centre of `image`, comparing inside a
 /// disc of `radius` pixels. The rotated window must fit: `crop / sqrt(2)` at most half the
 /// image's shorter side.
@@ -117,7 +126,9 @@ pub fn measure(net: &dyn ConfidenceNet, image: &RgbImage, crop: u32, radius: f64
     let a = descriptors(net, &a_img)?;
     // 90 degrees: the crop itself rotated, exactly.
     let b90 = descriptors(net, &a_img.rot90_ccw())?;
-    let rot90_max_abs = b90.max_abs_diff(&a.rot90_ccw()).unwrap_or(f32::INFINITY);
+    let a90 = a.rot90_ccw();
+    let rot90_max_abs = b90.max_abs_diff(&a90).unwrap_or(f32::INFINITY);
+    let (cos90, rel90) = compare(&a90, &b90, &Homography::IDENTITY, radius);
     let inv = |h: &Homography| h.inverse().ok_or_else(|| TrainError::Model("singular window".into()));
     let b45 = descriptors(net, &warp(image, crop, crop, &w45))?;
     let (cos, rel) = compare(&a, &b45, &inv(&w45)?.then_after(&wa), radius);
@@ -131,7 +142,9 @@ pub fn measure(net: &dyn ConfidenceNet, image: &RgbImage, crop: u32, radius: f64
         crop,
         radius,
         rot90_max_abs,
-        rot45_cos_mean: cos.iter().sum::<f64>() / cos.len().max(1) as f64,
+        rot90_cos_mean: mean(&cos90),
+        rot90_centred_rel_mse: rel90,
+        rot45_cos_mean: mean(&cos),
         rot45_cos_p05: p05,
         rot45_centred_rel_mse: rel,
         shift1_centred_rel_mse: shift,

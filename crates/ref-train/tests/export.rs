@@ -304,6 +304,33 @@ fn equivariance_against_the_e2cnn_reference() {
             assert!(c4 >= 3.0 * e, "C4's 45-degree error {c4:.3} not at least 3 x {other}'s {e:.3}");
         }
     }
+    // The post-pooling ablation: three standard convolutions after group pooling (`--post-convs
+    // 3`, trained as the undilated C8 network is) lose the equivariance, at 90 degrees too.
+    // Measured: 1.43 and 0.73 against C8's 0.12 (12 and 6 times); required: 3 times.
+    const POST_BOUND: f64 = 3.0;
+    let post = weights.join("ref-post3-undilated.safetensors");
+    if post.is_file() {
+        let e = measure(&ref_net_of(&post), &img, 128, 40.0).unwrap_or_else(|e| panic!("{e}"));
+        eprintln!(
+            "| ours, C8 trained undilated + 3 convolutions after pooling (weights/ref-post3-undilated.safetensors) \
+             | {:.1e}; cosine {:.3}, centred rel. error {:.2} | {:.3} / {:.3} | {:.2} | {:.2} |",
+            e.rot90_max_abs,
+            e.rot90_cos_mean,
+            e.rot90_centred_rel_mse,
+            e.rot45_cos_mean,
+            e.rot45_cos_p05,
+            e.rot45_centred_rel_mse,
+            e.shift1_centred_rel_mse
+        );
+        let c8 = of("ref-undilated.safetensors").unwrap_or_else(|| panic!("ref-undilated.safetensors is shipped"));
+        assert!(e.rot90_max_abs > 1e-2, "convolutions after pooling stayed exact at 90 degrees: {e:?}");
+        assert!(
+            e.rot90_centred_rel_mse >= POST_BOUND * c8 && e.rot45_centred_rel_mse >= POST_BOUND * c8,
+            "post-pooling errors {:.3} (90 degrees) and {:.3} (45) not both at least {POST_BOUND} x C8's 45-degree {c8:.3}",
+            e.rot90_centred_rel_mse,
+            e.rot45_centred_rel_mse
+        );
+    }
 }
 
 /// Writes a safetensors file.
