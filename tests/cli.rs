@@ -1430,4 +1430,24 @@ fn bench_compare_counts_changed_decisions_and_feature_drift_between_two_runs() {
     let o = run(&["bench", "compare", &ra, &rb, "--cache", &ca]);
     assert_eq!(o.status.code(), Some(INPUT), "b's features are not in a's cache: {}", stderr(&o));
     assert!(stderr(&o).contains("no sift features"), "{}", stderr(&o));
+    // `bench spread`: the two runs' Recall@N per angle, as each run's own rows give them.
+    let sp: serde_json::Value =
+        serde_json::from_str(&ok(&["bench", "spread", "--json", &ra, &rb])).unwrap_or_else(|e| panic!("{e}"));
+    let own = |r: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(Path::new(r).join("recall.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (oa, ob) = (own(&ra), own(&rb));
+    let first = &sp["rows"][0];
+    assert_eq!(first["label"], oa["rows"][0]["label"], "{sp}");
+    assert_eq!(first["recall_at"]["1"]["values"][0], oa["rows"][0]["recall_at"]["1"], "{sp}");
+    assert_eq!(first["recall_at"]["1"]["values"][1], ob["rows"][0]["recall_at"]["1"], "{sp}");
+    assert!(sp["same_features"].as_array().is_some_and(Vec::is_empty), "{sp}");
+    let text = ok(&["bench", "spread", &ra, &ra]);
+    assert!(text.contains("over 2 runs") && text.contains("have the same features"), "{text}");
+    let o = run(&["bench", "spread", &ra]);
+    assert_eq!(o.status.code(), Some(USAGE), "one run is no spread: {}", stderr(&o));
+    let o = run(&["bench", "spread", &ra, &other.to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(INPUT), "{}", stderr(&o));
+    assert!(stderr(&o).contains("different datasets"), "{}", stderr(&o));
 }

@@ -83,14 +83,9 @@ impl DecisionChange {
     }
 }
 
-fn group_label(yaw: Option<f64>) -> String {
-    yaw.map_or_else(|| "pooled".to_owned(), |y| format!("{y}"))
-}
-
-/// Compares the retrieval decisions of two runs on the same dataset. Refuses runs of two
-/// datasets or trajectories, and runs whose protocol settings (angles aside) differ, since
-/// their decisions are not comparable.
-pub fn compare_decisions(a: &EvalResult, b: &EvalResult) -> Result<DecisionChange, EvalError> {
+/// Whether two runs' decisions can be set side by side: the same dataset and trajectories, and
+/// the same protocol and index tolerance (angles and Recall@N lists may differ).
+pub(crate) fn comparable(a: &EvalResult, b: &EvalResult) -> Result<(), EvalError> {
     let same = |what: &str, x: &str, y: &str| {
         if x == y {
             Ok(())
@@ -107,6 +102,18 @@ pub fn compare_decisions(a: &EvalResult, b: &EvalResult) -> Result<DecisionChang
             a.config.protocol, a.config.index_tolerance, b.config.protocol, b.config.index_tolerance
         )));
     }
+    Ok(())
+}
+
+pub(crate) fn group_label(yaw: Option<f64>) -> String {
+    yaw.map_or_else(|| "pooled".to_owned(), |y| format!("{y}"))
+}
+
+/// Compares the retrieval decisions of two runs on the same dataset. Refuses runs of two
+/// datasets or trajectories, and runs whose protocol settings (angles aside) differ, since
+/// their decisions are not comparable.
+pub fn compare_decisions(a: &EvalResult, b: &EvalResult) -> Result<DecisionChange, EvalError> {
+    comparable(a, b)?;
     let ns: Vec<usize> = a.config.recall_at.iter().copied().filter(|n| b.config.recall_at.contains(n)).collect();
     let by_key: BTreeMap<Key, &Retrieval> = b.retrievals.iter().map(|r| (key(r), r)).collect();
     let a_keys: std::collections::BTreeSet<Key> = a.retrievals.iter().map(key).collect();

@@ -32,6 +32,7 @@ pub mod run;
 pub mod score;
 pub mod shard;
 pub mod source;
+pub mod spread;
 pub mod viz;
 
 pub use config::{EvalConfig, Protocol};

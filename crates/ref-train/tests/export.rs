@@ -5,7 +5,7 @@
 //! steerable subspace, so 90-degree equivariance holds to float rounding, for fresh weights
 //! and for the shipped trained ones (`weights/ref.safetensors`).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use burn::tensor::{Device, Tensor, TensorData};
 use ref_features::{FeatureExtractor, RgbImage};
@@ -240,6 +240,31 @@ fn equivariance_against_the_e2cnn_reference() {
             nets.push((what, ref_net_of(&weights.join(file))));
         }
     }
+    // The C8 undilated network's other training seeds (issue 21: statistics over seeds), each
+    // trained as `ref-undilated.safetensors` but for `--seed`.
+    let seeds = weights.join("seeds");
+    let mut seed_files: Vec<(String, PathBuf)> = std::fs::read_dir(&seeds)
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+                .map(|p| {
+                    (
+                        format!(
+                            "ours, trained undilated, another seed (weights/seeds/{})",
+                            p.file_name().unwrap_or_default().to_string_lossy()
+                        ),
+                        p,
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    seed_files.sort();
+    let seed_labels: Vec<String> = seed_files.iter().map(|(w, _)| w.clone()).collect();
+    for (what, path) in &seed_files {
+        nets.push((what.as_str(), ref_net_of(path)));
+    }
     // More trained networks to measure (docs/training.md's table), comma-separated.
     let extra = std::env::var("REF_EQUIVARIANCE_WEIGHTS").unwrap_or_default();
     let extra: Vec<String> = extra.split(',').filter(|p| !p.is_empty()).map(str::to_owned).collect();
@@ -253,9 +278,11 @@ fn equivariance_against_the_e2cnn_reference() {
     let r = &json["rot"]["ReF_raw_theta45.0_r40"];
     let g = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}"));
     let mut rot45 = std::collections::BTreeMap::new();
+    let mut shift1 = std::collections::BTreeMap::new();
     for (what, net) in &nets {
         let e = measure(net, &img, 128, 40.0).unwrap_or_else(|e| panic!("{e}"));
         rot45.insert(*what, e.rot45_centred_rel_mse);
+        shift1.insert(*what, e.shift1_centred_rel_mse);
         eprintln!(
             "| {what} | {:.1e} | {:.3} / {:.3} | {:.2} | {:.2} |",
             e.rot90_max_abs, e.rot45_cos_mean, e.rot45_cos_p05, e.rot45_centred_rel_mse, e.shift1_centred_rel_mse
@@ -293,6 +320,15 @@ fn equivariance_against_the_e2cnn_reference() {
                 assert!((ours - theirs).abs() <= tol, "e2cnn 45 degrees {name}: ours {ours:.3}, e2cnn's {theirs:.3}");
             }
         }
+    }
+    // Undilated C8 layers make the trained network nearly equivariant at 45 degrees, whatever
+    // the seed: a 45-degree turn moves its descriptors less than a 1-pixel shift does (seed 1:
+    // 0.12 against 0.60; the dilated network: 1.14 against 0.31, which fails this).
+    let undilated_c8 = std::iter::once("ours, trained undilated (weights/ref-undilated.safetensors)".to_owned())
+        .chain(seed_labels.iter().cloned());
+    for what in undilated_c8 {
+        let (Some(r), Some(t)) = (rot45.get(what.as_str()), shift1.get(what.as_str())) else { continue };
+        assert!(r < t, "{what}: 45-degree error {r:.3} not below its 1-pixel-shift error {t:.3}");
     }
     // The group-order ablation: C4 has no 45-degree element, so its trained network is far
     // from equivariant there, while C8's and C16's undilated networks (both containing the

@@ -1,7 +1,8 @@
 //! `ref-dataset bench compare`: two runs of the benchmark side by side, for the bound a
 //! reduced-precision path (`--precision bf16`) or any other change is held to: how many
 //! retrieval decisions differ, per angle and in all, and (with `--cache`) how far each
-//! extractor's features moved over the whole dataset.
+//! extractor's features moved over the whole dataset; `bench spread`: Recall@N over several
+//! runs (training seeds), per angle.
 
 use std::path::{Path, PathBuf};
 
@@ -29,6 +30,47 @@ pub struct CompareArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SpreadArgs {
+    /// Two or more runs on the same dataset (`eval` output folders or their `recall.json`),
+    /// e.g. one network trained with several seeds, each evaluated with `--weights`. A run
+    /// evaluated in parts (some angles in one `eval`, the rest in another) is its parts
+    /// joined by commas: `a/ref,b/ref`.
+    #[arg(required = true, num_args = 2..)]
+    pub runs: Vec<PathBuf>,
+    /// Print JSON instead of Markdown.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `bench spread`: Recall@N over the runs, per angle and over the angles every run has.
+pub fn spread(a: &SpreadArgs) -> anyhow::Result<()> {
+    let mut runs = Vec::with_capacity(a.runs.len());
+    let mut names = Vec::with_capacity(a.runs.len());
+    for arg in &a.runs {
+        let mut parts = Vec::new();
+        let mut files = Vec::new();
+        for p in arg.to_string_lossy().split(',').filter(|p| !p.is_empty()) {
+            let f = recall_json(Path::new(p));
+            parts.push(ref_eval::report::read_results(&f)?);
+            files.push(f.display().to_string());
+        }
+        runs.push(parts);
+        names.push(files.join(" + "));
+    }
+    let s = ref_eval::spread::spread(&runs)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        for (i, n) in names.iter().enumerate() {
+            println!("run {}: {n} ({})", i + 1, s.methods[i]);
+        }
+        println!();
+        print!("{}", ref_eval::spread::markdown(&s));
+    }
+    Ok(())
 }
 
 #[derive(Debug, Serialize)]

@@ -35,6 +35,9 @@ pub enum BenchCommand {
     /// Two runs side by side (fp32 and bf16, two verifiers, two versions): the retrieval
     /// decisions that differ, per angle, and with `--cache` how far the features moved.
     Compare(compare::CompareArgs),
+    /// Recall over repeated runs that differ in one thing, such as a network's training seed:
+    /// per angle the mean, standard deviation, range and each run's Recall@N.
+    Spread(compare::SpreadArgs),
 }
 
 #[derive(Debug, Args)]
@@ -141,6 +144,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Extract(args) => extract::run(&args),
         BenchCommand::Benchmark(args) => benchmark::run(&args),
         BenchCommand::Compare(args) => compare::run(&args),
+        BenchCommand::Spread(args) => compare::spread(&args),
     }
 }
 
