@@ -105,6 +105,11 @@ pub(crate) fn comparable(a: &EvalResult, b: &EvalResult) -> Result<(), EvalError
     Ok(())
 }
 
+/// `correct` of `n` in percent; 0 for an empty group.
+pub(crate) fn percent(correct: usize, n: usize) -> f64 {
+    if n == 0 { 0.0 } else { 100.0 * correct as f64 / n as f64 }
+}
+
 pub(crate) fn group_label(yaw: Option<f64>) -> String {
     yaw.map_or_else(|| "pooled".to_owned(), |y| format!("{y}"))
 }
@@ -187,7 +192,7 @@ pub fn compare_decisions(a: &EvalResult, b: &EvalResult) -> Result<DecisionChang
     }
     groups.push(all);
     let pct = |c: &BTreeMap<usize, usize>, n: usize| -> BTreeMap<usize, f64> {
-        c.iter().map(|(&k, &v)| (k, if n == 0 { 0.0 } else { 100.0 * v as f64 / n as f64 })).collect()
+        c.iter().map(|(&k, &v)| (k, percent(v, n))).collect()
     };
     let groups = groups
         .into_iter()

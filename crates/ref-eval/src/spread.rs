@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 
 use crate::EvalError;
-use crate::compare::{comparable, group_label};
+use crate::compare::{comparable, group_label, percent as pct};
 use crate::run::EvalResult;
 
 /// Mean, sample standard deviation and range of one figure over runs.
@@ -100,10 +100,6 @@ fn counts(parts: &[EvalResult], ns: &[usize], run: usize) -> Result<Counts, Eval
         }
     }
     Ok(c)
-}
-
-fn pct(correct: usize, n: usize) -> f64 {
-    if n == 0 { 0.0 } else { 100.0 * correct as f64 / n as f64 }
 }
 
 /// The extractors of a run's parts, which must be the same features in every part.

@@ -277,12 +277,9 @@ fn equivariance_against_the_e2cnn_reference() {
     .unwrap_or_else(|e| panic!("{e}"));
     let r = &json["rot"]["ReF_raw_theta45.0_r40"];
     let g = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k}"));
-    let mut rot45 = std::collections::BTreeMap::new();
-    let mut shift1 = std::collections::BTreeMap::new();
+    let mut measured = std::collections::BTreeMap::new();
     for (what, net) in &nets {
         let e = measure(net, &img, 128, 40.0).unwrap_or_else(|e| panic!("{e}"));
-        rot45.insert(*what, e.rot45_centred_rel_mse);
-        shift1.insert(*what, e.shift1_centred_rel_mse);
         eprintln!(
             "| {what} | {:.1e} | {:.3} / {:.3} | {:.2} | {:.2} |",
             e.rot90_max_abs, e.rot45_cos_mean, e.rot45_cos_p05, e.rot45_centred_rel_mse, e.shift1_centred_rel_mse
@@ -320,6 +317,7 @@ fn equivariance_against_the_e2cnn_reference() {
                 assert!((ours - theirs).abs() <= tol, "e2cnn 45 degrees {name}: ours {ours:.3}, e2cnn's {theirs:.3}");
             }
         }
+        measured.insert(*what, e);
     }
     // Undilated C8 layers make the trained network nearly equivariant at 45 degrees, whatever
     // the seed: a 45-degree turn moves its descriptors less than a 1-pixel shift does (seed 1:
@@ -327,13 +325,16 @@ fn equivariance_against_the_e2cnn_reference() {
     let undilated_c8 = std::iter::once("ours, trained undilated (weights/ref-undilated.safetensors)".to_owned())
         .chain(seed_labels.iter().cloned());
     for what in undilated_c8 {
-        let (Some(r), Some(t)) = (rot45.get(what.as_str()), shift1.get(what.as_str())) else { continue };
+        let Some(e) = measured.get(what.as_str()) else { continue };
+        let (r, t) = (e.rot45_centred_rel_mse, e.shift1_centred_rel_mse);
         assert!(r < t, "{what}: 45-degree error {r:.3} not below its 1-pixel-shift error {t:.3}");
     }
     // The group-order ablation: C4 has no 45-degree element, so its trained network is far
     // from equivariant there, while C8's and C16's undilated networks (both containing the
     // eighth turn) are near it (measured 0.87 against 0.12 and 0.12): at least 3 times theirs.
-    let of = |file: &str| rot45.iter().find(|(k, _)| k.ends_with(&format!("(weights/{file})"))).map(|(_, v)| *v);
+    let of = |file: &str| {
+        measured.iter().find(|(k, _)| k.ends_with(&format!("(weights/{file})"))).map(|(_, e)| e.rot45_centred_rel_mse)
+    };
     if let Some(c4) = of("ref-c4-undilated.safetensors") {
         for other in ["ref-undilated.safetensors", "ref-c16-undilated.safetensors"] {
             let e = of(other).unwrap_or_else(|| panic!("{other} is shipped with the C4 network"));
